@@ -1,0 +1,57 @@
+# Pneumarm: `make run` (the whole system, embedded) and `make test` (everything CI runs).
+# Needs only Python >= 3.11, Node >= 20 and make; everything else is installed into .venv.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+PYTEST_ARGS ?=
+
+.PHONY: help install run test lint typecheck contracts pytest bench bench-quick verify verify-quick clean
+
+help:
+	@echo "make run     start server + SQLite + Viser + one simulated robot (URL and login printed)"
+	@echo "make test    lint, types (mypy strict on controller/), import contracts, all tests"
+	@echo "make bench   all benchmarks beside their peers; results into docs/benchmarks.md"
+	@echo "make verify  long soak / chaos / attack suite"
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required (found %s)" % sys.version.split()[0])'
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check --upgrade pip
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[dev]'
+	@touch $@
+
+install: $(STAMP)
+
+run: install
+	$(BIN)/pneumarm run
+
+lint: install
+	$(BIN)/ruff check .
+
+typecheck: install
+	$(BIN)/mypy controller
+
+contracts: install
+	$(BIN)/lint-imports
+
+pytest: install
+	$(BIN)/pytest $(PYTEST_ARGS)
+
+test: lint typecheck contracts pytest
+
+bench: install
+	$(BIN)/pneumarm bench all --write-docs
+
+bench-quick: install
+	$(BIN)/pneumarm bench all --quick
+
+verify: install
+	$(BIN)/python -m benchmarks.verify
+
+verify-quick: install
+	$(BIN)/python -m benchmarks.verify --quick
+
+clean:
+	rm -rf $(VENV) .venv-peers .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,1 @@
+"""Command groups of the pneumarm CLI; each module exposes register(app)."""
