@@ -30,7 +30,11 @@ def register(app: typer.Typer) -> None:
         except ConfigError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
-        report = model_report(robot, step_deg=step_deg)
+        try:
+            report = model_report(robot, step_deg=step_deg)
+        except ValueError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(2) from None
         if as_json:
             typer.echo(json.dumps(report, indent=2))
         else:
