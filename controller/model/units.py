@@ -15,13 +15,17 @@ import numpy.typing as npt
 
 __all__ = [
     "BAR",
+    "DM3_S_BAR",
     "MM",
     "MPA",
     "G",
+    "cm3",
     "deg",
+    "dm3_s_bar",
     "kpa",
     "mm",
     "mpa",
+    "ms",
     "rad",
     "to_deg",
     "to_kpa",
@@ -32,6 +36,7 @@ __all__ = [
 MM = 1e-3  # metres per millimetre
 MPA = 1e6  # pascals per megapascal
 BAR = 1e5  # pascals per bar
+DM3_S_BAR = 1e-8  # m^3/(s Pa) per dm^3/(s bar): ISO 6358 sonic conductance
 G = 9.81  # m/s^2, standard gravity used by the paper's kineto-static model
 
 _DEG = math.pi / 180.0
@@ -82,3 +87,18 @@ def kpa(value: T) -> T:
 def to_kpa(value: T) -> T:
     """Pascals -> kilopascals."""
     return value / 1e3
+
+
+def ms(value: T) -> T:
+    """Milliseconds -> seconds."""
+    return value * 1e-3
+
+
+def cm3(value: T) -> T:
+    """Cubic centimetres -> cubic metres."""
+    return value * 1e-6
+
+
+def dm3_s_bar(value: T) -> T:
+    """Sonic conductance dm^3/(s bar) (ISO 6358 data sheets) -> m^3/(s Pa)."""
+    return value * DM3_S_BAR
