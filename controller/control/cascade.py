@@ -1,0 +1,127 @@
+"""Torque cascade shared by the model-based controllers (fuzzy-pd, gpc, pid in cascade mode).
+
+One tick::
+
+    tau_ff  = Feedforward(q_ref, qd_ref, qdd_ref)          robot + the PROFILED patient's arm
+    tau_fb  = law(e, e_dot, ...)                            the controller proper (per joint)
+    p_des   = ApproxMuscleModel.pressures(q, tau_ff + tau_fb, stiffness)   (4,) Pa
+    p       = measured couple pressures if the hardware has them (and ``inner`` allows),
+              else the PressureObserver's open-loop estimate
+    u       = PressureLoop.command(p_des, p, q)             (4,) couple commands in [-1, 1]
+
+``stiffness`` (ControlInput.stiffness in [0, 1]) raises the common-mode pressure of both
+couples of a joint (co-contraction), which stiffens the joint without changing the torque.
+The law is told the torque the muscles could actually deliver so it can stop integrating when
+the actuator saturates (anti-windup).
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.control.base import ControlInput, Controller, clip_commands
+from controller.control.feedforward import Feedforward
+from controller.control.muscle_model import ApproxMuscleModel
+from controller.control.pressure import PneumaticGuess, PressureLoop, PressureObserver
+from controller.model.params import RobotModel
+from controller.model.patient import PatientProfile
+
+__all__ = ["CascadeController", "InnerMode", "TorqueLaw"]
+
+FloatArray = npt.NDArray[np.float64]
+InnerMode = Literal["auto", "measured", "observer"]
+
+
+class TorqueLaw(abc.ABC):
+    """Feedback torque (2,) N m from the joint errors; per-joint state lives here."""
+
+    @abc.abstractmethod
+    def reset(self) -> None: ...
+
+    @abc.abstractmethod
+    def torque(self, inp: ControlInput, e: FloatArray, ed: FloatArray) -> FloatArray:
+        """tau_fb (2,) N m. e = q_ref - q (rad), ed = qd_ref - qd (rad/s)."""
+
+    def saturated(self, excess: FloatArray) -> None:  # noqa: B027 - optional hook
+        """Told after each tick how much torque (2,) N m the actuators could not deliver
+        (requested - achievable; 0 when unsaturated)."""
+
+
+class CascadeController(Controller):
+    """Feed-forward + feedback torque -> couple pressures -> inner pressure loop."""
+
+    name = "cascade"
+
+    def __init__(
+        self,
+        model: RobotModel,
+        law: TorqueLaw,
+        profile: PatientProfile | None = None,
+        *,
+        inner: InnerMode = "auto",
+        feedforward: bool = True,
+        inertia_ff: bool = True,
+        p_floor: float = 0.02e6,
+        tau_p: float = 0.04,
+        hold_band: float = 1500.0,
+        guess: PneumaticGuess | None = None,
+        muscle_gamma: float = 1.5,
+    ) -> None:
+        if inner not in ("auto", "measured", "observer"):
+            raise ValueError(f"inner must be 'auto', 'measured' or 'observer', got {inner!r}")
+        if not 0.0 <= p_floor <= model.max_pressure / 2:
+            raise ValueError(f"p_floor must be in [0, max_pressure / 2] Pa, got {p_floor!r}")
+        self.model = model
+        self.law = law
+        self.inner = inner
+        self.use_ff = feedforward
+        self.ff = Feedforward(model, profile, inertia=inertia_ff)
+        self.muscles = ApproxMuscleModel.from_robot(model, gamma=muscle_gamma)
+        g = guess or PneumaticGuess(supply=model.max_pressure)
+        self.observer = PressureObserver(model, g)
+        self.loop = PressureLoop(model, g, tau_p=tau_p, hold_band=hold_band)
+        self.p_floor = p_floor
+        self._u = np.zeros(4)
+        self._started = False
+        # Last tick's internals, for telemetry and tests.
+        self.last_tau_ff = np.zeros(2)
+        self.last_tau_fb = np.zeros(2)
+        self.last_p_des = np.zeros(4)
+        self.last_p = np.zeros(4)
+
+    def reset(self, q: FloatArray) -> None:
+        self.law.reset()
+        self.observer.reset(np.asarray(q, dtype=np.float64))
+        self._u = np.zeros(4)
+        self._started = False
+
+    def _pressures(self, inp: ControlInput) -> FloatArray:
+        meas = inp.pressure
+        if self.inner == "measured" and meas is None:
+            raise ValueError("inner='measured' but the hardware reports no pressures")
+        if meas is not None and self.inner != "observer" and np.all(np.isfinite(meas)):
+            p = np.asarray(meas, dtype=np.float64)
+            self.observer.p = p.copy()  # keep the estimate synchronised
+            return p
+        if self._started:
+            return self.observer.predict(self._u, inp.q, inp.dt)
+        return self.observer.p.copy()
+
+    def update(self, inp: ControlInput) -> FloatArray:
+        p = self._pressures(inp)
+        self._started = True
+        e = inp.q_ref - inp.q
+        ed = inp.qd_ref - inp.qd
+        tau_ff = self.ff.torque(inp.q_ref, inp.qd_ref, inp.qdd_ref) if self.use_ff else np.zeros(2)
+        tau_fb = self.law.torque(inp, e, ed)
+        tau = tau_ff + tau_fb
+        p_des, tau_ach = self.muscles.pressures(inp.q, tau, inp.stiffness, self.p_floor)
+        self.law.saturated(tau - tau_ach)
+        u = clip_commands(self.loop.command(p_des, p, inp.q))
+        self._u = u
+        self.last_tau_ff, self.last_tau_fb, self.last_p_des, self.last_p = tau_ff, tau_fb, p_des, p
+        return u

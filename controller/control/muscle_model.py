@@ -1,0 +1,184 @@
+"""The controller's APPROXIMATE muscle model: joint torque <-> couple pressures.
+
+This is deliberately not the digital twin's force law (controller.plant is never imported by
+controller.control). It uses only published design data from the robot file (pulley radius,
+muscles per couple, the muscle's length, segment count, maximum contraction, maximum pressure
+and the shoulder muscle's rated force) and one generic shape:
+
+    per-segment contraction ratio  e = x / (N_seg * l_seg)           (l_seg = length / N_seg)
+    F(p, x) = p * A0 * (1 - x / x_max) ** gamma          (N, p gauge Pa, x m; 0 outside)
+
+A0 is set so that the SHOULDER muscle gives its Table 2 force (508 N) at mid-stroke at the
+maximum pressure; both muscles have the same 100 mm segments and rest diameter, so the elbow
+muscle uses the same per-segment law (the elbow's 142 N in Table 2 is a sizing requirement,
+not a capacity: plant-model.md section 1). gamma = 1.5 is a generic guess (real curves fall
+faster than linear). Errors of tens of percent against the plant are expected: feedback
+(integral action, the pressure loop) absorbs them.
+
+Belt kinematics (docs/conventions.md): the flexion muscle's contraction grows with the angle,
+x_flex = r (q - q_min) * k, x_ext = r (q_max - q) * k, with k = x_max / (r (q_max - q_min)) so
+that each muscle sweeps 0 .. x_max over the joint range.
+
+Torque of a joint: tau = n r (F_flex - F_ext), N m, positive = flexion.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.model.params import MuscleSpec, RobotModel
+
+__all__ = ["ApproxMuscleModel", "JointMuscles"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class JointMuscles:
+    """Approximate muscle pair of one joint (SI)."""
+
+    r: float  # pulley radius, m
+    n: int  # muscles per couple
+    q_min: float  # rad
+    q_max: float  # rad
+    x_max: float  # maximum contraction, m
+    a0: float  # effective area at zero contraction, m^2
+    gamma: float
+    p_max: float  # gauge Pa
+
+    def contractions(self, q: float) -> tuple[float, float]:
+        """(x_flex, x_ext) in m at joint angle q rad, clipped to [0, x_max]."""
+        k = self.x_max / (self.q_max - self.q_min)
+        xf = min(max((q - self.q_min) * k, 0.0), self.x_max)
+        xe = min(max((self.q_max - q) * k, 0.0), self.x_max)
+        return xf, xe
+
+    def area(self, x: float) -> float:
+        """Effective area dF/dp of one muscle at contraction x, m^2 (>= 0)."""
+        s = 1.0 - x / self.x_max
+        return self.a0 * s**self.gamma if s > 0.0 else 0.0
+
+    def areas(self, q: float) -> tuple[float, float]:
+        """(A_flex, A_ext) of one couple at q, m^2 per muscle times muscles per couple * r,
+        i.e. the torque per pascal of each couple, N m / Pa."""
+        xf, xe = self.contractions(q)
+        k = self.n * self.r
+        return k * self.area(xf), k * self.area(xe)
+
+    def torque(self, q: float, p_flex: float, p_ext: float) -> float:
+        """Joint torque, N m (positive = flexion) from couple gauge pressures in Pa."""
+        af, ae = self.areas(q)
+        return af * p_flex - ae * p_ext
+
+    def pressures_for_torque(
+        self, q: float, tau: float, stiffness: float, p_floor: float = 0.0
+    ) -> tuple[float, float, float]:
+        """Couple pressures (p_flex, p_ext), Pa, that give torque ``tau`` N m at q with a
+        co-contraction level ``stiffness`` in [0, 1], and the torque actually achievable.
+
+        The common-mode ("mean") pressure is p_floor + stiffness * (p_max / 2 - p_floor); the
+        difference is solved from tau = A_f (p_m + d) - A_e (p_m - d). When a pressure leaves
+        [0, p_max] the other is moved to keep the torque, and the torque saturates when both are
+        at their bounds (the third return value is then smaller in magnitude than tau).
+        """
+        af, ae = self.areas(q)
+        af = max(af, 1e-9)
+        ae = max(ae, 1e-9)
+        s = min(max(stiffness, 0.0), 1.0)
+        pm = p_floor + s * (0.5 * self.p_max - p_floor)
+        d = (tau - pm * (af - ae)) / (af + ae)
+        pf, pe = pm + d, pm - d
+        pmax = self.p_max
+        if pe < 0.0:
+            pe = 0.0
+            pf = tau / af
+        elif pf < 0.0:
+            pf = 0.0
+            pe = -tau / ae
+        if pf > pmax:
+            pf = pmax
+            pe = (af * pf - tau) / ae
+        elif pe > pmax:
+            pe = pmax
+            pf = (tau + ae * pe) / af
+        pf = min(max(pf, 0.0), pmax)
+        pe = min(max(pe, 0.0), pmax)
+        return pf, pe, af * pf - ae * pe
+
+    def stiffness_at(self, q: float, p_flex: float, p_ext: float) -> float:
+        """Passive joint stiffness -d tau / d q at constant pressures, N m / rad (>= 0 when the
+        muscles behave as springs), by central differences."""
+        h = 1e-4
+        return -(self.torque(q + h, p_flex, p_ext) - self.torque(q - h, p_flex, p_ext)) / (2 * h)
+
+
+@dataclass(frozen=True, slots=True)
+class ApproxMuscleModel:
+    """Both joints' approximate muscle pairs (index 0 shoulder, 1 elbow)."""
+
+    joints: tuple[JointMuscles, JointMuscles]
+
+    @classmethod
+    def from_robot(
+        cls, model: RobotModel, gamma: float = 1.5, force_scale: float = 1.0
+    ) -> ApproxMuscleModel:
+        """Build from the robot file only (see the module docstring).
+
+        ``force_scale`` multiplies A0 (for robustness studies; 1.0 = the published sizing).
+        """
+        if not (math.isfinite(gamma) and 0.5 <= gamma <= 4.0):
+            raise ValueError(f"gamma must be in [0.5, 4], got {gamma!r}")
+        if not (math.isfinite(force_scale) and force_scale > 0.0):
+            raise ValueError(f"force_scale must be a positive number, got {force_scale!r}")
+        sh = model.shoulder_muscle
+        # Calibrate the common per-segment law on the shoulder muscle: F = Fmax at x_max / 2.
+        a0 = force_scale * sh.max_force / (model.max_pressure * 0.5**gamma)
+        out = []
+        for lim, m in ((model.shoulder, sh), (model.elbow, model.elbow_muscle)):
+            out.append(
+                JointMuscles(
+                    r=model.pulley_radius,
+                    n=model.muscles_per_couple,
+                    q_min=lim.lower,
+                    q_max=lim.upper,
+                    x_max=m.max_contraction,
+                    a0=a0 * _segment_scale(m, sh),
+                    gamma=gamma,
+                    p_max=model.max_pressure,
+                )
+            )
+        return cls((out[0], out[1]))
+
+    def pressures(
+        self, q: FloatArray, tau: FloatArray, stiffness: float, p_floor: float = 0.0
+    ) -> tuple[FloatArray, FloatArray]:
+        """Couple pressures (4,) Pa in couple order (sh-flex, sh-ext, el-flex, el-ext) for the
+        joint torques ``tau`` (2,) N m at ``q`` (2,) rad, and the achievable torques (2,)."""
+        p = np.empty(4)
+        ach = np.empty(2)
+        for j in range(2):
+            pf, pe, t = self.joints[j].pressures_for_torque(
+                float(q[j]), float(tau[j]), stiffness, p_floor
+            )
+            p[2 * j], p[2 * j + 1], ach[j] = pf, pe, t
+        return p, ach
+
+    def torques(self, q: FloatArray, p: FloatArray) -> FloatArray:
+        """Joint torques (2,) N m from couple pressures (4,) Pa at q (2,) rad."""
+        return np.array(
+            [
+                self.joints[j].torque(float(q[j]), float(p[2 * j]), float(p[2 * j + 1]))
+                for j in (0, 1)
+            ]
+        )
+
+
+def _segment_scale(m: MuscleSpec, ref: MuscleSpec) -> float:
+    """Ratio of the cross-sections (rest diameter squared) of muscle m and the reference one.
+
+    Same rest diameter -> 1; the per-segment contraction law is the same when the segments are."""
+    return (m.rest_diameter / ref.rest_diameter) ** 2

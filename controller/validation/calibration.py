@@ -1,0 +1,177 @@
+"""Multi-point potentiometer calibration, as a lab would do it, and its use at the hardware edge.
+
+Why: the potentiometers' linearity error (2 % of 340 deg: up to +-6.8 deg, plant-model.md
+section 5.1) is smooth and repeatable, so a lookup table measured against an independent
+reference removes most of it, while no controller can: it only sees the sensor.
+
+Procedure (:func:`measure_calibration`): the robot is driven, one joint at a time, to a grid of
+poses over the joint's range; at each pose, once settled, the mean potentiometer reading over
+``average`` seconds is paired with one reading of an EXTERNAL REFERENCE instrument (on the rig:
+a digital inclinometer on the link, 0.1 deg resolution; on the twin: :class:`TwinInclinometer`,
+which reads the twin's true link angle through the same resolution plus a 0.05 deg RMS
+instrument noise). The table maps a sensor reading to the reference angle, piecewise linearly,
+with linear extrapolation beyond the end points.
+
+The controller never sees the twin's hidden parameters: it sees the calibrated reading only
+(:class:`CalibratedHardware` applies the table to every :class:`SensorReading`, exactly where the
+real rig's NI-DAQmx driver applies its per-robot table).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.hardware.interface import (
+    HardwareCapabilities,
+    HardwareInterface,
+    SensorReading,
+    ValveCommand,
+)
+from controller.model import units
+
+__all__ = [
+    "CalibratedHardware",
+    "SensorCalibration",
+    "TwinInclinometer",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class SensorCalibration:
+    """Per joint: sensor readings (K,) rad (strictly increasing) -> reference angles (K,) rad."""
+
+    sensor: tuple[FloatArray, FloatArray]
+    reference: tuple[FloatArray, FloatArray]
+
+    def __post_init__(self) -> None:
+        for j in (0, 1):
+            s, r = self.sensor[j], self.reference[j]
+            if s.shape != r.shape or s.ndim != 1 or s.size < 2:
+                raise ValueError(f"calibration of joint {j}: need >= 2 matching points")
+            if not np.all(np.diff(s) > 0.0):
+                raise ValueError(f"calibration of joint {j}: sensor points must increase")
+
+    def apply(self, q: FloatArray) -> FloatArray:
+        """Calibrated angles (2,) rad from sensor angles (2,) rad."""
+        out = np.empty(2)
+        for j in (0, 1):
+            out[j] = _interp_extrap(float(q[j]), self.sensor[j], self.reference[j])
+        return out
+
+    def to_dict(self) -> dict[str, list[list[float]]]:
+        """Degrees, for the robot file / JSON: {joint: [[sensor_deg, reference_deg], ...]}."""
+        names = ("shoulder", "elbow")
+        return {
+            names[j]: [
+                [round(units.to_deg(float(s)), 4), round(units.to_deg(float(r)), 4)]
+                for s, r in zip(self.sensor[j], self.reference[j], strict=True)
+            ]
+            for j in (0, 1)
+        }
+
+    @classmethod
+    def from_pairs(
+        cls, pairs: tuple[list[tuple[float, float]], list[tuple[float, float]]]
+    ) -> SensorCalibration:
+        """From per-joint lists of (sensor rad, reference rad), in any order."""
+        sens: list[FloatArray] = []
+        refs: list[FloatArray] = []
+        for j in (0, 1):
+            pts = sorted(pairs[j])
+            s = np.array([p[0] for p in pts])
+            r = np.array([p[1] for p in pts])
+            keep = np.concatenate(([True], np.diff(s) > 1e-6))
+            sens.append(s[keep])
+            refs.append(r[keep])
+        return cls((sens[0], sens[1]), (refs[0], refs[1]))
+
+
+def _interp_extrap(x: float, xs: FloatArray, ys: FloatArray) -> float:
+    if x <= xs[0]:
+        k = (ys[1] - ys[0]) / (xs[1] - xs[0])
+        return float(ys[0] + k * (x - xs[0]))
+    if x >= xs[-1]:
+        k = (ys[-1] - ys[-2]) / (xs[-1] - xs[-2])
+        return float(ys[-1] + k * (x - xs[-1]))
+    return float(np.interp(x, xs, ys))
+
+
+class TwinInclinometer:
+    """The lab's external angle reference, on the twin: the true link angles (from the twin's
+    scoring output, read ONLY during the calibration procedure) through a 0.1 deg display and
+    a 0.05 deg RMS instrument noise. The shoulder reads link 1's absolute angle; the elbow is
+    the difference of the two links' inclinations, so it carries both instruments' errors."""
+
+    def __init__(
+        self,
+        true_angles: Callable[[], FloatArray],
+        resolution: float = units.deg(0.1),
+        noise: float = units.deg(0.05),
+        seed: int = 12345,
+    ) -> None:
+        self._truth = true_angles
+        self.resolution = resolution
+        self.noise = noise
+        self._rng = np.random.default_rng(seed)
+
+    def _incl(self, angle: float) -> float:
+        v = angle + self.noise * float(self._rng.standard_normal())
+        return round(v / self.resolution) * self.resolution
+
+    def measure(self) -> FloatArray:
+        """(theta1, theta2) rad as the two inclinometers give them."""
+        q = self._truth()
+        a1 = self._incl(float(q[0]))
+        a2 = self._incl(float(q[0] + q[1]))
+        return np.array([a1, a2 - a1])
+
+
+class CalibratedHardware(HardwareInterface):
+    """Wraps any hardware and maps each reading's angles through a :class:`SensorCalibration`
+    (raw voltages and pressures pass unchanged)."""
+
+    def __init__(self, inner: HardwareInterface, calibration: SensorCalibration) -> None:
+        self.inner = inner
+        self.calibration = calibration
+
+    @property
+    def capabilities(self) -> HardwareCapabilities:
+        return self.inner.capabilities
+
+    def configure(self) -> None:
+        self.inner.configure()
+
+    def activate(self) -> None:
+        self.inner.activate()
+
+    def deactivate(self) -> None:
+        self.inner.deactivate()
+
+    def read(self, t: float, dt: float) -> SensorReading:
+        r = self.inner.read(t, dt)
+        q = np.asarray(r.q, dtype=np.float64)
+        if not np.all(np.isfinite(q)):
+            return r
+        return replace(r, q=self.calibration.apply(q))
+
+    def write(self, t: float, dt: float, command: ValveCommand) -> None:
+        self.inner.write(t, dt, command)
+
+    def __getattr__(self, name: str) -> object:
+        # Everything else (the twin's truth() for scoring, fault injection) passes through.
+        if name in ("inner", "calibration"):
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+
+def grid_poses(lower: float, upper: float, step: float, margin: float) -> list[float]:
+    """Calibration poses (rad) every ``step`` from lower + margin to upper - margin."""
+    n = max(1, math.floor((upper - lower - 2 * margin) / step + 1e-9))
+    return [lower + margin + i * (upper - lower - 2 * margin) / n for i in range(n + 1)]
