@@ -92,19 +92,24 @@ def ik_both(
 
 def _violation(
     q1: float, q2: float, model: RobotModel
-) -> tuple[str, float, float, str, float] | None:
-    """(joint, value, limit, bound, excess) of the worst violated limit, or None."""
+) -> tuple[str, float, float, str, float, float] | None:
+    """(joint, value, limit, bound, excess, total excess) of the worst violated limit, or
+    None. ``total excess`` sums both joints' excesses (the L1 distance of q from the joint
+    rectangle), used to pick the branch to report."""
     worst: tuple[str, float, float, str, float] | None = None
+    total = 0.0
     for name, v, lim in (("shoulder", q1, model.shoulder), ("elbow", q2, model.elbow)):
         if v < lim.lower - _LIMIT_EPS:
             ex = lim.lower - v
+            total += ex
             if worst is None or ex > worst[4]:
                 worst = (name, v, lim.lower, "lower", ex)
         elif v > lim.upper + _LIMIT_EPS:
             ex = v - lim.upper
+            total += ex
             if worst is None or ex > worst[4]:
                 worst = (name, v, lim.upper, "upper", ex)
-    return worst
+    return None if worst is None else (*worst, total)
 
 
 def ik(x: float, y: float, model: RobotModel) -> tuple[float, float]:
@@ -114,8 +119,9 @@ def ik(x: float, y: float, model: RobotModel) -> tuple[float, float]:
     first, which is the only one for this robot's 0..160 deg elbow except at q2 = 0).
 
     Raises :class:`UnreachableError` for targets outside the annulus and
-    :class:`JointLimitError` (naming the joint, the limit and the excess) when both branches
-    violate a limit.
+    :class:`JointLimitError` when both branches violate a limit: it reports the branch whose
+    summed excess over both joints is smaller, naming that branch's worst joint, the limit and
+    the excess.
     """
     sol_p, sol_n = ik_both(x, y, model.l1, model.l2)
     vp = _violation(sol_p[0], sol_p[1], model)
@@ -124,7 +130,9 @@ def ik(x: float, y: float, model: RobotModel) -> tuple[float, float]:
     vn = _violation(sol_n[0], sol_n[1], model)
     if vn is None:
         return _clamp(sol_n, model)
-    joint, value, limit, bound, _ = vp if vp[4] <= vn[4] else vn
+    # Report the branch nearest the joint rectangle (smallest summed excess), naming its worst
+    # joint: for this robot that is the q2 >= 0 branch unless the elbow is far out.
+    joint, value, limit, bound, _, _ = vp if vp[5] <= vn[5] else vn
     raise JointLimitError(joint, value, limit, bound)
 
 

@@ -150,25 +150,45 @@ def workspace_bbox(model: RobotModel) -> WorkspaceBBox:
     )
 
 
+def _refine_ends(grid: FloatArray, levels: int = 4) -> FloatArray:
+    """``grid`` (sorted, >= 2 values) plus vertices at 1/2, 1/4, ... 1/2^levels of the first
+    and last grid intervals from each end."""
+    k = 2.0 ** -np.arange(1, levels + 1)
+    lo = grid[0] + (grid[1] - grid[0]) * k
+    hi = grid[-1] - (grid[-1] - grid[-2]) * k
+    return np.concatenate((grid[:1], lo[::-1], grid[1:-1], hi, grid[-1:]))
+
+
 def workspace_boundary(model: RobotModel, step: float) -> FloatArray:
     """Boundary polygon of the workspace, shape (M, 2) m, explicitly closed (last = first).
 
-    The FK image of the joint rectangle's boundary walked counter-clockwise in joint space:
-    q2 = q2_min with q1 rising, q1 = q1_max with q2 rising, q2 = q2_max with q1 falling,
-    q1 = q1_min with q2 falling; vertices on the joint grid of ``step`` rad (corners always
-    included). Chords replace the arcs between vertices, so near convex arcs the polygon cuts
-    slightly inside the true workspace and near concave ones slightly outside it (by at most
+    The FK image of the joint rectangle's boundary walked counter-clockwise in joint space
+    (and so counter-clockwise in the plane, FK preserving orientation): q2 = q2_min with q1
+    rising, q1 = q1_max with q2 rising, q2 = q2_max with q1 falling, q1 = q1_min with q2
+    falling; vertices on the joint grid of ``step`` rad (corners always included). Chords
+    replace the arcs between vertices, so near convex arcs the polygon cuts slightly inside the
+    true workspace and near concave ones slightly outside it (by at most
     radius * (1 - cos(step/2))).
+
+    Where an edge lies on a singularity (q2 = 0 here: the arm straight), the boundary has a
+    cusp at the corner q1 = q1_min: the outer circle (radius l1 + l2) and the elbow circle
+    (radius l2) are tangent there and the workspace is a thin horn between them. A chord of the
+    outer arc one ``step`` long leaves that horn exactly at the first elbow-arc vertex, so for
+    some steps it crossed the next elbow chord. The singular edge therefore gets extra vertices
+    at 1/2, ..., 1/16 of its end intervals from both ends, which keeps the polygon simple
+    (tests/controller/kinematics/test_kin_workspace.py sweeps steps of 1..30 deg).
     """
     g1 = joint_grid(model.shoulder.lower, model.shoulder.upper, step)
     g2 = joint_grid(model.elbow.lower, model.elbow.upper, step)
     lo1, hi1 = g1[0], g1[-1]
     lo2, hi2 = g2[0], g2[-1]
+    bottom = _refine_ends(g1) if abs(math.sin(lo2)) < 1e-9 else g1
+    top = _refine_ends(g1) if abs(math.sin(hi2)) < 1e-9 else g1
     q = np.concatenate(
         [
-            np.stack((g1, np.full_like(g1, lo2)), axis=-1),
+            np.stack((bottom, np.full_like(bottom, lo2)), axis=-1),
             np.stack((np.full_like(g2[1:], hi1), g2[1:]), axis=-1),
-            np.stack((g1[::-1][1:], np.full_like(g1[1:], hi2)), axis=-1),
+            np.stack((top[::-1][1:], np.full_like(top[1:], hi2)), axis=-1),
             np.stack((np.full_like(g2[1:], lo1), g2[::-1][1:]), axis=-1),
         ]
     )
