@@ -1,0 +1,204 @@
+"""NI-DAQmx rig against a fake of the nidaqmx Task surface: the real package is imported (its
+constants and types), only the driver calls are replaced. The safety property under test: every
+valve line is driven low on configure, on deactivate and after any driver error."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, ClassVar
+
+import nidaqmx
+import numpy as np
+import pytest
+
+from controller.hardware.interface import HardwareFault, ValveCommand
+from controller.hardware.nidaq import NidaqHardware, load_nidaq_config, pwm_samples
+from controller.model.params import ConfigError
+
+RIG = Path(__file__).resolve().parents[3] / "controller/hardware/rigs/example-usb6343.toml"
+
+
+class _Chans:
+    def __init__(self, task: FakeTask) -> None:
+        self.task = task
+
+    def add_ai_voltage_chan(self, chan: str, **kw: Any) -> None:
+        self.task.channels.append(("ai", chan, kw))
+
+    def add_do_chan(self, lines: str, **kw: Any) -> None:
+        self.task.channels.append(("do", lines, kw))
+
+
+class _Timing:
+    def __init__(self, task: FakeTask) -> None:
+        self.task = task
+
+    def cfg_samp_clk_timing(self, rate: float, **kw: Any) -> None:
+        self.task.clock = (rate, kw)
+
+
+class _Stream:
+    regen_mode: Any = None
+
+
+class FakeTask:
+    log: ClassVar[list[FakeTask]] = []
+    volts: ClassVar[list[float]] = [5.0, 5.64]
+    fail_read = False
+    fail_write = False
+
+    def __init__(self, name: str = "") -> None:
+        self.name = name
+        self.channels: list[tuple[str, str, dict[str, Any]]] = []
+        self.writes: list[Any] = []
+        self.clock: Any = None
+        self.started = self.stopped = self.closed = False
+        self.ai_channels = self.do_channels = _Chans(self)
+        self.timing = _Timing(self)
+        self.out_stream = _Stream()
+        type(self).log.append(self)
+
+    def __enter__(self) -> FakeTask:
+        return self
+
+    def __exit__(self, *a: object) -> None:
+        self.close()
+
+    def read(self) -> list[float]:
+        if type(self).fail_read:
+            raise nidaqmx.DaqError("device removed", -50405)
+        return list(type(self).volts)
+
+    def write(self, data: Any, auto_start: bool = False) -> None:
+        if type(self).fail_write and self.name == "pneumarm-valves":
+            raise nidaqmx.DaqError("buffer underflow", -200290)
+        self.writes.append(data)
+
+    def start(self) -> None:
+        self.started = True
+
+    def stop(self) -> None:
+        self.stopped = True
+
+    def close(self) -> None:
+        self.closed = True
+
+
+@pytest.fixture()
+def fake(monkeypatch: pytest.MonkeyPatch) -> type[FakeTask]:
+    class T(FakeTask):
+        pass
+
+    T.log = []
+    T.fail_read = T.fail_write = False
+    monkeypatch.setattr(nidaqmx, "Task", T)
+    return T
+
+
+def _off_writes(log: list[FakeTask]) -> list[FakeTask]:
+    return [t for t in log if t.name == "pneumarm-valves-off"]
+
+
+def test_config_loads_and_converts_calibration_to_radians() -> None:
+    cfg = load_nidaq_config(RIG)
+    assert cfg.ai_channels == ("Dev1/ai0", "Dev1/ai1")
+    assert math.isclose(cfg.cal_angle[0][0], math.radians(-110))
+    assert cfg.pwm_frequency == 50.0
+
+
+def test_bad_config_names_the_field(tmp_path: Path) -> None:
+    text = RIG.read_text().replace('valve_lines = "Dev1/port0/line0:7"', "")
+    bad = tmp_path / "rig.toml"
+    bad.write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        load_nidaq_config(bad)
+    assert exc.value.field == "daq.valve_lines"
+    bad.write_text(RIG.read_text().replace("volts = [2.35, 4.00", "volts = [4.35, 4.00"))
+    with pytest.raises(ConfigError, match="strictly increasing"):
+        load_nidaq_config(bad)
+
+
+def test_lifecycle_closes_valves_first_and_last(fake: type[FakeTask]) -> None:
+    hw = NidaqHardware(load_nidaq_config(RIG))
+    hw.configure()
+    assert fake.log[0].name == "pneumarm-valves-off" and fake.log[0].writes == [0]
+    hw.activate()
+    stream = next(t for t in fake.log if t.name == "pneumarm-valves")
+    assert stream.started and all(w == 0 for w in stream.writes[0])  # primed closed
+    assert stream.clock[0] == 10000.0
+    hw.deactivate()
+    assert stream.stopped and stream.closed
+    assert _off_writes(fake.log)[-1].writes == [0]
+    assert len(_off_writes(fake.log)) == 2
+    hw.deactivate()  # idempotent
+
+
+def test_read_maps_volts_through_the_calibration(fake: type[FakeTask]) -> None:
+    hw = NidaqHardware(load_nidaq_config(RIG))
+    hw.configure()
+    hw.activate()
+    r = hw.read(0.0, 0.002)
+    assert r.q[0] == pytest.approx(math.radians(-10.0))
+    assert r.q[1] == pytest.approx(math.radians(120.0))
+    assert r.volts.tolist() == [5.0, 5.64]
+
+
+def test_write_streams_the_pwm_pattern(fake: type[FakeTask]) -> None:
+    hw = NidaqHardware(load_nidaq_config(RIG))
+    hw.configure()
+    hw.activate()
+    duty = np.zeros(8)
+    duty[0], duty[5] = 0.5, 0.25
+    for k in range(10):  # 10 ticks of 2 ms = one 20 ms PWM period at 10 kHz
+        hw.write(k * 0.002, 0.002, ValveCommand(duty))
+    stream = next(t for t in fake.log if t.name == "pneumarm-valves")
+    words = [w for chunk in stream.writes[1:] for w in chunk]
+    assert len(words) == 200
+    bit0 = [(w >> 0) & 1 for w in words]
+    bit5 = [(w >> 5) & 1 for w in words]
+    assert sum(bit0) == 100 and bit0[:100] == [1] * 100
+    assert sum(bit5) == 50 and bit5[:50] == [1] * 50
+    assert all((w >> 1) & 1 == 0 for w in words)
+
+
+def test_pwm_phase_is_continuous_across_ticks() -> None:
+    duty = np.full(8, 0.3)
+    whole = pwm_samples(duty, 0.0, 400, 10000.0, 50.0)
+    parts = pwm_samples(duty, 0.0, 150, 10000.0, 50.0) + pwm_samples(
+        duty, 0.015, 250, 10000.0, 50.0
+    )
+    assert whole == parts
+
+
+@pytest.mark.parametrize("where", ["read", "write"])
+def test_driver_error_closes_valves_and_raises_hardware_fault(
+    fake: type[FakeTask], where: str
+) -> None:
+    hw = NidaqHardware(load_nidaq_config(RIG))
+    hw.configure()
+    hw.activate()
+    n_off = len(_off_writes(fake.log))
+    if where == "read":
+        fake.fail_read = True
+        with pytest.raises(HardwareFault, match="potentiometer read failed"):
+            hw.read(0.0, 0.002)
+    else:
+        fake.fail_write = True
+        with pytest.raises(HardwareFault, match="valve write failed"):
+            hw.write(0.0, 0.002, ValveCommand(np.full(8, 0.5)))
+    assert len(_off_writes(fake.log)) == n_off + 1
+    assert _off_writes(fake.log)[-1].writes == [0]
+    with pytest.raises(HardwareFault):
+        hw.write(0.0, 0.002, ValveCommand.closed())
+
+
+def test_non_finite_command_is_refused_and_closes_valves(fake: type[FakeTask]) -> None:
+    hw = NidaqHardware(load_nidaq_config(RIG))
+    hw.configure()
+    hw.activate()
+    bad = np.zeros(8)
+    bad[2] = np.nan
+    with pytest.raises(HardwareFault, match="invalid valve command"):
+        hw.write(0.0, 0.002, ValveCommand(bad))
+    assert _off_writes(fake.log)[-1].writes == [0]
