@@ -1,0 +1,417 @@
+"""Time parameterisation: from a path spec and its timing to a :class:`PlannedTrajectory`.
+
+Each curve of the geometry (:mod:`controller.trajectory.geometry`) gets a rest-to-rest time law
+s(t) (:mod:`controller.trajectory.timelaw`). The law is fitted to every limit at once:
+
+- end-effector speed |dp/dt| <= v, acceleration |d2p/dt2| <= a (tangential and centripetal),
+  jerk along the path |d3s/dt3| <= j (Cartesian paths);
+- joint speeds |dq_i/dt| <= qd and accelerations |d2q_i/dt2| <= qdd (through the inverse
+  Jacobian for Cartesian paths), joint-space path jerk <= the joint jerk cap (joint paths).
+
+The fit evaluates the limits on a fine grid of the curve and slows the profile down uniformly
+(time scaling by k divides speeds by k, accelerations by k^2, jerks by k^3) until the
+tightest point is at its limit; the jerk-limited S-curve is first re-shaped (cruise speed,
+acceleration, jerk) so that only the binding limit slows it. Joint limits are not applied
+within :data:`PLAN_SINGULAR_MARGIN` of a singularity or outside the workspace (the feasibility
+check reports those regions instead of the planner stretching the whole exercise).
+
+The limits are the smallest of the timing caps, the robot's and the patient's envelope.
+Cartesian paths follow the elbow branch of their start point and never switch. Everything
+is evaluated in closed form, so sampling at any rate gives the same values at the same times.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.kinematics.planar import ik_batch
+from controller.kinematics.workspace import singularity_distance
+from controller.model.params import RobotModel
+from controller.model.patient import PatientEnvelope, PatientProfile
+from controller.trajectory.errors import TrajectoryError
+from controller.trajectory.geometry import Geometry, Profile, Space, build_geometry
+from controller.trajectory.mapping import PathPoints, cartesian_path, joint_path
+from controller.trajectory.paths import Curve
+from controller.trajectory.spec import ExerciseSpec, PathSpec, TimingSpec
+from controller.trajectory.timelaw import DoubleS, MinJerk, TimeLaw
+
+__all__ = [
+    "PLAN_SINGULAR_MARGIN",
+    "JointSamples",
+    "JointState",
+    "Limits",
+    "PlannedTrajectory",
+    "effective_limits",
+    "plan",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Joint limits are not used to time the path closer than this to a singularity, rad (5 deg).
+PLAN_SINGULAR_MARGIN = math.radians(5.0)
+_MARGIN = 1e-3  # relative head-room the fit leaves when it stretches a law
+_GRID_MIN, _GRID_MAX = 2001, 20001
+_RES = {"cartesian": 2e-4, "joint": 5e-4}  # grid step along the curve, m or rad
+
+PHASE_OUT, PHASE_BACK, PHASE_REST = 0, 1, 2
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """The limits a plan respects (SI): end effector m/s, m/s^2, m/s^3; joints rad/s, rad/s^2,
+    rad/s^3 (jerk: along the path)."""
+
+    ee_speed: float
+    ee_acceleration: float
+    ee_jerk: float
+    joint_speed: float
+    joint_acceleration: float
+    joint_jerk: float
+
+
+def effective_limits(
+    timing: TimingSpec, model: RobotModel, envelope: PatientEnvelope | None = None
+) -> Limits:
+    """The smaller of each timing cap and the robot's (and the patient's) limit."""
+    v = min(timing.max_ee_speed, model.max_ee_speed)
+    qd = model.max_joint_speed
+    if timing.max_joint_speed is not None:
+        qd = min(qd, timing.max_joint_speed)
+    if envelope is not None:
+        v = min(v, envelope.max_ee_speed)
+        if envelope.max_joint_speed is not None:
+            qd = min(qd, envelope.max_joint_speed)
+    return Limits(
+        v,
+        timing.max_ee_acceleration,
+        timing.max_ee_jerk,
+        qd,
+        timing.max_joint_acceleration,
+        timing.max_joint_jerk,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class JointSamples:
+    """A trajectory sampled at N times.
+
+    t (N,) s; q, qd, qdd (N, 2) rad, rad/s, rad/s^2 (shoulder, elbow; docs/conventions.md);
+    p, pd, pdd (N, 2) m, m/s, m/s^2: the hand reference in the sagittal frame (for Cartesian
+    paths the path point itself, even where unreachable; for joint paths FK of q);
+    rep (N,) repetition index from 0; phase (N,) 0 = outbound, 1 = back towards the start
+    (the return, or a backwards repetition), 2 = rest between repetitions.
+    """
+
+    t: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    p: FloatArray
+    pd: FloatArray
+    pdd: FloatArray
+    rep: npt.NDArray[np.int32]
+    phase: npt.NDArray[np.int8]
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+@dataclass(frozen=True, slots=True)
+class JointState:
+    """The trajectory at one time: arrays of shape (2,), units as :class:`JointSamples`."""
+
+    t: float
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    p: FloatArray
+    pd: FloatArray
+    pdd: FloatArray
+    rep: int
+    phase: int
+
+
+def _points(
+    curve: Curve, space: Space, branch: int, model: RobotModel, s: FloatArray
+) -> PathPoints:
+    x, x1, x2 = curve.eval(s)
+    if space == "cartesian":
+        return cartesian_path(x, x1, x2, model, branch)
+    return joint_path(x, x1, x2, model)
+
+
+def _ratios(
+    law: TimeLaw, curve: Curve, space: Space, branch: int, model: RobotModel, lim: Limits
+) -> tuple[float, float, float]:
+    """(speed, acceleration, jerk) ratios of peak value to limit along the law (max over the
+    end effector and both joints)."""
+    res = _RES[space]
+    n = int(min(max(curve.length / res, _GRID_MIN), _GRID_MAX))
+    t = np.linspace(0.0, law.duration, n)
+    s, sd, sdd, sddd = law.eval(t)
+    pp = _points(curve, space, branch, model, s)
+    if space == "cartesian":
+        ok = pp.reachable & (singularity_distance(pp.q) >= PLAN_SINGULAR_MARGIN)
+    else:
+        ok = np.ones(n, dtype=bool)
+    sdc = sd[:, None]
+    v_ee = np.linalg.norm(pp.p1, axis=1) * np.abs(sd)
+    a_ee = np.linalg.norm(pp.p2 * sdc**2 + pp.p1 * sdd[:, None], axis=1)
+    v_j = np.max(np.abs(pp.q1) * np.abs(sdc), axis=1)
+    a_j = np.max(np.abs(pp.q2 * sdc**2 + pp.q1 * sdd[:, None]), axis=1)
+    rv = float(np.max(v_ee)) / lim.ee_speed
+    ra = float(np.max(a_ee)) / lim.ee_acceleration
+    if np.any(ok):
+        rv = max(rv, float(np.max(v_j[ok])) / lim.joint_speed)
+        ra = max(ra, float(np.max(a_j[ok])) / lim.joint_acceleration)
+    if space == "cartesian":
+        rj = float(np.max(np.abs(sddd) * np.linalg.norm(pp.p1, axis=1))) / lim.ee_jerk
+    else:
+        rj = float(np.max(np.abs(sddd) * np.max(np.abs(pp.q1), axis=1))) / lim.joint_jerk
+    return rv, ra, rj
+
+
+def _fit(
+    curve: Curve,
+    space: Space,
+    branch: int,
+    model: RobotModel,
+    lim: Limits,
+    profile: Profile,
+    min_duration: float | None,
+) -> tuple[TimeLaw, list[str]]:
+    """The fastest law of this ``profile`` on ``curve`` within ``lim`` (and at least
+    ``min_duration`` long)."""
+    notes: list[str] = []
+    big_l = curve.length
+    law: TimeLaw
+    if profile == "min_jerk":
+        rv, ra, rj = _ratios(MinJerk(big_l, 1.0), curve, space, branch, model, lim)
+        dur = max(rv, math.sqrt(ra), rj ** (1.0 / 3.0)) * (1.0 + _MARGIN)
+        law = MinJerk(big_l, dur)
+    else:
+        if space == "cartesian":
+            v, a, j = lim.ee_speed, lim.ee_acceleration, lim.ee_jerk
+        else:
+            v, a, j = lim.joint_speed, lim.joint_acceleration, lim.joint_jerk
+        law = DoubleS(big_l, v, a, j)
+        for _ in range(4):
+            rv, ra, rj = _ratios(law, curve, space, branch, model, lim)
+            if rv <= 1.0 and ra <= 1.0 and rj <= 1.0:
+                break
+            v = v / rv if rv > 1.0 else v
+            a = a / ra if ra > 1.0 else a
+            j = j / rj if rj > 1.0 else j
+            law = DoubleS(big_l, v, a, j)
+        rv, ra, rj = _ratios(law, curve, space, branch, model, lim)
+        k = max(rv, math.sqrt(ra), rj ** (1.0 / 3.0))
+        if k > 1.0:
+            law = law.scaled(k * (1.0 + _MARGIN))
+    if min_duration is not None:
+        if min_duration >= law.duration:
+            law = law.scaled(min_duration / law.duration)
+        else:
+            notes.append(
+                f"duration lengthened from {min_duration:.2f} s to {law.duration:.2f} s"
+                " to stay within the speed, acceleration and jerk limits"
+            )
+    return law, notes
+
+
+class PlannedTrajectory:
+    """A timed trajectory: one pass of the geometry (curves rest-to-rest, dwells, final hold),
+    optionally a return along the same path, repeated with rests.
+
+    Attributes: ``spec``, ``timing``, ``limits`` (:class:`Limits` it respects), ``space``
+    ("cartesian" or "joint"), ``branch`` (+1 elbow-flexion branch, -1 the other; Cartesian
+    paths only), ``curves``, ``duration`` (s), ``pass_duration`` (one repetition's motion, s),
+    ``returns`` / ``alternates`` (how an open path repeats), ``notes`` (plain-English remarks).
+    """
+
+    def __init__(
+        self,
+        spec: PathSpec,
+        timing: TimingSpec,
+        model: RobotModel,
+        geometry: Geometry,
+        laws: list[TimeLaw],
+        limits: Limits,
+        branch: int,
+        notes: list[str],
+    ) -> None:
+        self.spec, self.timing, self.model, self.limits = spec, timing, model, limits
+        self.space: Space = geometry.space
+        self.branch = branch
+        self.curves = geometry.curves
+        self.notes = tuple(notes)
+        self._laws = laws
+        # Segments of one forward pass: (start time, law index or -1 for a dwell).
+        starts: list[float] = []
+        kinds: list[int] = []
+        t = 0.0
+        for i, law in enumerate(laws):
+            if i > 0 and geometry.dwell > 0.0:
+                starts.append(t)
+                kinds.append(-1 - (i - 1))  # dwell at the end of curve i - 1
+                t += geometry.dwell
+            starts.append(t)
+            kinds.append(i)
+            t += law.duration
+        self._motion_end = t
+        if geometry.hold > 0.0:
+            starts.append(t)
+            kinds.append(-len(laws))
+            t += geometry.hold
+        self._fwd = t
+        self._seg_t0 = np.array(starts)
+        self._seg_kind = kinds
+        reps = timing.repetitions
+        self.returns = bool(timing.return_to_start and not geometry.closed)
+        self.alternates = bool(not timing.return_to_start and not geometry.closed and reps > 1)
+        self.pass_duration = self._fwd + (self._motion_end if self.returns else 0.0)
+        self._period = self.pass_duration + timing.rest
+        self.repetitions = reps
+        self.duration = reps * self.pass_duration + (reps - 1) * timing.rest
+
+    # ------------------------------------------------------------------ evaluation
+    def _forward(self, tc: FloatArray) -> tuple[FloatArray, ...]:
+        """(q, qd, qdd, p, pd, pdd) of the forward pass at pass times ``tc`` (N,)."""
+        n = len(tc)
+        out = [np.zeros((n, 2)) for _ in range(6)]
+        seg = np.clip(np.searchsorted(self._seg_t0, tc, side="right") - 1, 0, len(self._seg_t0) - 1)
+        order = np.argsort(seg, kind="stable")
+        bounds = np.searchsorted(seg[order], np.arange(len(self._seg_t0) + 1))
+        for k in range(len(self._seg_t0)):
+            idx = order[bounds[k] : bounds[k + 1]]
+            if idx.size == 0:
+                continue
+            kind = self._seg_kind[k]
+            if kind >= 0:
+                law, curve = self._laws[kind], self.curves[kind]
+                s, sd, sdd, _ = law.eval(tc[idx] - self._seg_t0[k])
+                hold = False
+            else:  # dwell or hold at the end of curve -kind - 1
+                curve = self.curves[-kind - 1]
+                s = np.full(idx.size, curve.length)
+                sd = sdd = np.zeros(idx.size)
+                hold = True
+            pp = _points(curve, self.space, self.branch, self.model, s)
+            sdc, sddc = sd[:, None], sdd[:, None]
+            out[0][idx] = pp.q
+            out[3][idx] = pp.p
+            if not hold:
+                out[1][idx] = pp.q1 * sdc
+                out[2][idx] = pp.q2 * sdc**2 + pp.q1 * sddc
+                out[4][idx] = pp.p1 * sdc
+                out[5][idx] = pp.p2 * sdc**2 + pp.p1 * sddc
+        return tuple(out)
+
+    def evaluate(self, t: FloatArray) -> JointSamples:
+        """The trajectory at times ``t`` (N,) s; times are clipped to [0, duration]."""
+        t_in = np.asarray(t, dtype=np.float64).reshape(-1)
+        tt = np.clip(t_in, 0.0, self.duration)
+        rep = np.minimum(np.floor(tt / self._period), self.repetitions - 1).astype(np.int32)
+        tau = tt - rep * self._period
+        tc = tau.copy()
+        sign = np.ones_like(tt)
+        phase = np.zeros(tt.shape, dtype=np.int8)
+        back = np.zeros(tt.shape, dtype=bool)
+        if self.returns:
+            back = (tau > self._fwd) & (tau <= self._fwd + self._motion_end)
+            tc[back] = self._motion_end - (tau[back] - self._fwd)
+        rest = tau > self.pass_duration
+        if self.alternates:
+            odd = (rep % 2 == 1) & ~rest
+            tc[odd] = self._fwd - tau[odd]
+            back |= odd
+        sign[back] = -1.0
+        phase[back] = PHASE_BACK
+        if np.any(rest):
+            at_start = np.full(tt.shape, self.returns) | (self.alternates & (rep % 2 == 1))
+            tc[rest] = np.where(at_start[rest], 0.0, self._fwd)
+            phase[rest] = PHASE_REST
+        q, qd, qdd, p, pd, pdd = self._forward(np.clip(tc, 0.0, self._fwd))
+        still = rest[:, None]
+        qd = np.where(still, 0.0, qd * sign[:, None])
+        pd = np.where(still, 0.0, pd * sign[:, None])
+        qdd = np.where(still, 0.0, qdd)
+        pdd = np.where(still, 0.0, pdd)
+        return JointSamples(t_in, q, qd, qdd, p, pd, pdd, rep, phase)
+
+    def sample(self, rate_hz: float) -> JointSamples:
+        """Samples at t = k / rate_hz, k = 0 .. floor(duration * rate_hz)."""
+        if not (math.isfinite(rate_hz) and 0.0 < rate_hz <= 100_000.0):
+            raise ValueError(f"rate_hz must be in (0, 100000] Hz, got {rate_hz!r}")
+        n = math.floor(self.duration * rate_hz + 1e-9) + 1
+        return self.evaluate(np.arange(n, dtype=np.float64) / rate_hz)
+
+    def at(self, t: float) -> JointState:
+        """The trajectory at one time ``t`` s (clipped to [0, duration])."""
+        x = self.evaluate(np.array([t], dtype=np.float64))
+        return JointState(
+            float(x.t[0]), x.q[0], x.qd[0], x.qdd[0], x.p[0], x.pd[0], x.pdd[0],
+            int(x.rep[0]), int(x.phase[0]),
+        )  # fmt: skip
+
+    @property
+    def start_q(self) -> FloatArray:
+        """Joint angles at t = 0, (2,) rad (where the robot must be before it starts)."""
+        return self.at(0.0).q
+
+
+def _branch_at(p0: FloatArray, model: RobotModel) -> int:
+    res = ik_batch(p0[None, :], model)
+    b = int(res.branch[0])
+    return b if b != 0 else 1
+
+
+def plan(
+    spec: PathSpec | ExerciseSpec,
+    timing: TimingSpec | None,
+    model: RobotModel,
+    envelope: PatientEnvelope | None = None,
+    profile: PatientProfile | None = None,
+) -> PlannedTrajectory:
+    """Time-parameterise a path within the limits of ``timing``, the robot and the patient.
+
+    Args:
+        spec: a path primitive, or an :class:`ExerciseSpec` (its timing is used when
+            ``timing`` is None).
+        timing: caps and repetitions; None = the exercise's or the defaults.
+        model: the robot.
+        envelope: the patient's envelope (speed caps; ADL layout); defaults to
+            ``profile.envelope``.
+        profile: the patient (only its envelope is used here).
+
+    The plan is returned even when parts of the path are outside the workspace, the machine
+    range or the patient's ROM: :func:`controller.trajectory.check_feasibility` reports them.
+    Raises :class:`TrajectoryError` only when the geometry cannot be built.
+    """
+    if isinstance(spec, ExerciseSpec):
+        timing = timing if timing is not None else spec.timing
+        spec = spec.path
+    if timing is None:
+        timing = TimingSpec()
+    if envelope is None and profile is not None:
+        envelope = profile.envelope
+    geometry = build_geometry(spec, model, envelope)
+    limits = effective_limits(timing, model, envelope)
+    prof: Profile = geometry.profile
+    if not geometry.forced and timing.profile != "auto":
+        prof = timing.profile
+    branch = _branch_at(geometry.start, model) if geometry.space == "cartesian" else 1
+    notes = list(geometry.notes)
+    laws: list[TimeLaw] = []
+    for curve in geometry.curves:
+        if curve.length <= 0.0:
+            raise TrajectoryError("a segment of the path has zero length", spec.kind)
+        law, law_notes = _fit(
+            curve, geometry.space, branch, model, limits, prof, geometry.min_duration
+        )
+        laws.append(law)
+        notes.extend(law_notes)
+    return PlannedTrajectory(spec, timing, model, geometry, laws, limits, branch, notes)
