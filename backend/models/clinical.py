@@ -161,6 +161,7 @@ class TherapyPlanItem(UUIDPk, TenantMixin, Base):
     exercise_id: Mapped[uuid.UUID] = mapped_column(
         ForeignKey("exercises.id", ondelete="RESTRICT"), index=True
     )
+    position: Mapped[int] = mapped_column(Integer, default=0)
     sessions_per_week: Mapped[int] = mapped_column(Integer)
     notes: Mapped[str] = mapped_column(Text, default="")
 

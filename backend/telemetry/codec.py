@@ -5,18 +5,22 @@ A chunk holds ``n`` consecutive samples (control ticks) of a set of channels
 only the channels it needs:
 
 1. quantise: ``k = rint(value / quantum)`` (int64; the quantum is the channel's resolution);
-2. delta-encode of order 0, 1 or 2 (whichever compresses smallest; the first ``order`` integers
-   are kept verbatim in the directory);
+2. delta-encode of order 0, 1 or 2 (the one with the smallest entropy estimate; the first
+   ``order`` integers are kept verbatim in the directory);
 3. zig-zag map to unsigned, narrow to the smallest width (1, 2, 4 or 8 bytes) that holds it,
    byte-shuffle (all low bytes, then all next bytes, ...);
 4. raw DEFLATE (zlib, no wrapper).
 
+NaN means "not measured": a channel that is NaN throughout is not stored at all; otherwise the
+NaN positions are kept as a deflated bit mask (values there are carried forward before the
+delta step, so they cost almost nothing). Infinities are refused.
+
 Blob layout, little endian (codec version 1)::
 
     header     "<4sBBIH"  magic b"PNTM", version, flags (0), n, channel count
-    directory  per channel "<BBBd" id, order, width, quantum; then ``order`` x "<q" initial
-               integers; then "<I" payload length
-    payloads   concatenated in directory order
+    directory  per channel "<BBBBd" id, order, width, flags, quantum; then ``order`` x "<q"
+               initial integers; then "<I" payload length; if flags & 1 "<I" mask length
+    payloads   concatenated in directory order (each channel's payload, then its NaN mask)
 
 Decoding reproduces every value to within half its quantum (exactly for integer channels).
 """
@@ -44,7 +48,8 @@ __all__ = [
 CODEC_VERSION = 1
 _MAGIC = b"PNTM"
 _HEADER = struct.Struct("<4sBBIH")
-_ENTRY = struct.Struct("<BBBd")
+_ENTRY = struct.Struct("<BBBBd")
+_HAS_NAN = 1
 _INIT = struct.Struct("<q")
 _LEN = struct.Struct("<I")
 _LIMIT = 2**61  # quantised magnitudes above this could overflow second differences
@@ -88,7 +93,7 @@ class SampleBlock:
 
     def validate(self) -> None:
         """Raise :class:`CodecError` unless lengths agree, ``seq`` strictly increases, every
-        channel is known and every value is finite."""
+        channel is known and no value is infinite (NaN = not measured is allowed)."""
         n = self.n
         if self.t.shape[0] != n:
             raise CodecError("t", f"has {self.t.shape[0]} values, seq has {n}")
@@ -101,8 +106,8 @@ class SampleBlock:
                 raise CodecError(name, "unknown telemetry channel")
             if arr.shape[0] != n:
                 raise CodecError(name, f"has {arr.shape[0]} values, seq has {n}")
-            if not bool(np.all(np.isfinite(arr))):
-                raise CodecError(name, "must be finite (NaN or infinity found)")
+            if bool(np.any(np.isinf(arr))):
+                raise CodecError(name, "must not be infinite")
 
     def select(self, mask: npt.NDArray[np.bool_]) -> SampleBlock:
         """The samples where ``mask`` (shape (n,)) is true."""
@@ -133,7 +138,7 @@ def _quantise(name: str, values: FloatArray | IntArray, quantum: float) -> IntAr
     else:
         scaled = np.asarray(values, dtype=np.float64) / quantum
         if not bool(np.all(np.isfinite(scaled))):
-            raise CodecError(name, "must be finite (NaN or infinity found)")
+            raise CodecError(name, "must be finite")
         if scaled.size and float(np.max(np.abs(scaled))) >= _LIMIT:
             raise CodecError(name, f"magnitude too large for a quantum of {quantum:g}")
         k = np.rint(scaled).astype(np.int64)
@@ -148,13 +153,14 @@ def _pack(ints: IntArray) -> tuple[int, bytes]:
     top = int(z.max()) if z.size else 0
     width = 1 if top < 2**8 else 2 if top < 2**16 else 4 if top < 2**32 else 8
     narrow = z.astype(f"<u{width}")
-    shuffled = narrow.view(np.uint8).reshape(-1, width).T.tobytes()
-    comp = zlib.compressobj(_LEVEL, zlib.DEFLATED, -15)
-    return width, comp.compress(shuffled) + comp.flush()
+    return width, _deflate(narrow.view(np.uint8).reshape(-1, width).T.tobytes())
 
 
 def _unpack(payload: bytes, width: int, m: int) -> IntArray:
-    raw = zlib.decompress(payload, -15)
+    try:
+        raw = zlib.decompress(payload, -15)
+    except zlib.error as exc:
+        raise CodecError("blob", f"corrupt payload: {exc}") from None
     if len(raw) != width * m:
         raise CodecError("blob", f"payload has {len(raw)} bytes, expected {width * m}")
     planes = np.frombuffer(raw, dtype=np.uint8).reshape(width, m)
@@ -163,19 +169,40 @@ def _unpack(payload: bytes, width: int, m: int) -> IntArray:
 
 
 def _encode_channel(ints: IntArray) -> tuple[int, int, list[int], bytes]:
-    """Best (order, width, initial integers, payload) over delta orders 0..2."""
-    best: tuple[int, int, list[int], bytes] | None = None
+    """(order, width, initial integers, payload) for the delta order 0..2 with the smallest
+    mean log2(1 + |d|) (an entropy proxy: within 0.5 % of trying all three, half the time)."""
     d = ints
     init: list[int] = []
+    best: tuple[float, int, list[int], IntArray] | None = None
     for order in range(min(2, ints.shape[0]) + 1):
         if order:
             init = [*init, int(d[0])]
             d = np.diff(d)
-        width, payload = _pack(d)
-        if best is None or len(payload) < len(best[3]):
-            best = (order, width, list(init), payload)
+        cost = float(np.mean(np.log2(1.0 + np.abs(d)))) if d.size else 0.0
+        if best is None or cost < best[0]:
+            best = (cost, order, list(init), d)
     assert best is not None
-    return best
+    _, order, first, diffs = best
+    width, payload = _pack(diffs)
+    return order, width, first, payload
+
+
+def _fill_nan(values: FloatArray) -> tuple[FloatArray, npt.NDArray[np.bool_] | None]:
+    """Carry the last measured value over NaNs (the first measured one backwards)."""
+    mask = np.isnan(values)
+    if not bool(mask.any()):
+        return values, None
+    idx = np.where(mask, 0, np.arange(values.shape[0]))
+    np.maximum.accumulate(idx, out=idx)
+    filled = values[idx]
+    first = int(np.argmax(~mask))
+    filled[:first] = values[first]
+    return filled, mask
+
+
+def _deflate(data: bytes) -> bytes:
+    comp = zlib.compressobj(_LEVEL, zlib.DEFLATED, -15)
+    return comp.compress(data) + comp.flush()
 
 
 def encode_chunk(block: SampleBlock) -> bytes:
@@ -184,21 +211,31 @@ def encode_chunk(block: SampleBlock) -> bytes:
     n = block.n
     if n == 0:
         raise CodecError("seq", "a chunk needs at least one sample")
-    columns: list[tuple[int, float, IntArray]] = [
-        (0, 1.0, block.seq),
-        (1, CHANNEL_BY_NAME["t"].quantum, _quantise("t", block.t, CHANNEL_BY_NAME["t"].quantum)),
+    t_q = CHANNEL_BY_NAME["t"].quantum
+    columns: list[tuple[int, float, IntArray, npt.NDArray[np.bool_] | None]] = [
+        (0, 1.0, block.seq, None),
+        (1, t_q, _quantise("t", block.t, t_q), None),
     ]
     for name in sorted(block.values, key=lambda k: CHANNEL_BY_NAME[k].id):
         ch = CHANNEL_BY_NAME[name]
-        columns.append((ch.id, ch.quantum, _quantise(name, block.values[name], ch.quantum)))
+        raw = block.values[name]
+        if n and bool(np.all(np.isnan(raw))):
+            continue  # not measured at all: not stored
+        filled, mask = _fill_nan(raw)
+        columns.append((ch.id, ch.quantum, _quantise(name, filled, ch.quantum), mask))
     directory = [_HEADER.pack(_MAGIC, CODEC_VERSION, 0, n, len(columns))]
     payloads: list[bytes] = []
-    for cid, quantum, ints in columns:
+    for cid, quantum, ints, mask in columns:
         order, width, init, payload = _encode_channel(ints)
-        directory.append(_ENTRY.pack(cid, order, width, quantum))
+        flags = _HAS_NAN if mask is not None else 0
+        directory.append(_ENTRY.pack(cid, order, width, flags, quantum))
         directory.extend(_INIT.pack(v) for v in init)
         directory.append(_LEN.pack(len(payload)))
         payloads.append(payload)
+        if mask is not None:
+            packed = _deflate(np.packbits(mask).tobytes())
+            directory.append(_LEN.pack(len(packed)))
+            payloads.append(packed)
     return b"".join(directory) + b"".join(payloads)
 
 
@@ -213,24 +250,29 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
         raise CodecError("blob", f"not a version {CODEC_VERSION} telemetry chunk")
     wanted = None if channels is None else set(channels)
     pos = _HEADER.size
-    entries: list[tuple[int, int, int, float, list[int], int]] = []
+    entries: list[tuple[int, int, int, float, list[int], int, int]] = []
     try:
         for _ in range(count):
-            cid, order, width, quantum = _ENTRY.unpack_from(blob, pos)
+            cid, order, width, flags, quantum = _ENTRY.unpack_from(blob, pos)
             pos += _ENTRY.size
             init = [_INIT.unpack_from(blob, pos + i * _INIT.size)[0] for i in range(order)]
             pos += order * _INIT.size
             (length,) = _LEN.unpack_from(blob, pos)
             pos += _LEN.size
-            entries.append((cid, order, width, quantum, init, length))
+            mask_len = 0
+            if flags & _HAS_NAN:
+                (mask_len,) = _LEN.unpack_from(blob, pos)
+                pos += _LEN.size
+            entries.append((cid, order, width, quantum, init, length, mask_len))
     except struct.error as exc:
         raise CodecError("blob", "truncated directory") from exc
     seq: IntArray | None = None
     t: FloatArray | None = None
     values: dict[str, FloatArray] = {}
-    for cid, order, width, quantum, init, length in entries:
+    for cid, order, width, quantum, init, length, mask_len in entries:
         payload = blob[pos : pos + length]
-        pos += length
+        mask_blob = blob[pos + length : pos + length + mask_len]
+        pos += length + mask_len
         ch = CHANNEL_BY_ID.get(cid)
         if ch is None:
             continue  # written by a newer codec revision: skip what we do not know
@@ -244,7 +286,15 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
         elif cid == 1:
             t = ints.astype(np.float64) * quantum
         else:
-            values[ch.name] = ints.astype(np.float64) * quantum
+            vals = ints.astype(np.float64) * quantum
+            if mask_len:
+                try:
+                    packed = zlib.decompress(mask_blob, -15)
+                except zlib.error as exc:
+                    raise CodecError("blob", f"corrupt NaN mask: {exc}") from None
+                bits = np.unpackbits(np.frombuffer(packed, np.uint8))
+                vals[bits[:n].astype(bool)] = np.nan
+            values[ch.name] = vals
     if seq is None or t is None:
         raise CodecError("blob", "chunk lacks seq or t")
     return SampleBlock(seq, t, values)

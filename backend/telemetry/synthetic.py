@@ -11,8 +11,8 @@ are measured on representative data:
 - the velocity estimate is a 10 Hz low-passed difference of the measured angle;
 - couple pressures follow the command through a 40 ms lag, read by a 0-1 MPa transducer on the
   same ADC (0.12 kPa LSB, 1 LSB RMS noise);
-- valve duties come from a PD law on the measured error, supply and exhaust of one couple never
-  open together (docs/conventions.md);
+- couple commands come from a PD law on the measured error; valve duties follow from them
+  (supply and exhaust of one couple never open together, docs/conventions.md);
 - the loop timestamps carry 20 us RMS jitter.
 """
 
@@ -49,11 +49,13 @@ def synthetic_session(
     radius: float = 0.10,
     speed: float = 0.06,
     with_truth: bool = True,
+    with_duties: bool = True,
     model: RobotModel | None = None,
 ) -> SampleBlock:
     """Samples of a circle exercise: ``duration`` s at ``rate`` Hz, circle ``centre`` (m, shoulder
     frame) of ``radius`` m traced at ``speed`` m/s. Returns every channel of
-    :mod:`backend.telemetry.channels` (``q_true_*`` only if ``with_truth``)."""
+    :mod:`backend.telemetry.channels` (``q_true_*`` only if ``with_truth``, ``duty_*`` only if
+    ``with_duties``)."""
     model = model or default_robot()
     rng = np.random.default_rng(seed)
     n = max(1, round(duration * rate))
@@ -65,9 +67,7 @@ def synthetic_session(
     omega = speed / radius
     ramp = np.clip((seq - seq_start) * dt, 0.0, 1.0)
     phase = np.cumsum(omega * ramp * ramp * (3 - 2 * ramp)) * dt
-    path = np.column_stack(
-        (centre[0] + radius * np.cos(phase), centre[1] + radius * np.sin(phase))
-    )
+    path = np.column_stack((centre[0] + radius * np.cos(phase), centre[1] + radius * np.sin(phase)))
     q_ref = ik_batch(path, model).q
     if not bool(np.all(np.isfinite(q_ref))):
         raise ValueError("synthetic circle leaves the robot's workspace; move centre or radius")
@@ -78,31 +78,32 @@ def synthetic_session(
     qd = _lowpass(np.gradient(q, dt, axis=0), dt, 1.0 / (2 * np.pi * 10.0))
     err = q_ref - q
     derr = np.gradient(q_ref, dt, axis=0) - qd
-    u = np.clip(8.0 * err + 0.4 * derr, -1.0, 1.0)  # per joint, + = flex
-    duties = np.zeros((n, 8))
+    u = np.clip(8.0 * err + 0.4 * derr, -1.0, 1.0)  # per joint, + = flexion
+    names = ("shoulder", "elbow")
+    short = ("sh", "el")
+    values: dict[str, np.ndarray] = {"state": np.full(n, 2.0), "safety": np.zeros(n)}
     pressures = np.empty((n, 4))
     for j in range(2):
-        flex, ext = u[:, j].clip(0, None), (-u[:, j]).clip(0, None)
-        # flexion couple 2j, extension couple 2j+1: supply valve 2c, exhaust 2c+1
-        duties[:, 4 * j + 0] = flex  # flexion supply
-        duties[:, 4 * j + 1] = ext  # flexion exhaust
-        duties[:, 4 * j + 2] = ext  # extension supply
-        duties[:, 4 * j + 3] = flex  # extension exhaust
         base = 0.12e6
         pressures[:, 2 * j] = base + 0.1e6 * u[:, j]
         pressures[:, 2 * j + 1] = base - 0.1e6 * u[:, j]
     pressures = _lowpass(pressures, dt, 0.04)
     pressures += rng.normal(0.0, _PRESSURE_LSB, pressures.shape)
     pressures = np.clip(np.round(pressures / _PRESSURE_LSB) * _PRESSURE_LSB, 0.0, None)
-    values: dict[str, np.ndarray] = {"state": np.full(n, 2.0)}
     for j in range(2):
-        values[f"q_ref_{j}"] = q_ref[:, j]
-        values[f"q_{j}"] = q[:, j]
-        values[f"qd_{j}"] = qd[:, j]
+        values[f"q_ref_{names[j]}"] = q_ref[:, j]
+        values[f"q_{names[j]}"] = q[:, j]
+        values[f"qd_{names[j]}"] = qd[:, j]
         if with_truth:
-            values[f"q_true_{j}"] = q_true[:, j]
-    for c in range(4):
-        values[f"p_{c}"] = pressures[:, c]
-    for v in range(8):
-        values[f"duty_{v}"] = duties[:, v]
+            values[f"q_true_{names[j]}"] = q_true[:, j]
+        # couple commands: flexion couple 2j gets +u, extension couple 2j+1 gets -u
+        values[f"p_{short[j]}_flex"] = pressures[:, 2 * j]
+        values[f"p_{short[j]}_ext"] = pressures[:, 2 * j + 1]
+        values[f"u_{short[j]}_flex"] = u[:, j]
+        values[f"u_{short[j]}_ext"] = -u[:, j]
+        if with_duties:
+            # couple c: valve 2c supply (positive command), 2c+1 exhaust (negative command)
+            for c, cmd in ((2 * j, u[:, j]), (2 * j + 1, -u[:, j])):
+                values[f"duty_{2 * c}"] = cmd.clip(0.0, None)
+                values[f"duty_{2 * c + 1}"] = (-cmd).clip(0.0, None)
     return SampleBlock(seq, t, values)

@@ -1,0 +1,114 @@
+"""``/api/v1/patients``: create, list (search, filter, sort, paginate), read, update, archive.
+
+Lengths are mm, angles degrees and speeds mm/s at this edge (stored SI). Other clinics'
+patients answer 404."""
+
+from __future__ import annotations
+
+import uuid
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Depends, Query, Request, Response, status
+
+from backend.core.deps import DbSession, require_scope
+from backend.core.errors import problem_responses
+from backend.core.pagination import Page, Pagination, sort_param
+from backend.core.security import Principal
+from backend.patients import service
+from backend.patients.schemas import PatientCreate, PatientRead, PatientUpdate
+
+router = APIRouter(
+    prefix="/patients", tags=["patients"], responses=problem_responses(401, 403, 422)
+)
+
+Reader = Annotated[Principal, Depends(require_scope("read:patients"))]
+Writer = Annotated[Principal, Depends(require_scope("write:patients"))]
+PatientSort = sort_param(
+    ["name", "given_name", "identifier", "birth_date", "created_at", "updated_at"],
+    default="name",
+)
+
+
+@router.get("", response_model=Page[PatientRead], summary="List patients")
+def list_patients(
+    request: Request,
+    db: DbSession,
+    principal: Reader,
+    page: Pagination,
+    sort: PatientSort,
+    q: Annotated[
+        str | None,
+        Query(max_length=100, description="Search in identifier, given and family name"),
+    ] = None,
+    identifier: Annotated[str | None, Query(max_length=64, description="Exact MRN")] = None,
+    affected_side: Literal["left", "right", "both"] | None = None,
+    sex: Literal["female", "male", "other", "unknown"] | None = None,
+    consent_given: bool | None = None,
+    include_archived: Annotated[bool, Query(description="Also list archived patients")] = False,
+) -> Page[PatientRead]:
+    items, total = service.list_patients(
+        db,
+        principal,
+        page,
+        sort,
+        request,
+        q=q,
+        identifier=identifier,
+        affected_side=affected_side,
+        sex=sex,
+        consent_given=consent_given,
+        include_archived=include_archived,
+    )
+    return Page.build(items, total, page, PatientRead)
+
+
+@router.post(
+    "",
+    response_model=PatientRead,
+    status_code=status.HTTP_201_CREATED,
+    summary="Create a patient",
+    responses=problem_responses(409),
+)
+def create_patient(
+    request: Request, db: DbSession, principal: Writer, body: PatientCreate
+) -> PatientRead:
+    return PatientRead.model_validate(service.create_patient(db, principal, body, request))
+
+
+@router.get(
+    "/{patient_id}",
+    response_model=PatientRead,
+    summary="Read a patient",
+    responses=problem_responses(404),
+)
+def get_patient(
+    request: Request, db: DbSession, principal: Reader, patient_id: uuid.UUID
+) -> PatientRead:
+    return PatientRead.model_validate(service.get_patient(db, principal, patient_id, request))
+
+
+@router.patch(
+    "/{patient_id}",
+    response_model=PatientRead,
+    summary="Update a patient (only the fields sent)",
+    responses=problem_responses(404, 409),
+)
+def update_patient(
+    request: Request, db: DbSession, principal: Writer, patient_id: uuid.UUID, body: PatientUpdate
+) -> PatientRead:
+    p = service.update_patient(db, principal, patient_id, body, request)
+    return PatientRead.model_validate(p)
+
+
+@router.delete(
+    "/{patient_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    response_class=Response,
+    summary="Archive a patient (the record and its history are kept)",
+    responses=problem_responses(404),
+)
+def archive_patient(
+    request: Request, db: DbSession, principal: Writer, patient_id: uuid.UUID
+) -> Response:
+    service.archive_patient(db, principal, patient_id, request)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
