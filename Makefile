@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: help install run test lint typecheck contracts pytest bench bench-quick verify verify-quick clean
+.PHONY: help install run test lint typecheck contracts frontend-test pytest bench bench-quick verify verify-quick clean
 
 help:
 	@echo "make run     start server + SQLite + Viser + one simulated robot (URL and login printed)"
@@ -22,7 +22,19 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[dev]'
 	@touch $@
 
-install: $(STAMP)
+FRONTEND_STAMP := frontend/node_modules/.installed
+
+$(FRONTEND_STAMP): frontend/package.json frontend/package-lock.json
+	cd frontend && npm ci --no-audit --no-fund --loglevel=error
+	@touch $@
+
+frontend/dist/index.html: $(FRONTEND_STAMP) $(shell find frontend/src -type f 2>/dev/null) frontend/index.html frontend/vite.config.ts
+	cd frontend && npm run build --silent
+
+install: $(STAMP) frontend/dist/index.html
+
+frontend-test: $(FRONTEND_STAMP)
+	cd frontend && npm run typecheck --silent && npm test --silent
 
 run: install
 	$(BIN)/pneumarm run
@@ -39,7 +51,7 @@ contracts: install
 pytest: install
 	$(BIN)/pytest $(PYTEST_ARGS)
 
-test: lint typecheck contracts pytest
+test: lint typecheck contracts frontend-test pytest
 
 bench: install
 	$(BIN)/pneumarm bench all --write-docs
