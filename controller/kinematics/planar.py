@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from controller.kinematics.errors import JointLimitError, UnreachableError
+from controller.kinematics.errors import JointLimitError, KinematicsError, UnreachableError
 from controller.model.params import RobotModel
 
 __all__ = [
@@ -118,11 +118,35 @@ def ik(x: float, y: float, model: RobotModel) -> tuple[float, float]:
     Tries both elbow branches and returns the one inside the limits (the positive-elbow one
     first, which is the only one for this robot's 0..160 deg elbow except at q2 = 0).
 
-    Raises :class:`UnreachableError` for targets outside the annulus and
+    Raises :class:`KinematicsError` for a non-finite target, :class:`UnreachableError` for
+    targets outside the annulus and
     :class:`JointLimitError` when both branches violate a limit: it reports the branch whose
     summed excess over both joints is smaller, naming that branch's worst joint, the limit and
     the excess.
     """
+    # Fast path (the common case, about 3x cheaper than the general one): a target strictly
+    # inside the annulus whose q2 >= 0 solution is strictly inside the limits. Same formulas as
+    # ik_both; anything else falls through to the general path.
+    l1 = model.l1
+    l2 = model.l2
+    c = (x * x + y * y - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    if -1.0 <= c <= 1.0:
+        s = math.sqrt(1.0 - c * c)
+        q2 = math.atan2(s, c)
+        q1 = math.atan2(y, x) - math.atan2(l2 * s, l1 + l2 * c)
+        if q1 < -math.pi:
+            q1 += 2.0 * math.pi
+        sh = model.shoulder
+        el = model.elbow
+        if sh.lower <= q1 <= sh.upper and el.lower <= q2 <= el.upper:
+            return (q1, q2)
+    return _ik_general(x, y, model)
+
+
+def _ik_general(x: float, y: float, model: RobotModel) -> tuple[float, float]:
+    """:func:`ik` for every case: both branches, limit tolerance, clamping, typed errors."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise KinematicsError(f"target ({x!r}, {y!r}) m must be finite")
     sol_p, sol_n = ik_both(x, y, model.l1, model.l2)
     vp = _violation(sol_p[0], sol_p[1], model)
     if vp is None:

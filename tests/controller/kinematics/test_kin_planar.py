@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from controller.kinematics import (
     JointLimitError,
+    KinematicsError,
     UnreachableError,
     fk,
     fk_batch,
@@ -156,3 +157,23 @@ def test_targets_at_the_limits_are_accepted() -> None:
         assert M.shoulder.lower <= s[0] <= M.shoulder.upper
         assert M.elbow.lower <= s[1] <= M.elbow.upper
         assert np.allclose(fk(*s, L1, L2), fk(*q, L1, L2), atol=1e-12)
+
+
+@pytest.mark.parametrize("target", [(math.nan, 0.3), (0.3, math.inf), (-math.inf, math.nan)])
+def test_non_finite_targets_raise(target: tuple[float, float]) -> None:
+    with pytest.raises(KinematicsError, match="finite"):
+        ik(*target, M)
+
+
+def test_fast_and_general_paths_agree() -> None:
+    from controller.kinematics.planar import _ik_general
+
+    rng = np.random.default_rng(1)
+    q = np.column_stack(
+        [
+            rng.uniform(M.shoulder.lower, M.shoulder.upper, 500),
+            rng.uniform(M.elbow.lower, M.elbow.upper, 500),
+        ]
+    )
+    for x, y in fk_batch(q, L1, L2):
+        assert np.allclose(ik(x, y, M), _ik_general(x, y, M), rtol=0, atol=1e-14)
