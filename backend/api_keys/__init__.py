@@ -1,0 +1,1 @@
+"""API client keys for clinic integrations (created by admins, shown once)."""

@@ -1,0 +1,69 @@
+"""Writing audit entries.
+
+:func:`record` is what every domain calls. Entries of an unsafe request (POST/PATCH/...) join the
+request's transaction (so a rolled-back change leaves no entry); entries of a safe request (a
+read) are written at once in a short transaction of their own (see :mod:`backend.core.db`).
+``detail`` must never hold patient data: ids, field names and counts only.
+"""
+
+from __future__ import annotations
+
+import uuid
+from typing import Any
+
+from fastapi import Request
+from sqlalchemy.orm import Session
+
+from backend.core.db import SAFE_METHODS, independent_session
+from backend.core.errors import request_id_of
+from backend.core.security import Principal
+from backend.models import AuditLog
+
+
+def client_ip(request: Request | None) -> str:
+    if request is None or request.client is None:
+        return ""
+    return request.client.host[:64]
+
+
+def record(
+    db: Session,
+    principal: Principal | None,
+    action: str,
+    entity_type: str,
+    entity_id: uuid.UUID | str | None,
+    request: Request | None,
+    detail: dict[str, Any] | None = None,
+    *,
+    clinic_id: uuid.UUID | None = None,
+    actor_type: str | None = None,
+    actor_id: str | None = None,
+    actor_label: str | None = None,
+) -> None:
+    """Record that ``principal`` did ``action`` (e.g. ``"patient.read"``) on
+    ``entity_type``/``entity_id`` during ``request``.
+
+    ``principal`` None means an anonymous caller (then pass ``clinic_id`` when known, and an
+    ``actor_label`` such as the email tried at login). Robots pass ``actor_type="robot"``."""
+    if clinic_id is None and principal is not None:
+        clinic_id = principal.clinic_id
+    if actor_label is None:
+        actor_label = principal.label if principal else ""
+    entry = AuditLog(
+        clinic_id=clinic_id,
+        actor_type=actor_type or (principal.kind if principal else "anonymous"),
+        actor_id=actor_id or (str(principal.id) if principal else None),
+        actor_label=actor_label[:320],
+        action=action,
+        entity_type=entity_type,
+        entity_id=str(entity_id) if entity_id is not None else None,
+        ip=client_ip(request),
+        user_agent=(request.headers.get("user-agent", "") if request else "")[:300],
+        request_id=request_id_of(request) or "",
+        detail=detail,
+    )
+    if request is not None and request.method in SAFE_METHODS:
+        with independent_session(request) as s:
+            s.add(entry)
+    else:
+        db.add(entry)

@@ -1,0 +1,1 @@
+"""Authentication: browser login sessions, API keys and robot tokens."""

@@ -1,0 +1,34 @@
+"""Authentication API schemas."""
+
+from __future__ import annotations
+
+import datetime as dt
+import uuid
+from typing import Literal
+
+from pydantic import Field
+
+from backend.core.schemas import InputSchema, ReadSchema
+
+
+class LoginRequest(InputSchema):
+    email: str = Field(min_length=3, max_length=320)
+    password: str = Field(min_length=1, max_length=1024)
+
+
+class MeRead(ReadSchema):
+    kind: Literal["user", "api_key"]
+    id: uuid.UUID
+    clinic_id: uuid.UUID
+    clinic_name: str
+    label: str
+    role: Literal["admin", "therapist"] | None = None
+    email: str | None = None
+    full_name: str | None = None
+    scopes: list[str] = Field(default_factory=list)
+
+
+class LoginRead(ReadSchema):
+    me: MeRead
+    csrf_token: str = Field(description="Also set as the readable cookie pneumarm_csrf")
+    expires_at: dt.datetime

@@ -1,0 +1,282 @@
+"""Authentication logic: who is calling (session cookie, API key, robot token) and the login
+flow with per-account lockout. No SQL here (see :mod:`backend.auth.repository`), no commits."""
+
+from __future__ import annotations
+
+import datetime as dt
+import uuid
+from dataclasses import dataclass
+
+from argon2 import PasswordHasher
+from fastapi import Request
+from sqlalchemy.orm import Session
+
+from backend import audit
+from backend.auth import repository as repo
+from backend.core.db import SAFE_METHODS, database_of, independent_session
+from backend.core.errors import AuthenticationError, CSRFError, RateLimitedError
+from backend.core.security import (
+    CSRF_COOKIE,
+    CSRF_HEADER,
+    SESSION_COOKIE,
+    Principal,
+    Role,
+    csrf_token_for,
+    hash_token,
+    new_token,
+    tokens_equal,
+    verify_password,
+)
+from backend.core.settings import Settings
+from backend.models import LoginAttempt, LoginSession, Robot, User, utcnow
+
+TOUCH_EVERY = dt.timedelta(minutes=1)
+API_KEY_PREFIX = "pk_"
+ROBOT_TOKEN_PREFIX = "rt_"
+
+# A valid argon2id hash of a random password: verified against when the email is unknown so
+# that a login for a missing account costs the same time as one with a wrong password.
+_DUMMY_HASHES: dict[tuple[int, int, int], str] = {}
+
+
+def _dummy_hash(hasher: PasswordHasher) -> str:
+    key = (hasher.time_cost, hasher.memory_cost, hasher.parallelism)
+    if key not in _DUMMY_HASHES:
+        _DUMMY_HASHES[key] = hasher.hash(new_token(16))
+    return _DUMMY_HASHES[key]
+
+
+# --- who is calling ----------------------------------------------------------------------------
+
+
+def authenticate_request(request: Request, db: Session) -> Principal:
+    """The :class:`Principal` of ``request`` or :class:`AuthenticationError` (401).
+
+    ``Authorization: Bearer pk_...`` selects API-key auth (no cookie, so no CSRF check);
+    otherwise the session cookie, and for unsafe methods the CSRF header must match."""
+    auth = request.headers.get("authorization")
+    if auth is not None:
+        scheme, _, credential = auth.partition(" ")
+        if scheme.lower() != "bearer" or not credential.strip():
+            raise AuthenticationError("use 'Authorization: Bearer <api key>'", headers=_www())
+        return _authenticate_api_key(request, db, credential.strip())
+    token = request.cookies.get(SESSION_COOKIE)
+    if not token:
+        raise AuthenticationError("log in first (no session cookie)", headers=_www())
+    return _authenticate_session(request, db, token)
+
+
+def _www() -> dict[str, str]:
+    return {"WWW-Authenticate": 'Bearer realm="pneumarm"'}
+
+
+def _authenticate_session(request: Request, db: Session, token: str) -> Principal:
+    found = repo.session_with_user(db, hash_token(token))
+    now = utcnow()
+    if found is None:
+        raise AuthenticationError("the session is unknown or has ended", headers=_www())
+    sess, user = found
+    if sess.revoked_at is not None or sess.expires_at <= now or not user.is_active:
+        raise AuthenticationError("the session is unknown or has ended", headers=_www())
+    if request.method not in SAFE_METHODS:
+        _check_csrf(request, token)
+    if now - sess.last_seen_at > TOUCH_EVERY:
+        _side_write(request, db, lambda s: repo.touch_session(s, sess.id, now))
+    return Principal(
+        kind="user",
+        id=user.id,
+        clinic_id=user.clinic_id,
+        label=user.email,
+        role=_role(user.role),
+    )
+
+
+def _check_csrf(request: Request, session_token: str) -> None:
+    header = request.headers.get(CSRF_HEADER)
+    cookie = request.cookies.get(CSRF_COOKIE)
+    if not header:
+        raise CSRFError(f"the {CSRF_HEADER} header is required with cookie authentication")
+    secret = request.app.state.secret_key
+    expected = csrf_token_for(session_token, secret)
+    if not (cookie and tokens_equal(header, cookie) and tokens_equal(header, expected)):
+        raise CSRFError(f"the {CSRF_HEADER} header does not match this session's CSRF token")
+
+
+def _role(value: str) -> Role:
+    if value == "admin":
+        return "admin"
+    return "therapist"
+
+
+def parse_api_key(key: str) -> tuple[str, str] | None:
+    """``pk_<key_id>_<secret>`` -> (key_id, secret), or None if malformed."""
+    if not key.startswith(API_KEY_PREFIX):
+        return None
+    key_id, sep, secret = key[len(API_KEY_PREFIX) :].partition("_")
+    if not sep or not key_id or not secret or len(key_id) > 32:
+        return None
+    return key_id, secret
+
+
+def _authenticate_api_key(request: Request, db: Session, key: str) -> Principal:
+    parsed = parse_api_key(key)
+    if parsed is None:
+        raise AuthenticationError("malformed API key (expected pk_<id>_<secret>)", headers=_www())
+    key_id, secret = parsed
+    row = repo.api_key_by_key_id(db, key_id)
+    if row is None or not tokens_equal(row.secret_hash, hash_token(secret)):
+        raise AuthenticationError("invalid API key", headers=_www())
+    if row.revoked_at is not None:
+        raise AuthenticationError("this API key has been revoked", headers=_www())
+    now = utcnow()
+    if row.last_used_at is None or now - row.last_used_at > TOUCH_EVERY:
+        pk = row.id
+        _side_write(request, db, lambda s: repo.touch_api_key(s, pk, now))
+    return Principal(
+        kind="api_key",
+        id=row.id,
+        clinic_id=row.clinic_id,
+        label=f"api-key:{row.name}"[:320],
+        scopes=frozenset(row.scopes or ()),
+    )
+
+
+def _side_write(request: Request, db: Session, fn: object) -> None:
+    """Run a small write in the request transaction (unsafe methods) or in an independent one
+    (safe methods; see :mod:`backend.core.db`)."""
+    assert callable(fn)
+    if request.method in SAFE_METHODS:
+        with independent_session(database_of(request)) as s:
+            fn(s)
+    else:
+        fn(db)
+
+
+def authenticate_robot_token(db: Session, token: str) -> Robot:
+    """The robot owning ``token`` (``rt_<robot id hex>_<secret>``) or AuthenticationError."""
+    if not token.startswith(ROBOT_TOKEN_PREFIX):
+        raise AuthenticationError("malformed robot token")
+    rid, sep, secret = token[len(ROBOT_TOKEN_PREFIX) :].partition("_")
+    try:
+        robot_id = uuid.UUID(hex=rid)
+    except ValueError:
+        raise AuthenticationError("malformed robot token") from None
+    robot = repo.robot_by_id(db, robot_id)
+    if (
+        robot is None
+        or not sep
+        or robot.token_hash is None
+        or not tokens_equal(robot.token_hash, hash_token(secret))
+    ):
+        raise AuthenticationError("invalid robot token")
+    return robot
+
+
+def new_robot_token(robot: Robot) -> str:
+    """Give ``robot`` a fresh token (replacing any previous one); returns it (shown once)."""
+    secret = new_token(32)
+    robot.token_hash = hash_token(secret)
+    robot.token_created_at = utcnow()
+    return f"{ROBOT_TOKEN_PREFIX}{robot.id.hex}_{secret}"
+
+
+# --- login / logout ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LoginOk:
+    user: User
+    token: str
+    csrf: str
+    expires_at: dt.datetime
+
+
+@dataclass(frozen=True)
+class LoginRefused:
+    error: AuthenticationError | RateLimitedError
+
+
+def normalize_email(email: str) -> str:
+    return email.strip().lower()
+
+
+def login(
+    db: Session,
+    request: Request,
+    settings: Settings,
+    hasher: PasswordHasher,
+    secret_key: str,
+    email: str,
+    password: str,
+) -> LoginOk | LoginRefused:
+    """Check the credentials and open a session. Failures are *returned* (so the attempt and
+    its audit entry are committed with the request) and never say whether the email exists."""
+    email = normalize_email(email)
+    ip = audit.service.client_ip(request)
+    now = utcnow()
+    window = dt.timedelta(minutes=settings.login_lockout_minutes)
+    attempts = repo.recent_attempts(db, email, now - window)
+    failures = []
+    for a in attempts:  # failures since the last success inside the window
+        failures = [] if a.success else [*failures, a]
+    n = settings.login_max_failures
+    if len(failures) >= n:
+        retry = failures[len(failures) - n].at + window - now
+        seconds = max(1, int(retry.total_seconds()) + 1)
+        return LoginRefused(
+            RateLimitedError(
+                "too many failed logins for this account; try again later",
+                slug="login-locked",
+                headers={"Retry-After": str(seconds)},
+            )
+        )
+    user = repo.user_by_email(db, email)
+    ok = verify_password(hasher, user.password_hash if user else _dummy_hash(hasher), password)
+    ok = ok and user is not None and user.is_active
+    repo.add_attempt(db, LoginAttempt(at=now, email=email, ip=ip, success=ok))
+    clinic_id = user.clinic_id if user else None
+    if not ok or user is None:
+        audit.record(
+            db, None, "login.failed", "user", user.id if user else None, request,
+            clinic_id=clinic_id, actor_label=email,
+        )
+        if len(failures) + 1 >= n:
+            audit.record(
+                db, None, "login.lockout", "user", user.id if user else None, request,
+                {"failures": len(failures) + 1, "minutes": settings.login_lockout_minutes},
+                clinic_id=clinic_id, actor_label=email,
+            )
+        return LoginRefused(AuthenticationError("wrong email or password", slug="login-failed"))
+    if hasher.check_needs_rehash(user.password_hash):
+        user.password_hash = hasher.hash(password)
+    old = request.cookies.get(SESSION_COOKIE)
+    if old:  # no fixation: whatever session the browser had ends here
+        repo.revoke_session_by_hash(db, hash_token(old), now)
+    token = new_token(32)
+    expires = now + dt.timedelta(hours=settings.session_ttl_hours)
+    repo.add_session(
+        db,
+        LoginSession(
+            token_hash=hash_token(token),
+            user_id=user.id,
+            clinic_id=user.clinic_id,
+            created_at=now,
+            expires_at=expires,
+            last_seen_at=now,
+            ip=ip,
+            user_agent=request.headers.get("user-agent", "")[:300],
+        ),
+    )
+    audit.record(
+        db, None, "login.ok", "user", user.id, request,
+        clinic_id=user.clinic_id, actor_type="user", actor_id=str(user.id), actor_label=user.email,
+    )
+    csrf = csrf_token_for(token, secret_key)
+    return LoginOk(user=user, token=token, csrf=csrf, expires_at=expires)
+
+
+def logout(db: Session, request: Request, principal: Principal) -> None:
+    token = request.cookies.get(SESSION_COOKIE)
+    if token:
+        repo.revoke_session_by_hash(db, hash_token(token), utcnow())
+    audit.record(db, principal, "logout", "user", principal.id, request)

@@ -1,0 +1,1 @@
+"""Console-server core: settings, database, errors, security, logging, pagination, audit."""

@@ -1,0 +1,85 @@
+"""Typed dependencies for routers (principle 3).
+
+- :data:`DbSession` — the request's session (re-exported from :mod:`backend.core.db`).
+- :data:`CurrentPrincipal` — a user (session cookie) or an API key (``Authorization: Bearer
+  pk_...``); 401 otherwise. Cookie-authenticated unsafe requests must carry the CSRF header.
+- :data:`CurrentUser` — a logged-in user (API keys get 403).
+- :data:`AdminUser` — a logged-in admin (403 for therapists and API keys).
+- :func:`require_scope` — ``Annotated[Principal, Depends(require_scope("read:patients"))]``:
+  users pass, API keys need the scope (403 otherwise).
+- :data:`AppSettings` — the app's :class:`Settings`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from backend.core.db import DbSession
+from backend.core.errors import PermissionDeniedError
+from backend.core.security import SCOPES, Principal
+from backend.core.settings import Settings
+
+
+def get_settings_dep(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+AppSettings = Annotated[Settings, Depends(get_settings_dep)]
+
+
+def get_principal(request: Request, db: DbSession) -> Principal:
+    from backend.auth.service import authenticate_request
+
+    principal = authenticate_request(request, db)
+    request.state.principal = principal
+    return principal
+
+
+CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
+
+
+def get_current_user(principal: CurrentPrincipal) -> Principal:
+    if principal.kind != "user":
+        raise PermissionDeniedError("this endpoint is for logged-in users, not API keys")
+    return principal
+
+
+CurrentUser = Annotated[Principal, Depends(get_current_user)]
+
+
+def get_admin_user(principal: CurrentUser) -> Principal:
+    if not principal.is_admin:
+        raise PermissionDeniedError("this endpoint needs the admin role")
+    return principal
+
+
+AdminUser = Annotated[Principal, Depends(get_admin_user)]
+
+
+def require_scope(scope: str) -> Callable[[Principal], Principal]:
+    """A dependency passing users and API keys holding ``scope`` (a key of
+    :data:`backend.core.security.SCOPES`; unknown scopes fail at import time)."""
+    if scope not in SCOPES:
+        raise ValueError(f"unknown scope {scope!r}; known: {sorted(SCOPES)}")
+
+    def _check(principal: CurrentPrincipal) -> Principal:
+        if not principal.has_scope(scope):
+            raise PermissionDeniedError(f"the API key lacks the scope {scope!r}")
+        return principal
+
+    _check.__name__ = f"require_{scope.replace(':', '_')}"
+    return _check
+
+
+__all__ = [
+    "AdminUser",
+    "AppSettings",
+    "CurrentPrincipal",
+    "CurrentUser",
+    "DbSession",
+    "require_scope",
+]

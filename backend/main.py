@@ -1,0 +1,158 @@
+"""``create_app()``: the console server (routers, error handlers, middleware, lifespan).
+
+The app object holds everything per-process in ``app.state``: ``settings``, ``db``
+(:class:`backend.core.db.Database`), ``hasher`` (argon2id), ``secret_key``, ``metrics``,
+``login_limiter``. Tests build as many apps as they like, each on its own database.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import re
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.openapi.utils import get_openapi
+from starlette.middleware.trustedhost import TrustedHostMiddleware
+
+from backend.core.db import Database
+from backend.core.errors import PROBLEM_MEDIA_TYPE, FieldError, Problem, install_error_handlers
+from backend.core.logging import setup_logging
+from backend.core.metrics import Metrics
+from backend.core.middleware import BODY_LIMIT_KEY, CoreMiddleware
+from backend.core.ratelimit import SlidingWindowLimiter
+from backend.core.security import make_password_hasher
+from backend.core.settings import Settings, get_settings
+
+log = logging.getLogger("pneumarm.server")
+VERSION = "0.1.0"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the console server for ``settings`` (default: from the environment)."""
+    settings = settings or get_settings()
+    setup_logging(settings.log_level, as_json=settings.log_json)
+    secret_key = settings.resolved_secret_key()
+    database = Database(settings.resolved_database_url)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        if settings.auto_migrate:
+            from backend.core.migrate import upgrade
+
+            await asyncio.to_thread(upgrade, database.url)
+            log.info("database migrated to head")
+        yield
+        database.dispose()
+
+    app = FastAPI(
+        title="Pneumarm console API",
+        version=VERSION,
+        description=(
+            "REST API of the Pneumarm console server. Errors are RFC 9457 problem details "
+            "(`application/problem+json`). Browser clients authenticate with the session "
+            "cookie (plus `X-CSRF-Token` on unsafe methods), integrations with "
+            "`Authorization: Bearer pk_<id>_<secret>`."
+        ),
+        docs_url="/api/docs",
+        redoc_url=None,
+        openapi_url="/openapi.json",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.db = database
+    app.state.secret_key = secret_key
+    app.state.hasher = make_password_hasher(settings)
+    app.state.metrics = Metrics()
+    app.state.login_limiter = SlidingWindowLimiter(settings.login_ip_per_minute, 60.0)
+
+    install_error_handlers(app)
+
+    from backend.health.router import router as health_router
+    from backend.routers import API_PREFIX, ROUTERS
+
+    app.include_router(health_router)
+    for router in ROUTERS:
+        app.include_router(router, prefix=API_PREFIX)
+
+    if settings.allowed_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.allowed_origins,
+            allow_credentials=True,
+            allow_methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
+            allow_headers=["Content-Type", "X-CSRF-Token", "Authorization"],
+        )
+    if settings.allowed_hosts and "*" not in settings.allowed_hosts:
+        app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.allowed_hosts)
+    route_limits: list[tuple[re.Pattern[str], int]] = []
+    app.add_middleware(
+        CoreMiddleware,  # type: ignore[arg-type]
+        default_limit=settings.max_body_bytes,
+        hsts=not settings.is_dev,
+        metrics=app.state.metrics,
+        route_limits=route_limits,
+    )
+    _mount_spa(app)
+    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
+    route_limits.extend(_route_body_limits(app))
+    return app
+
+
+def _route_body_limits(app: FastAPI) -> list[tuple[re.Pattern[str], int]]:
+    """Routes declaring ``openapi_extra=body_limit(n)`` get their own body limit (read from
+    the OpenAPI document, where the extra lands, so nested routers need no special walk)."""
+    out = []
+    for path, item in app.openapi().get("paths", {}).items():
+        limits = [op.get(BODY_LIMIT_KEY) for op in item.values() if isinstance(op, dict)]
+        limit = max((int(x) for x in limits if x), default=0)
+        if limit:
+            regex = "^" + re.sub(r"\\{[^}]+\\}", "[^/]+", re.escape(path)) + "/?$"
+            out.append((re.compile(regex), limit))
+    return out
+
+
+def _mount_spa(app: FastAPI) -> None:
+    """Serve the built SPA (``frontend/dist``) at ``/`` when it exists."""
+    dist = Path(__file__).resolve().parents[1] / "frontend" / "dist"
+    if (dist / "index.html").is_file():
+        from fastapi.staticfiles import StaticFiles
+
+        app.mount("/", StaticFiles(directory=dist, html=True), name="spa")
+
+
+def _openapi(app: FastAPI) -> dict[str, Any]:
+    """OpenAPI with every error response documented as a Problem in application/problem+json
+    and a ``default`` problem response on every operation."""
+    if app.openapi_schema:
+        return app.openapi_schema
+    schema = get_openapi(
+        title=app.title, version=app.version, description=app.description, routes=app.routes
+    )
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    for model in (FieldError, Problem):
+        js = model.model_json_schema(ref_template="#/components/schemas/{model}")
+        for name, sub in js.pop("$defs", {}).items():
+            components.setdefault(name, sub)
+        components[model.__name__] = js
+    problem = {PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}
+    for item in schema.get("paths", {}).values():
+        for op in item.values():
+            if not isinstance(op, dict) or "responses" not in op:
+                continue
+            responses = op["responses"]
+            for code, resp in responses.items():
+                if code == "default" or (code.isdigit() and int(code) >= 400):
+                    resp["content"] = dict(problem)
+            responses.setdefault(
+                "default", {"description": "Problem (RFC 9457)", "content": dict(problem)}
+            )
+    for unused in ("HTTPValidationError", "ValidationError"):
+        components.pop(unused, None)
+    app.openapi_schema = schema
+    return schema

@@ -1,0 +1,1 @@
+"""Robots of a clinic and their controller tokens."""

@@ -1,0 +1,28 @@
+"""THE list of API routers that :func:`backend.main.create_app` mounts under ``/api/v1``.
+
+Each domain's ``router.py`` defines ``router = APIRouter(prefix="/<resource>", ...)``; add one
+line per router below (part B: append yours in the marked section, keep one line each)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from backend.api_keys.router import router as api_keys_router
+from backend.audit.router import router as audit_router
+from backend.auth.router import router as auth_router
+from backend.robots.router import router as robots_router
+from backend.users.router import router as users_router
+
+API_PREFIX = "/api/v1"
+
+ROUTERS: list[APIRouter] = [
+    auth_router,
+    users_router,
+    api_keys_router,
+    robots_router,
+    audit_router,
+]
+
+# --- part B (clinical domains): one line per router, e.g. ---------------------------------------
+# from backend.patients.router import router as patients_router
+# ROUTERS.append(patients_router)

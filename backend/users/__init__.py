@@ -1,0 +1,1 @@
+"""Users of a clinic (admins manage them)."""

@@ -1,0 +1,1 @@
+"""Alembic migrations of the console server's database (see backend.core.migrate)."""
