@@ -1,0 +1,179 @@
+"""Controllers by name: ``make_controller(name, model, profile, **options)``.
+
+Names (``CONTROLLERS``):
+
+- ``paper-fuzzy``: the paper's 7-set fuzzy controller, exactly (options: ``rule_file``);
+- ``fuzzy-pd``: 2-input fuzzy PD + slow integral in the torque cascade with feed-forward and
+  co-contraction (options below);
+- ``pid``: PID baseline; ``mode="direct"`` (default: on the couple command, like the paper's
+  scheme) or ``mode="cascade"`` (feedback torque in the cascade, with feed-forward);
+- ``gpc``: Generalized Predictive Control in the torque cascade, CARIMA models identified
+  offline on a twin with a different seed (:mod:`controller.control.gpc_models`), optionally
+  adapted online by RLS (``adapt=True``).
+
+Cascade options shared by fuzzy-pd, gpc and pid(cascade): ``inner`` ("auto" | "measured" |
+"observer"), ``feedforward`` (bool), ``inertia_ff`` (bool), ``p_floor`` (Pa), ``tau_p`` (s),
+``hold_band`` (Pa), ``muscle_gamma``.
+
+Unknown names and options raise ValueError naming them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from controller.control.base import Controller
+from controller.control.cascade import CascadeController
+from controller.control.fuzzy_pd import FuzzyPdLaw
+from controller.control.gpc import GpcDesign, GpcLaw
+from controller.control.gpc_models import identified_models
+from controller.control.paper_fuzzy import PaperFuzzyController
+from controller.control.pid import PidController, PidGains, PidLaw
+from controller.model.params import RobotModel
+from controller.model.patient import PatientProfile
+
+__all__ = ["BEST_CONTROLLER", "CONTROLLERS", "DEFAULTS", "make_controller"]
+
+CONTROLLERS: tuple[str, ...] = ("paper-fuzzy", "fuzzy-pd", "pid", "gpc")
+
+#: The controller ``pneumarm validate`` uses by default (the best on the twin, see
+#: docs/controllers.md for the numbers).
+BEST_CONTROLLER = "fuzzy-pd"
+
+_CASCADE_KEYS = (
+    "inner",
+    "feedforward",
+    "inertia_ff",
+    "p_floor",
+    "tau_p",
+    "hold_band",
+    "muscle_gamma",
+)
+
+#: Default options per controller (tuned on the twin, docs/controllers.md).
+DEFAULTS: dict[str, dict[str, Any]] = {
+    "paper-fuzzy": {"rule_file": "paper"},
+    "fuzzy-pd": {
+        "tau_max": (12.0, 3.0),
+        "k_e": (1.0, 1.0),
+        "k_d": (1.0, 1.0),
+        "k_i": (60.0, 15.0),
+        "i_max": (15.0, 4.0),
+        "rule_file": "fuzzy-pd",
+    },
+    "pid": {
+        "mode": "direct",
+        "kp": (6.0, 6.0),
+        "ki": (1.0, 1.0),
+        "kd": (0.5, 0.3),
+        "t_f": 0.03,
+        "i_max": (0.5, 0.5),
+    },
+    "gpc": {
+        "ts": 0.04,
+        "n2": 25,
+        "nu": 3,
+        "lam": (1e-4, 1e-3),
+        "u_max": (30.0, 8.0),
+        "adapt": False,
+    },
+}
+
+
+def _split(options: dict[str, Any], allowed: tuple[str, ...], name: str) -> dict[str, Any]:
+    unknown = sorted(set(options) - set(allowed) - set(_CASCADE_KEYS))
+    if unknown:
+        raise ValueError(
+            f"unknown option(s) {', '.join(unknown)} for controller {name!r}; "
+            f"known: {', '.join(sorted(set(allowed) | set(_CASCADE_KEYS)))}"
+        )
+    return {k: v for k, v in options.items() if k in _CASCADE_KEYS}
+
+
+def _pair(v: Any) -> tuple[float, float]:
+    if isinstance(v, int | float):
+        return (float(v), float(v))
+    a, b = v
+    return (float(a), float(b))
+
+
+def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
+    cas = _split(o, (*DEFAULTS["fuzzy-pd"], "t_t"), "fuzzy-pd")
+    p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
+    law = FuzzyPdLaw(
+        tau_max=_pair(p["tau_max"]),
+        k_e=_pair(p["k_e"]),
+        k_d=_pair(p["k_d"]),
+        k_i=_pair(p["k_i"]),
+        i_max=_pair(p["i_max"]),
+        t_t=float(p.get("t_t", 0.3)),
+        rule_file=p["rule_file"],
+    )
+    c = CascadeController(model, law, profile, **cas)
+    c.name = "fuzzy-pd"
+    return c
+
+
+def _pid(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
+    cas = _split(o, (*DEFAULTS["pid"], "t_t"), "pid")
+    p = {**DEFAULTS["pid"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
+    kp, ki, kd, im = _pair(p["kp"]), _pair(p["ki"]), _pair(p["kd"]), _pair(p["i_max"])
+    t_t = float(p.get("t_t", 0.2))
+    mode = p["mode"]
+    u_max = 1.0 if mode == "direct" else 1e6
+    gains = [PidGains(kp[j], ki[j], kd[j], float(p["t_f"]), t_t, u_max, im[j]) for j in (0, 1)]
+    if mode == "direct":
+        if cas:
+            raise ValueError(f"pid mode='direct' takes no cascade options, got {sorted(cas)}")
+        return PidController(gains[0], gains[1])
+    if mode != "cascade":
+        raise ValueError(f"pid mode must be 'direct' or 'cascade', got {mode!r}")
+    c = CascadeController(model, PidLaw(gains[0], gains[1]), profile, **cas)
+    c.name = "pid"
+    return c
+
+
+def _gpc(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
+    cas = _split(o, (*DEFAULTS["gpc"], "models"), "gpc")
+    p = {**DEFAULTS["gpc"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
+    sh, el = p.get("models") or identified_models()
+    lam, umax = _pair(p["lam"]), _pair(p["u_max"])
+    designs = [GpcDesign(1, int(p["n2"]), int(p["nu"]), lam[j], umax[j]) for j in (0, 1)]
+    law = GpcLaw(sh, el, designs[0], designs[1], ts=float(p["ts"]), adapt=bool(p["adapt"]))
+    c = CascadeController(model, law, profile, **cas)
+    c.name = "gpc"
+    return c
+
+
+def _paper(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
+    unknown = sorted(set(o) - {"rule_file"})
+    if unknown:
+        raise ValueError(
+            f"unknown option(s) {', '.join(unknown)} for controller 'paper-fuzzy' (it is exactly "
+            "the paper's: only rule_file can be chosen)"
+        )
+    return PaperFuzzyController(o.get("rule_file", "paper"))
+
+
+_FACTORIES: dict[str, Callable[[RobotModel, PatientProfile | None, dict[str, Any]], Controller]] = {
+    "paper-fuzzy": _paper,
+    "fuzzy-pd": _fuzzy_pd,
+    "pid": _pid,
+    "gpc": _gpc,
+}
+
+
+def make_controller(
+    name: str, model: RobotModel, profile: PatientProfile | None = None, **options: Any
+) -> Controller:
+    """A new controller by name (``CONTROLLERS``) for the robot and the patient's profile.
+
+    The profile feeds the feed-forward (patient's arm from Dempster/Winter); without it the
+    model-based controllers compensate the robot alone. Raises ValueError for an unknown name
+    or option (the message lists the known ones)."""
+    try:
+        factory = _FACTORIES[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}") from None
+    return factory(model, profile, dict(options))

@@ -1,0 +1,179 @@
+"""The paper's experiments (section 3, Figures 10-12) as references plus how each is scored.
+
+The paper's figures are not in its text, so poses, amplitudes and paths are our choice
+(docs/controllers.md, "Validation experiments"):
+
+- steps per joint, raw steps of 15, 30 and 45 deg up and back down, 8 s holds. Shoulder steps
+  from theta1 = -60 deg with the elbow at 30 deg; elbow steps from theta2 = 30 deg with the
+  shoulder at -60 deg (the forearm then rises towards the horizontal: growing gravity load);
+- position accuracy: holds at four angles per joint;
+- joint trajectories per joint: a raised-cosine excursion of 40 deg, period 10 s, two cycles,
+  once from the rest position (upper arm hanging, theta1 = -90 deg / elbow 10 deg) and once
+  far from it;
+- Cartesian: a 300 mm horizontal line at shoulder height (y = 0, x 0.35..0.65 m), a 300 mm
+  vertical line at x = 0.5 m (y -0.15..0.15 m), each there and back, and the 300 mm circle
+  centred at (0.5, 0.0) m, all at a peak hand speed of 80 mm/s (the machine's cap is 100).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.model import units
+from controller.model.params import RobotModel
+from controller.validation.references import (
+    Reference,
+    cartesian_reference,
+    circle_path,
+    hold_reference,
+    joint_track_reference,
+    line_path,
+    step_reference,
+)
+
+__all__ = ["Experiment", "experiments"]
+
+FloatArray = npt.NDArray[np.float64]
+D = units.deg
+
+
+@dataclass(frozen=True, slots=True)
+class Experiment:
+    """One run: ``key`` groups runs in the results (step_shoulder, track_elbow, ...)."""
+
+    key: str
+    kind: str  # "step", "hold", "track", "cartesian"
+    reference: Reference
+    detail: str
+    amplitude_deg: float = float("nan")
+
+
+def _q(a: float, b: float) -> FloatArray:
+    return np.array([D(a), D(b)])
+
+
+def experiments(model: RobotModel, rate_hz: float, quick: bool = False) -> list[Experiment]:
+    """All experiments (``quick``: a 30 deg step per joint, one short trajectory per joint
+    and short Cartesian paths, for tests)."""
+    out: list[Experiment] = []
+    amps = (30.0,) if quick else (15.0, 30.0, 45.0)
+    hold = 5.0 if quick else 8.0
+    settle = 2.0 if quick else 4.0
+    for amp in amps:
+        out.append(
+            Experiment(
+                "step_shoulder",
+                "step",
+                step_reference(
+                    _q(-60, 30), 0, D(amp), rate_hz, settle, hold, not quick, f"step_sh_{amp:g}"
+                ),
+                f"shoulder {amp:g} deg from -60 deg (elbow 30 deg)",
+                amp,
+            )
+        )
+        out.append(
+            Experiment(
+                "step_elbow",
+                "step",
+                step_reference(
+                    _q(-60, 30), 1, D(amp), rate_hz, settle, hold, not quick, f"step_el_{amp:g}"
+                ),
+                f"elbow {amp:g} deg from 30 deg (shoulder -60 deg)",
+                amp,
+            )
+        )
+    if not quick:
+        out.append(
+            Experiment(
+                "accuracy_shoulder",
+                "hold",
+                hold_reference(
+                    _q(-60, 30),
+                    [_q(-90, 30), _q(-40, 30), _q(0, 30), _q(30, 30)],
+                    rate_hz,
+                    name="acc_sh",
+                ),
+                "shoulder held at -90, -40, 0, 30 deg (elbow 30 deg)",
+            )
+        )
+        out.append(
+            Experiment(
+                "accuracy_elbow",
+                "hold",
+                hold_reference(
+                    _q(-60, 30),
+                    [_q(-60, 10), _q(-60, 60), _q(-60, 100), _q(-60, 140)],
+                    rate_hz,
+                    name="acc_el",
+                ),
+                "elbow held at 10, 60, 100, 140 deg (shoulder -60 deg)",
+            )
+        )
+    period = 8.0 if quick else 10.0
+    cycles = 1 if quick else 2
+    starts = [("rest", _q(-90, 10))] + ([] if quick else [("far", _q(-40, 60))])
+    for joint, key in ((0, "track_shoulder"), (1, "track_elbow")):
+        for tag, q0 in starts:
+            out.append(
+                Experiment(
+                    key,
+                    "track",
+                    joint_track_reference(
+                        q0, joint, D(40.0), period, cycles, rate_hz, settle, f"{key}_{tag}"
+                    ),
+                    f"{'shoulder' if joint == 0 else 'elbow'} 40 deg raised cosine, "
+                    f"T = {period:g} s x {cycles}, from the {tag} pose",
+                    40.0,
+                )
+            )
+    speed = 0.08
+    accel = 0.1
+    span = 0.10 if quick else 0.15
+    paths: list[tuple[str, str, tuple[float, Callable[[FloatArray], FloatArray]], bool]] = [
+        (
+            "line_horizontal",
+            f"horizontal line y = 0, x {0.5 - span:.2f}..{0.5 + span:.2f} m and back",
+            line_path(np.array([0.5 - span, 0.0]), np.array([0.5 + span, 0.0])),
+            True,
+        ),
+        (
+            "line_vertical",
+            f"vertical line x = 0.5 m, y {-span:.2f}..{span:.2f} m and back",
+            line_path(np.array([0.5, -span]), np.array([0.5, span])),
+            True,
+        ),
+    ]
+    if quick:
+        paths.append(
+            (
+                "circle_300mm",
+                "quarter of the 300 mm circle about (0.5, 0) m",
+                (np.pi * 0.15 / 2, circle_path(np.array([0.5, 0.0]), 0.15, -np.pi / 2)[1]),
+                False,
+            )
+        )
+    else:
+        paths.append(
+            (
+                "circle_300mm",
+                "300 mm circle about (0.5, 0) m, ccw from its lowest point",
+                circle_path(np.array([0.5, 0.0]), 0.15, -np.pi / 2),
+                False,
+            )
+        )
+    for key, detail, (length, fn), back in paths:
+        out.append(
+            Experiment(
+                key,
+                "cartesian",
+                cartesian_reference(
+                    model, length, fn, speed, accel, rate_hz, settle, back, name=key
+                ),
+                detail + f", peak {units.to_mm(speed):g} mm/s",
+            )
+        )
+    return out
