@@ -196,26 +196,38 @@ def ik_batch(p: FloatArray, model: RobotModel) -> IKBatch:
     l1, l2 = model.l1, model.l2
     r2 = x * x + y * y
     c = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-    r = np.sqrt(r2)
-    reachable = (r <= l1 + l2 + _REACH_EPS) & (r >= abs(l1 - l2) - _REACH_EPS)
+    r_max = l1 + l2 + _REACH_EPS
+    r_min = max(abs(l1 - l2) - _REACH_EPS, 0.0)
+    reachable = (r2 <= r_max * r_max) & (r2 >= r_min * r_min)
     c = np.clip(c, -1.0, 1.0)
-    s = np.sqrt(np.maximum(0.0, 1.0 - c * c))
+    s = np.sqrt(1.0 - c * c)
     base = np.arctan2(y, x)
     q2 = np.arctan2(s, c)
     off = np.arctan2(l2 * s, l1 + l2 * c)
-    q1p = np.mod(base - off + math.pi, 2.0 * math.pi) - math.pi
-    q1n = np.mod(base + off + math.pi, 2.0 * math.pi) - math.pi
+    # base in [-pi, pi], off in [0, pi]: one conditional 2 pi shift wraps to [-pi, pi]
+    # (cheaper than np.mod; identical to the scalar ik's wrap).
+    q1p = base - off
+    q1p += np.where(q1p < -math.pi, 2.0 * math.pi, 0.0)
     lo = model.q_min - _LIMIT_EPS
     hi = model.q_max + _LIMIT_EPS
     okp = (q1p >= lo[0]) & (q1p <= hi[0]) & (q2 >= lo[1]) & (q2 <= hi[1])
-    okn = (q1n >= lo[0]) & (q1n <= hi[0]) & (-q2 >= lo[1]) & (-q2 <= hi[1])
-    q = np.full(p.shape, np.nan, dtype=np.float64)
     usep = reachable & okp
-    usen = reachable & ~okp & okn
-    q[..., 0] = np.where(usep, q1p, np.where(usen, q1n, np.nan))
-    q[..., 1] = np.where(usep, q2, np.where(usen, -q2, np.nan))
-    q = np.clip(q, model.q_min, model.q_max)
-    branch = np.where(usep, 1, np.where(usen, -1, 0)).astype(np.int8)
+    q = np.empty(p.shape, dtype=np.float64)
+    q[..., 0] = q1p
+    q[..., 1] = q2
+    rest = reachable & ~okp
+    if rest.any():  # the q2 <= 0 branch, only where the first one failed
+        q1n = base + off
+        q1n -= np.where(q1n > math.pi, 2.0 * math.pi, 0.0)
+        okn = (q1n >= lo[0]) & (q1n <= hi[0]) & (-q2 >= lo[1]) & (-q2 <= hi[1])
+        usen = rest & okn
+        q[..., 0] = np.where(usen, q1n, q[..., 0])
+        q[..., 1] = np.where(usen, -q2, q[..., 1])
+    else:
+        usen = np.zeros_like(usep)
+    q[~(usep | usen)] = np.nan
+    np.clip(q, model.q_min, model.q_max, out=q)
+    branch = usep.astype(np.int8) - usen.astype(np.int8)
     return IKBatch(q=q, reachable=reachable, within_limits=usep | usen, branch=branch)
 
 

@@ -177,3 +177,20 @@ def test_fast_and_general_paths_agree() -> None:
     )
     for x, y in fk_batch(q, L1, L2):
         assert np.allclose(ik(x, y, M), _ik_general(x, y, M), rtol=0, atol=1e-14)
+
+
+def test_negative_elbow_branch_in_scalar_and_batch() -> None:
+    """A build with the elbow bending the other way (-160..0 deg) must use the q2 <= 0 branch."""
+    import dataclasses
+
+    from controller.model import JointLimits
+
+    mirrored = dataclasses.replace(M, elbow=JointLimits("elbow", math.radians(-160), 0.0))
+    rng = np.random.default_rng(2)
+    q = np.column_stack([rng.uniform(-1.5, 1.2, 300), rng.uniform(math.radians(-160), -1e-3, 300)])
+    p = fk_batch(q, L1, L2)
+    res = ik_batch(p, mirrored)
+    assert res.ok.all() and (res.branch == -1).all()
+    assert np.abs(res.q - q).max() < 1e-8
+    for i in range(len(q)):
+        assert np.allclose(ik(p[i, 0], p[i, 1], mirrored), res.q[i], rtol=0, atol=1e-12)
