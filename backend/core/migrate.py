@@ -5,7 +5,6 @@ The migration scripts live in the ``migrations`` package (``migrations/alembic.i
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 from alembic import command
@@ -13,7 +12,11 @@ from alembic.config import Config
 
 
 def migrations_dir() -> Path:
-    return Path(str(resources.files("migrations")))
+    import migrations
+
+    if getattr(migrations, "__file__", None):
+        return Path(str(migrations.__file__)).parent
+    return Path(next(iter(migrations.__path__)))
 
 
 def alembic_config(database_url: str) -> Config:

@@ -1,0 +1,244 @@
+"""Shared fixtures for the console-server tests.
+
+Databases
+- ``db_url``: a fresh, fully migrated database per test. Parametrised over ``sqlite`` (a copy of
+  a template migrated once per session) and ``postgres`` (marked ``postgres``; one fresh
+  database per test session on ``PNEUMARM_TEST_POSTGRES_URL``, tables truncated per test; skipped
+  only when that variable is absent). Every test that uses the app runs on both.
+- ``settings`` / ``app``: :func:`backend.main.create_app` on that database (dev mode, cheap
+  argon2, generous login rate limit, no auto-migration since the database is migrated).
+- ``db_session``: a write session on the app's database; commit explicitly.
+
+People
+- ``world``: clinics A and B, each with an admin, a therapist and an API key holding every scope
+  (:class:`World`, :class:`ClinicWorld`).
+- ``clients``: logged-in :class:`ApiClient` per role and clinic (CSRF header set), API-key
+  clients, and ``anon``: ``clients.a_admin``, ``clients.a_therapist``, ``clients.a_key``,
+  ``clients.b_admin``, ``clients.b_therapist``, ``clients.b_key``, ``clients.anon``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+from sqlalchemy import create_engine, text
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session
+
+from backend.core.migrate import upgrade
+from backend.core.security import CSRF_COOKIE, SCOPES
+from backend.core.settings import Settings
+
+PG_ENV = "PNEUMARM_TEST_POSTGRES_URL"
+PASSWORD = "correct-horse-battery-staple"
+
+
+# --- databases -------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def sqlite_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("dbtemplate") / "template.db"
+    upgrade(f"sqlite:///{path}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def postgres_url() -> Iterator[str]:
+    """A fresh database for this test session (and xdist worker), migrated; dropped at the end."""
+    base = os.environ.get(PG_ENV)
+    if not base:
+        pytest.skip(f"{PG_ENV} is not set")
+    url = make_url(base)
+    name = f"pneumarm_t_{os.getpid()}_{uuid.uuid4().hex[:8]}"
+    admin = create_engine(url, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    test_url = url.set(database=name).render_as_string(hide_password=False)
+    upgrade(test_url)
+    yield test_url
+    with admin.connect() as conn:
+        conn.execute(
+            text(
+                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+                "WHERE datname = :n AND pid <> pg_backend_pid()"
+            ),
+            {"n": name},
+        )
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}"'))
+    admin.dispose()
+
+
+def _truncate_all(url: str) -> None:
+    import backend.models
+
+    names = ", ".join(f'"{t.name}"' for t in backend.models.Base.metadata.sorted_tables)
+    eng = create_engine(url)
+    with eng.begin() as conn:
+        conn.execute(text(f"TRUNCATE {names} CASCADE"))
+    eng.dispose()
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def db_url(request: pytest.FixtureRequest, tmp_path: Path, sqlite_template: Path) -> str:
+    if request.param == "sqlite":
+        path = tmp_path / "pneumarm.db"
+        shutil.copyfile(sqlite_template, path)
+        return f"sqlite:///{path}"
+    url: str = request.getfixturevalue("postgres_url")
+    _truncate_all(url)
+    return url
+
+
+def test_settings(data_dir: Path, database_url: str | None = None, **overrides: Any) -> Settings:
+    """Settings for tests: dev mode, cheap argon2, no auto-migration, generous IP limit."""
+    values: dict[str, Any] = {
+        "mode": "dev",
+        "data_dir": data_dir,
+        "database_url": database_url,
+        "argon2_time_cost": 1,
+        "argon2_memory_kib": 64,
+        "auto_migrate": False,
+        "login_ip_per_minute": 10_000,
+    }
+    values.update(overrides)
+    return Settings(**values)
+
+
+test_settings.__test__ = False  # type: ignore[attr-defined]
+
+
+@pytest.fixture
+def settings(tmp_path: Path, db_url: str) -> Settings:
+    return test_settings(tmp_path / "data", db_url)
+
+
+@pytest.fixture
+def app(settings: Settings) -> Iterator[FastAPI]:
+    from backend.main import create_app
+
+    application = create_app(settings)
+    yield application
+    application.state.db.dispose()
+
+
+@pytest.fixture
+def db_session(app: FastAPI) -> Iterator[Session]:
+    session: Session = app.state.db.writer()
+    try:
+        yield session
+    finally:
+        session.rollback()
+        session.close()
+
+
+# --- people ----------------------------------------------------------------------------------
+
+
+@dataclass
+class Person:
+    id: uuid.UUID
+    email: str
+    role: str
+
+
+@dataclass
+class ClinicWorld:
+    name: str
+    id: uuid.UUID
+    admin: Person
+    therapist: Person
+    api_key: str
+    api_key_id: uuid.UUID
+
+
+@dataclass
+class World:
+    a: ClinicWorld
+    b: ClinicWorld
+
+
+def make_clinic(app: FastAPI, name: str, tag: str) -> ClinicWorld:
+    from backend.api_keys.service import create_api_key
+    from backend.users.schemas import UserCreate
+    from backend.users.service import create_user, get_or_create_clinic
+
+    with app.state.db.writer() as s:
+        clinic = get_or_create_clinic(s, name)
+        people = {}
+        for role in ("admin", "therapist"):
+            email = f"{role}.{tag}@clinic-{tag}.example"
+            user = create_user(
+                s,
+                app.state.hasher,
+                clinic.id,
+                UserCreate(email=email, full_name=f"{role.title()} {tag.upper()}", role=role,
+                           password=PASSWORD),
+            )
+            people[role] = Person(user.id, email, role)
+        key_row, key = create_api_key(s, clinic.id, f"integration {tag}", sorted(SCOPES))
+        s.commit()
+        return ClinicWorld(name, clinic.id, people["admin"], people["therapist"], key, key_row.id)
+
+
+@pytest.fixture
+def world(app: FastAPI) -> World:
+    return World(a=make_clinic(app, "Clinic A", "a"), b=make_clinic(app, "Clinic B", "b"))
+
+
+class ApiClient(TestClient):
+    """A TestClient that remembers who it is (``who``) and sends the CSRF header after login."""
+
+    who: str = "anonymous"
+
+    def login(self, email: str, password: str = PASSWORD) -> dict[str, Any]:
+        r = self.post("/api/v1/auth/login", json={"email": email, "password": password})
+        assert r.status_code == 200, r.text
+        self.headers["X-CSRF-Token"] = self.cookies[CSRF_COOKIE]
+        body: dict[str, Any] = r.json()
+        return body
+
+
+def make_client(app: FastAPI, who: str = "anonymous") -> ApiClient:
+    c = ApiClient(app, raise_server_exceptions=False)
+    c.who = who
+    return c
+
+
+@dataclass
+class Clients:
+    anon: ApiClient
+    a_admin: ApiClient
+    a_therapist: ApiClient
+    a_key: ApiClient
+    b_admin: ApiClient
+    b_therapist: ApiClient
+    b_key: ApiClient
+
+    def of_clinic(self, tag: str) -> list[ApiClient]:
+        return [getattr(self, f"{tag}_{r}") for r in ("admin", "therapist", "key")]
+
+
+@pytest.fixture
+def clients(app: FastAPI, world: World) -> Iterator[Clients]:
+    made: dict[str, ApiClient] = {"anon": make_client(app)}
+    for tag, cw in (("a", world.a), ("b", world.b)):
+        for role in ("admin", "therapist"):
+            c = make_client(app, f"{tag}_{role}")
+            c.login(getattr(cw, role).email)
+            made[f"{tag}_{role}"] = c
+        k = make_client(app, f"{tag}_key")
+        k.headers["Authorization"] = f"Bearer {cw.api_key}"
+        made[f"{tag}_key"] = k
+    yield Clients(**made)
+    for c in made.values():
+        c.close()
