@@ -259,7 +259,7 @@ def register(app: typer.Typer) -> None:
         database = _session(settings)
         try:
             try:
-                from backend import demo  # part B's module
+                import backend.demo as demo  # part B's module
             except ModuleNotFoundError as exc:
                 if exc.name != "backend.demo":
                     raise
