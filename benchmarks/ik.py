@@ -164,8 +164,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         " its own success flag says ~100 % while few solves are within 1e-9 m; tol=1e-14 is"
         " the fairer comparison. success_rate_1um is the same criterion at 1e-6 m, for"
         " comparison with /work/shared/reference/peers.md section 6.",
-        "speedup_vs_fastest_exact_peer (_1um) compares with the fastest peer that solved every"
-        " target to 1e-9 m (1e-6 m); absent when no peer did.",
+        "speedup_vs_fastest_exact_peer / speedup_vs_fastest_exact_1um_peer compare with the"
+        " fastest peer that solved every target to 1e-9 m / 1e-6 m; absent when no peer did.",
     ]
     if quick:
         notes.append("Quick mode: 100 targets, 10,000 vector points, ikpy peers only.")
