@@ -7,7 +7,8 @@ uniform grid over the input universe(s) and returns a :class:`CompiledFuzzy`:
   smallest count that puts every input-set corner on a grid point (the control surface's kinks
   then sit on table points, only its curvature is interpolated) and is doubled until the error at
   every cell midpoint (where linear interpolation of a smooth function errs most) is below tol/2.
-  Default tol 2e-5 (command units); the paper controller needs 1280 cells (1281 points).
+  Default tol 2e-5 (command units); the paper controller compiles to 2048 cells (2049 points,
+  midpoint error 6.7e-6; 1024 cells would give 2.6e-5).
 - 2 inputs: a grid with the same number of cells per corner interval on both axes, interpolated
   piecewise-linearly on two triangles per cell, the cell's diagonal chosen from the exact value
   at its centre (data-dependent triangulation). AND = min puts kinks of the surface on the
