@@ -1,4 +1,4 @@
-"""fuzzy: the paper's joint controller (Table 3) per scalar call, our compiled table vs skfuzzy and pyfuzzylite.
+"""fuzzy: paper joint controller (Table 3) per call, our compiled table vs skfuzzy, pyfuzzylite.
 
 Same system everywhere: the reference design of peers.md section 1 (input e in [-40, 40] deg, 7
 triangles with NL/PL shoulders; outputs u_flex and u_ext in [-1, 1]; Table 3, 14 rules), both
@@ -50,11 +50,7 @@ def _in_degrees(e: float) -> list[float]:
 
 
 def _out_sets(u: np.ndarray) -> list[np.ndarray]:
-    sets = []
-    for i, c in enumerate(CENTRES):
-        v = np.maximum(0.0, 1.0 - np.abs(u - c) * 3.0)
-        sets.append(v)
-    return sets
+    return [np.maximum(0.0, 1.0 - np.abs(u - c) * 3.0) for c in CENTRES]
 
 
 def continuous_reference(e_deg: np.ndarray, grid: int = 200_001) -> np.ndarray:
