@@ -51,6 +51,16 @@ def exhaust_index(couple: int) -> int:
     return 2 * couple + 1
 
 
+def _clean(x: float) -> float:
+    """Clip to [-1, 1]; NaN and +-inf give 0 (closed)."""
+    if x != x or x == _INF or x == -_INF:
+        return 0.0
+    return -1.0 if x < -1.0 else (1.0 if x > 1.0 else x)
+
+
+_INF = float("inf")
+
+
 def couple_to_duty(u: FloatArray, out: FloatArray | None = None) -> FloatArray:
     """Valve duties (8,) in [0, 1] for couple commands ``u`` (4,) in [-1, 1].
 
@@ -63,12 +73,18 @@ def couple_to_duty(u: FloatArray, out: FloatArray | None = None) -> FloatArray:
         raise ValueError(f"couple commands must have shape (4,), got {a.shape}")
     if out is None:
         out = np.empty(N_VALVES, dtype=np.float64)
-    # NaN compares False both ways and +-inf is clipped to 1 by min(); mask non-finite first.
-    finite = np.isfinite(a)
-    c = np.where(finite, a, 0.0)
-    np.clip(c, -1.0, 1.0, out=c)
-    out[0::2] = np.maximum(c, 0.0)
-    out[1::2] = np.maximum(-c, 0.0)
+    # scalar Python: for 4 values this is several times cheaper than numpy's ufunc calls
+    for c, x in enumerate(a.tolist()):
+        x = _clean(x)
+        if x > 0.0:
+            out[2 * c] = x
+            out[2 * c + 1] = 0.0
+        elif x < 0.0:
+            out[2 * c] = 0.0
+            out[2 * c + 1] = -x
+        else:
+            out[2 * c] = 0.0
+            out[2 * c + 1] = 0.0
     return out
 
 
@@ -82,14 +98,10 @@ def paper_mapping(u_joint: FloatArray) -> FloatArray:
     a = np.asarray(u_joint, dtype=np.float64)
     if a.shape != (2,):
         raise ValueError(f"joint commands must have shape (2,), got {a.shape}")
-    c = np.where(np.isfinite(a), a, 0.0)
-    np.clip(c, -1.0, 1.0, out=c)
-    out = np.empty(N_COUPLES, dtype=np.float64)
-    out[0::2] = c
-    out[1::2] = -c
-    # -0.0 is harmless but untidy in telemetry
-    out += 0.0
-    return out
+    s, e = a.tolist()
+    s = _clean(s) + 0.0
+    e = _clean(e) + 0.0
+    return np.array([s, 0.0 - s, e, 0.0 - e], dtype=np.float64)
 
 
 def hold_duty(out: FloatArray | None = None) -> FloatArray:

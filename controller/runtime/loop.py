@@ -1,0 +1,544 @@
+"""The controller runtime: state machine + fixed-rate loop  read -> estimate -> control ->
+safety -> write, at a configurable rate (>= 200 Hz, default 500 Hz).
+
+One tick (:meth:`Runtime.tick`):
+
+1. **read**: ``hardware.read(t, dt)``; a HardwareFault moves to Fault (hardware deactivated).
+2. **estimate**: alpha-beta filter of the measured angle (controller.runtime.estimator).
+3. **control**: the state's ``during`` action gives the valve duties: in Running / Paused the
+   reference generator and the controller (couple commands -> ``couple_to_duty``); in Idle /
+   Armed all valves closed; in Holding / EStopped the stop policy (hold, then paced vent).
+4. **safety**: every rule of controller.runtime.safety. A high/medium breach in Armed, Running
+   or Paused fires ``protective_stop`` and the duties of THIS tick are replaced by the stop
+   command before the write. A pending e-stop is honoured here as well.
+5. **write**: ``hardware.write(t, dt, ValveCommand)``; a HardwareFault moves to Fault.
+6. **telemetry**: the runtime's one :class:`TelemetryRecord` is updated and handed to the sink.
+
+Commands from the link (:meth:`Runtime.command`, :meth:`Runtime.submit`,
+:meth:`Runtime.heartbeat`) may come from another thread: they take the runtime's lock, which a
+tick holds from read to write, and an e-stop additionally raises a lock-free flag that the tick
+checks right before it writes. Illegal commands are answered with an :class:`Ack` that says why
+(never an exception out of the loop).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Container
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.control.base import ControlInput, Controller
+from controller.control.valves import couple_to_duty
+from controller.hardware.interface import HardwareFault, HardwareInterface, ValveCommand
+from controller.model.params import RobotModel
+from controller.model.patient import PatientEnvelope
+from controller.runtime.clock import Clock, SimClock, TimingStats, run_fixed_rate
+from controller.runtime.config import Ack, ControllerFactory, RuntimeConfig, RuntimeEvent
+from controller.runtime.estimator import AlphaBetaEstimator
+from controller.runtime.job import Job, JobBook, JobRejected, ValidatedJob, validate_job
+from controller.runtime.modes import (
+    Approach,
+    JobReference,
+    RefPoint,
+    approach_duration,
+    make_mode,
+)
+from controller.runtime.safety import (
+    Breach,
+    SafetyContext,
+    SafetyLimits,
+    SafetySupervisor,
+    limits_for,
+)
+from controller.runtime.states import (
+    Command,
+    State,
+    StateActions,
+    StateMachine,
+    Transition,
+    TransitionError,
+)
+from controller.runtime.stop import StopPolicy
+from controller.runtime.telemetry import TelemetryRecord, TelemetrySink
+
+__all__ = ["Ack", "ControllerFactory", "Runtime", "RuntimeConfig", "RuntimeEvent"]
+
+FloatArray = npt.NDArray[np.float64]
+
+_SENSOR_RULES = frozenset({"sensor_nonfinite", "sensor_range", "sensor_jump", "sensor_stale"})
+_ARMABLE = frozenset({State.ARMED, State.RUNNING, State.PAUSED})
+
+
+class Runtime:
+    """One robot's controller runtime. See the module docstring."""
+
+    def __init__(
+        self,
+        hardware: HardwareInterface,
+        model: RobotModel,
+        controllers: ControllerFactory,
+        *,
+        config: RuntimeConfig | None = None,
+        controller_names: Container[str] | None = None,
+        clock: Clock | None = None,
+        sink: TelemetrySink | None = None,
+        on_event: Callable[[RuntimeEvent], None] | None = None,
+    ) -> None:
+        self.hw = hardware
+        self.model = model
+        self.config = cfg = config or RuntimeConfig()
+        self.dt = 1.0 / cfg.rate_hz
+        self.clock: Clock = clock or SimClock()
+        self._epoch = self.clock.now()
+        self._factory = controllers
+        self._names = controller_names
+        self.sink = sink
+        self.on_event = on_event
+        self.estimator = AlphaBetaEstimator(cfg.estimator)
+        self.supervisor = SafetySupervisor(cfg.safety, self._limits(None))
+        self.stop_policy = StopPolicy(cfg.stop)
+        self.book = JobBook(max_age=cfg.job_max_age)
+        self.stats = TimingStats(self.dt)
+        self.record = TelemetryRecord()
+        self.job: ValidatedJob | None = None
+        self.controller: Controller | None = None
+        self.reference: JobReference | None = None
+        self._lock = threading.RLock()
+        self._estop_pending = False
+        self._estop_latched = False
+        self._complete_pending = False
+        self._t = 0.0
+        self._seq = 0
+        self._ticked = False
+        self._last_hb: float | None = None
+        self._prev_reading_t: float | None = None
+        self._paused_at = 0.0
+        self._frozen = RefPoint()
+        self._ref: RefPoint | None = None
+        self._u = np.full(4, np.nan)
+        self._duty = np.zeros(8)
+        self._ctx = SafetyContext(dt=self.dt, period_s=self.dt)
+        self._ctx.duty = self._duty
+        self._alarms: frozenset[str] = frozenset()
+        S = State
+        self.sm = StateMachine(
+            {
+                S.IDLE: StateActions(entry=self._enter_idle, during=self._during_closed),
+                S.ARMED: StateActions(during=self._during_closed),
+                S.RUNNING: StateActions(entry=self._enter_running, during=self._during_run),
+                S.PAUSED: StateActions(entry=self._enter_paused, during=self._during_run),
+                S.HOLDING: StateActions(entry=self._enter_stop, during=self._during_stop),
+                S.ESTOPPED: StateActions(entry=self._enter_stop, during=self._during_stop),
+                S.FAULT: StateActions(entry=self._enter_fault, during=self._during_closed),
+            },
+            guard=self._guard,
+            on_transition=self._on_transition,
+        )
+
+    # ------------------------------------------------------------------ lifecycle
+
+    @property
+    def state(self) -> State:
+        return self.sm.state
+
+    @property
+    def t(self) -> float:
+        """Session time of the last tick, s."""
+        return self._t
+
+    def now(self) -> float:
+        """Session time from the clock, s."""
+        return self.clock.now() - self._epoch
+
+    def activate(self) -> Ack:
+        """configure() + activate() the hardware; a HardwareFault leads to Fault."""
+        with self._lock:
+            try:
+                self.hw.configure()
+                self.hw.activate()
+            except HardwareFault as exc:
+                self._fault(exc)
+                return Ack(False, "activate", self.state, f"hardware fault: {exc}")
+            return Ack(True, "activate", self.state)
+
+    def shutdown(self) -> None:
+        """Close every valve and deactivate the hardware (safe to call twice)."""
+        with self._lock, contextlib.suppress(HardwareFault):
+            self.hw.deactivate()
+
+    # ------------------------------------------------------------------ link inputs
+
+    def heartbeat(self, t: float | None = None) -> None:
+        """The link is alive at session time ``t`` (default: now)."""
+        self._last_hb = self.now() if t is None else t
+
+    def submit(self, job: Job) -> Ack:
+        """Validate and load a job (Idle only). It never starts motion: arm + start do."""
+        with self._lock:
+            st = self.state
+            if st is not State.IDLE:
+                return Ack(False, "submit", st, f"jobs are accepted only in idle, not {st.value}")
+            reasons = self.book.check(job, self._t if self._ticked else self.now())
+            try:
+                vj = validate_job(
+                    job,
+                    self.model,
+                    machine_margin=self.config.machine_margin,
+                    controllers=self._names,
+                    rate_hz=self.config.rate_hz,
+                )
+            except JobRejected as exc:
+                reasons += exc.reasons
+                vj = None
+            ctrl: Controller | None = None
+            if vj is not None and not reasons:
+                try:
+                    ctrl = self._factory(job.controller, self.model)
+                except (KeyError, ValueError, TypeError) as exc:
+                    reasons.append(f"controller {job.controller!r} unavailable: {exc}")
+            if reasons or vj is None or ctrl is None:
+                msg = f"job {job.job_id!r} rejected: " + "; ".join(reasons)
+                self._emit("job", msg)
+                return Ack(False, "submit", st, msg)
+            self.book.remember(job.job_id)
+            self.job, self.controller = vj, ctrl
+            self.supervisor.set_limits(self._limits(vj))
+            self._emit("job", f"job {job.job_id!r} loaded ({job.mode}, {job.controller})")
+            return Ack(True, "submit", st, f"job {job.job_id!r} loaded")
+
+    def command(self, command: Command | str, reason: str = "") -> Ack:
+        """Execute a named command (arm, start, pause, resume, stop, estop, rearm, reset, ...).
+
+        Refused commands return ``Ack(accepted=False, message=why)``; the state is unchanged.
+        """
+        name = str(command)
+        if name == Command.ESTOP.value:
+            self._estop_pending = True  # honoured by a tick in progress before it writes
+        with self._lock:
+            try:
+                cmd = Command(name)
+            except ValueError:
+                return Ack(False, name, self.state, self.sm.refusal(name) or "unknown command")
+            if cmd is Command.ESTOP:
+                return self._estop(reason or "e-stop command")
+            if cmd is Command.RESET and self.state is State.FAULT:
+                why = self.sm.refusal(cmd)
+                if why is None:
+                    try:
+                        self.hw.configure()
+                        self.hw.activate()
+                    except HardwareFault as exc:
+                        return Ack(False, name, self.state, f"hardware did not come back: {exc}")
+            src = self.state
+            try:
+                self.sm.fire(cmd, self._t, reason)
+            except TransitionError as exc:
+                return Ack(False, name, self.state, exc.reason)
+            if cmd is Command.RESET and src is State.FAULT and self._estop_latched:
+                # an e-stop was pressed while in Fault: leaving Fault lands in EStopped
+                self.sm.fire(Command.ESTOP, self._t, "e-stop latched during fault")
+            elif cmd in (Command.REARM, Command.RESET) and src is State.ESTOPPED:
+                self._estop_latched = False
+            return Ack(True, name, self.state)
+
+    def _estop(self, reason: str) -> Ack:
+        self._estop_latched = True
+        self._estop_pending = False
+        self.sm.fire(Command.ESTOP, self._t, reason)
+        return Ack(True, Command.ESTOP.value, self.state, reason)
+
+    # ------------------------------------------------------------------ guards and actions
+
+    def _guard(self, state: State, command: Command) -> str | None:
+        if command in (Command.ARM, Command.START, Command.RESUME, Command.REARM):
+            if self.job is None:
+                return "no job loaded (submit a job; after a stop without one, use reset)"
+            if not self._ticked:
+                return "no sensor reading yet"
+            stopping = self.supervisor.stopping()
+            if stopping:
+                return "safety breach active: " + "; ".join(b.message for b in stopping)
+        return None
+
+    def _on_transition(self, tr: Transition) -> None:
+        self._emit(
+            "transition",
+            f"{tr.source.value} -> {tr.target.value} ({tr.command.value})"
+            + (f": {tr.reason}" if tr.reason else ""),
+        )
+
+    def _enter_idle(self, tr: Transition) -> None:
+        self.job = None
+        self.controller = None
+        self.reference = None
+        self._ref = None
+        self.supervisor.set_limits(self._limits(None))
+
+    def _enter_running(self, tr: Transition) -> None:
+        if tr.source is State.PAUSED and self.reference is not None:
+            self.reference.shift(self._t - self._paused_at)
+            return
+        vj = self.job
+        ctrl = self.controller
+        assert vj is not None and ctrl is not None  # guaranteed by the guard
+        q = self.estimator.q.copy()
+        path = vj.path
+        dur = approach_duration(
+            q,
+            path.q[0],
+            vj.max_joint_speed,
+            vj.max_ee_speed,
+            self.model.l1,
+            self.model.l2,
+            self.config.approach_min_time,
+        )
+        job = vj.job
+        mode = make_mode(job.mode, path, job.mode_config, job.stiffness)
+        self.reference = JobReference(Approach(path.q[0], dur, job.stiffness), mode)
+        self.reference.start(self._t, q)
+        ctrl.reset(q)
+        self.supervisor.reset_timers()
+
+    def _enter_paused(self, tr: Transition) -> None:
+        self._paused_at = self._t
+        f = self._frozen
+        if self._ref is not None:
+            f.q[:] = self._ref.q
+            f.stiffness = self._ref.stiffness
+        else:
+            f.q[:] = self.estimator.q
+        f.qd.fill(0.0)
+        f.qdd.fill(0.0)
+
+    def _enter_stop(self, tr: Transition) -> None:
+        self.stop_policy.begin(self._t)
+
+    def _enter_fault(self, tr: Transition) -> None:
+        with contextlib.suppress(Exception):
+            self.hw.deactivate()
+        self.estimator.reset(None)
+
+    def _fault(self, exc: BaseException) -> None:
+        self.sm.fire(Command.FAULT, self._t, f"hardware fault: {exc}")
+
+    # ------------------------------------------------------------------ during actions
+
+    def _during_closed(self) -> FloatArray:
+        self._u.fill(np.nan)
+        self._duty.fill(0.0)
+        return self._duty
+
+    def _during_stop(self) -> FloatArray:
+        self._u.fill(np.nan)
+        sensors_ok = not (_SENSOR_RULES & self._alarms)
+        qd = self.estimator.qd
+        out = self.stop_policy.duty(self._t, (float(qd[0]), float(qd[1])), sensors_ok)
+        self._duty[:] = out
+        return self._duty
+
+    def _during_run(self) -> FloatArray:
+        ctrl, ref_gen = self.controller, self.reference
+        assert ctrl is not None and ref_gen is not None
+        q, qd = self.estimator.q, self.estimator.qd
+        if self.state is State.PAUSED:
+            r = self._frozen
+        else:
+            r = ref_gen.update(self._t, q, qd)
+            if r.done and not ref_gen.in_approach:
+                self._complete_pending = True
+        self._ref = r
+        p = self._reading_pressure
+        inp = ControlInput(self._t, self.dt, r.q, r.qd, r.qdd, q, qd, p, r.stiffness)
+        try:
+            u = ctrl.update(inp)
+            self._u[:] = u
+        except (ValueError, FloatingPointError, ArithmeticError):
+            self._u.fill(np.nan)  # closes the valves; the supervisor sees the stall
+        couple_to_duty(self._u, out=self._duty)
+        return self._duty
+
+    # ------------------------------------------------------------------ the tick
+
+    _reading_pressure: FloatArray | None = None
+
+    def tick(
+        self, t: float | None = None, period_s: float | None = None, compute_s: float | None = None
+    ) -> TelemetryRecord:
+        """One loop cycle at session time ``t`` (default: now). ``period_s`` / ``compute_s``
+        (time since the previous tick's start, the previous tick's compute time) feed the
+        loop-overrun rule; :meth:`run` supplies them."""
+        with self._lock:
+            c0 = time.perf_counter()
+            t = self.now() if t is None else t
+            self._t = t
+            self._seq += 1
+            ctx = self._ctx
+            ctx.period_s = self.dt if period_s is None else period_s
+            ctx.compute_s = 0.0 if compute_s is None else compute_s
+            if self.state is State.FAULT:
+                return self._closed_tick(t)
+            try:
+                reading = self.hw.read(t, self.dt)
+            except HardwareFault as exc:
+                self._fault(exc)
+                return self._closed_tick(t)
+            duty = self.process(
+                reading.t, reading.q, reading.volts, reading.pressure, reading.supply_pressure
+            )
+            try:
+                self.hw.write(t, self.dt, ValveCommand(duty.copy()))
+            except HardwareFault as exc:
+                self._fault(exc)
+                self.record.duty.fill(0.0)
+            self.record.compute_s = time.perf_counter() - c0
+            self._publish()
+            return self.record
+
+    def process(
+        self,
+        reading_t: float,
+        q_meas: FloatArray,
+        volts: FloatArray,
+        pressure: FloatArray | None,
+        supply: float | None,
+    ) -> FloatArray:
+        """estimate -> control -> safety -> valve mapping -> telemetry record, for one sample
+        (no hardware I/O). Returns the duties (8,) to write; owned by the runtime."""
+        t = self._t
+        # estimate
+        prev = self._prev_reading_t
+        dtm = reading_t - prev if prev is not None and reading_t > prev else self.dt
+        self._prev_reading_t = reading_t
+        qh, qdh = self.estimator.update(q_meas, dtm)
+        self._reading_pressure = pressure
+        self._ticked = True
+        # control
+        self.sm.during()
+        duty = self._duty
+        # safety
+        ctx = self._ctx
+        ctx.t = t
+        ctx.motion = self.sm.state in (State.RUNNING, State.PAUSED)
+        ctx.reading_t = reading_t
+        ctx.q = (float(q_meas[0]), float(q_meas[1]))
+        ctx.volts = (float(volts[0]), float(volts[1]))
+        ctx.pressure = (
+            None
+            if pressure is None
+            else (float(pressure[0]), float(pressure[1]), float(pressure[2]), float(pressure[3]))
+        )
+        ctx.supply = supply
+        ctx.qh = (float(qh[0]), float(qh[1]))
+        ctx.qdh = (float(qdh[0]), float(qdh[1]))
+        r = self._ref if ctx.motion else None
+        ctx.q_ref = None if r is None else (float(r.q[0]), float(r.q[1]))
+        u = self._u
+        ctx.u = None if not ctx.motion else (float(u[0]), float(u[1]), float(u[2]), float(u[3]))
+        ctx.last_heartbeat = self._last_hb
+        sup = self.supervisor
+        breaches = sup.evaluate(ctx)
+        if breaches:
+            self._alarm(breaches)
+        elif self._alarms:
+            self._alarms = frozenset()
+        if sup.stop and self.sm.state in _ARMABLE:
+            msg = "; ".join(b.message for b in breaches if b.stops)
+            self.sm.fire(Command.PROTECTIVE_STOP, t, msg)
+            self.sm.during()  # the stop command replaces the controller's on this tick
+        if self._estop_pending:
+            self._estop("e-stop command (during a tick)")
+            self.sm.during()
+        elif self._complete_pending and self.sm.state is State.RUNNING:
+            self._complete_pending = False
+            self.sm.fire(Command.COMPLETE, t, "job finished")
+        self._complete_pending = False
+        # telemetry record (copied in place: no allocation)
+        self.record.fill(
+            t,
+            self._seq,
+            None if r is None else r.q,
+            qh,
+            qdh,
+            q_meas,
+            pressure,
+            duty,
+            self._u,
+            sup.flags,
+            breaches,
+        )
+        return duty
+
+    def _closed_tick(self, t: float) -> TelemetryRecord:
+        self._u.fill(np.nan)
+        self._duty.fill(0.0)
+        self.record.clear(t, self._seq)
+        self._publish()
+        return self.record
+
+    def _publish(self) -> None:
+        rec = self.record
+        st = self.sm.state
+        rec.state = st.value
+        vj = self.job
+        rec.mode = "" if vj is None else str(vj.job.mode)
+        rec.job_id = "" if vj is None else vj.job_id
+        if st in (State.HOLDING, State.ESTOPPED):
+            rec.phase = self.stop_policy.phase.value
+        elif st in (State.RUNNING, State.PAUSED) and self.reference is not None:
+            rec.phase = self.reference.phase
+        else:
+            rec.phase = ""
+        if self.sink is not None:
+            self.sink(rec)
+
+    def _alarm(self, breaches: tuple[Breach, ...]) -> None:
+        names = frozenset(b.rule for b in breaches)
+        new = names - self._alarms
+        self._alarms = names
+        if new and self.on_event is not None:
+            for b in breaches:
+                if b.rule in new:
+                    self.on_event(
+                        RuntimeEvent(
+                            self._t, "alarm", b.message, self.state, b.severity.value, b.rule
+                        )
+                    )
+
+    def _emit(self, kind: str, message: str) -> None:
+        if self.on_event is not None:
+            self.on_event(RuntimeEvent(self._t, kind, message, self.state))
+
+    def _limits(self, vj: ValidatedJob | None) -> SafetyLimits:
+        m = self.model
+        if vj is None:
+            return limits_for(m, PatientEnvelope.machine(m), m.max_joint_speed, m.max_ee_speed)
+        return limits_for(m, vj.job.envelope, vj.max_joint_speed, vj.max_ee_speed)
+
+    # ------------------------------------------------------------------ the loop
+
+    def run(
+        self,
+        duration: float | None = None,
+        ticks: int | None = None,
+        until: Callable[[Runtime], bool] | None = None,
+    ) -> TimingStats:
+        """Tick at the fixed rate until ``duration`` s, ``ticks`` ticks or ``until(self)``
+        (see :func:`controller.runtime.clock.run_fixed_rate`). Returns :attr:`stats`."""
+        if duration is None and ticks is None and until is None:
+            raise ValueError("run() needs duration, ticks or until")
+        n_max = ticks
+        if duration is not None:
+            n_dur = round(duration / self.dt)
+            n_max = n_dur if n_max is None else min(n_max, n_dur)
+        epoch = self._epoch
+
+        def body(start: float, period: float, last_compute: float) -> bool:
+            self.tick(start - epoch, period, last_compute)
+            return until is not None and until(self)
+
+        run_fixed_rate(self.clock, self.dt, body, self.stats, n_max)
+        return self.stats

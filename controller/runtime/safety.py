@@ -1,0 +1,100 @@
+"""The safety supervisor: evaluated EVERY tick after control and before write.
+
+Each rule is a small named function ``rule(ctx, cfg, mem) -> Breach | None``. A breach of
+severity ``high`` or ``medium`` (IEC 60601-1-8 alarm priorities) disables motion on the same
+tick: the runtime replaces the controller's command by the protective-stop command before it
+writes. ``low`` breaches are warnings (alarm only, the command is kept). The thresholds, their
+defaults and rationale, and the state each rule leads to are in docs/safety.md, one test each.
+
+Units: rad, rad/s, m/s, Pa, s, V. All per-tick arithmetic is on Python floats (two joints,
+four couples): cheaper than numpy for arrays this small.
+"""
+
+from __future__ import annotations
+
+from controller.runtime.rules import RULES, Rule
+from controller.runtime.safety_types import (
+    Breach,
+    SafetyConfig,
+    SafetyContext,
+    SafetyLimits,
+    SafetyMemory,
+    Severity,
+    limits_for,
+)
+
+__all__ = [
+    "RULES",
+    "Breach",
+    "Rule",
+    "SafetyConfig",
+    "SafetyContext",
+    "SafetyLimits",
+    "SafetyMemory",
+    "SafetySupervisor",
+    "Severity",
+    "limits_for",
+    "rule_bit",
+]
+
+_BITS = {name: i for i, (name, _) in enumerate(RULES)}
+
+
+def rule_bit(name: str) -> int:
+    """The telemetry flag bit (1 << index) of rule ``name``."""
+    return 1 << _BITS[name]
+
+
+_EMPTY: tuple[Breach, ...] = ()
+
+
+class SafetySupervisor:
+    """Runs every rule on a :class:`SafetyContext`; remembers the last tick's breaches."""
+
+    def __init__(self, config: SafetyConfig, limits: SafetyLimits) -> None:
+        self.config = config
+        self.limits = limits
+        self.memory = SafetyMemory()
+        self.breaches: tuple[Breach, ...] = _EMPTY
+        self.flags = 0
+        self.stop = False
+
+    def set_limits(self, limits: SafetyLimits) -> None:
+        """Change the caps in force (a job's patient envelope and speed caps)."""
+        self.limits = limits
+
+    def reset_timers(self) -> None:
+        """Forget dwell timers (on entering Running), keeping the previous sensor sample."""
+        mem = self.memory
+        self.memory = SafetyMemory(
+            prev_q=mem.prev_q, prev_reading_t=mem.prev_reading_t, fresh_t=mem.fresh_t
+        )
+
+    def evaluate(self, ctx: SafetyContext) -> tuple[Breach, ...]:
+        """Run every rule; returns the breaches (empty tuple when all is well). Sets
+        :attr:`stop` if any breach disables motion and :attr:`flags` (bit per rule)."""
+        cfg, lim, mem = self.config, self.limits, self.memory
+        found: list[Breach] | None = None
+        flags = 0
+        bit = 1
+        for _name, rule in RULES:
+            b = rule(ctx, cfg, lim, mem)
+            if b is not None:
+                if found is None:
+                    found = [b]
+                else:
+                    found.append(b)
+                flags |= bit
+            bit <<= 1
+        self.flags = flags
+        if found is None:
+            self.breaches = _EMPTY
+            self.stop = False
+        else:
+            self.breaches = tuple(found)
+            self.stop = any(b.stops for b in found)
+        return self.breaches
+
+    def stopping(self) -> tuple[Breach, ...]:
+        """The last tick's breaches that disable motion."""
+        return tuple(b for b in self.breaches if b.stops)
