@@ -30,8 +30,10 @@ __all__ = ["Curve", "LineArcCurve", "SplineCurve", "blended_polyline", "polyline
 
 FloatArray = npt.NDArray[np.float64]
 
-# Sub-intervals per spline segment in the arc-length table, and Gauss-Legendre nodes in each.
-_TABLE_PER_SEGMENT = 32
+# Sub-intervals per spline segment in the arc-length table (at most _TABLE_MAX nodes in all),
+# and Gauss-Legendre nodes in each.
+_TABLE_PER_SEGMENT = 64
+_TABLE_MAX = 200_000
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 # Blends smaller than this are not worth it: the hand stops at the corner instead, m or rad.
 MIN_BLEND_RADIUS = 1e-3
@@ -217,34 +219,48 @@ class SplineCurve(Curve):
         self._d2 = self._pp.derivative(2)
         # Arc-length table: nodes at every knot plus sub-intervals, lengths by Gauss-Legendre.
         nseg = len(u) - 1
-        sub = np.linspace(0.0, 1.0, _TABLE_PER_SEGMENT + 1)
+        per = int(min(_TABLE_PER_SEGMENT, max(16, _TABLE_MAX // nseg)))
+        sub = np.linspace(0.0, 1.0, per + 1)
         un = (u[:-1, None] + np.diff(u)[:, None] * sub[None, :-1]).ravel()
         un = np.concatenate((un, u[-1:]))
         h = np.diff(un)
         xq = un[:-1, None] + h[:, None] * (_GL_X[None, :] + 1.0) / 2.0
         speed_q = np.linalg.norm(np.asarray(self._d1(xq.ravel())), axis=-1).reshape(xq.shape)
+        if float(np.min(speed_q)) < 1e-6 * float(np.mean(speed_q)):
+            raise TrajectoryError(
+                "the spline has a cusp (it stops and turns back); use a polyline there",
+                "waypoints",
+            )
         seg_len = (speed_q @ _GL_W) * h / 2.0
         sn = np.concatenate(([0.0], np.cumsum(seg_len)))
         speed_n = np.maximum(np.linalg.norm(np.asarray(self._d1(un)), axis=-1), 1e-12)
         self._un, self._sn, self._dun = un, sn, 1.0 / speed_n
         self.length = float(sn[-1])
-        self.knots = sn[::_TABLE_PER_SEGMENT].copy()
+        self.knots = sn[::per].copy()
         assert len(self.knots) == nseg + 1
         self.waypoints = pts
 
     def _u_of_s(self, s: FloatArray) -> FloatArray:
-        """Cubic Hermite inverse of the arc-length table (exact at the nodes)."""
+        """Inverse of the arc-length function: a cubic Hermite guess from the table (exact at
+        the nodes), refined by one Newton step on the Gauss-Legendre arc length."""
         sn, un, dun = self._sn, self._un, self._dun
         i = np.clip(np.searchsorted(sn, s, side="right") - 1, 0, len(sn) - 2)
         h = sn[i + 1] - sn[i]
         t = (s - sn[i]) / h
         t2, t3 = t * t, t * t * t
-        out: FloatArray = (
+        u = (
             (2 * t3 - 3 * t2 + 1) * un[i]
             + (t3 - 2 * t2 + t) * h * dun[i]
             + (-2 * t3 + 3 * t2) * un[i + 1]
             + (t3 - t2) * h * dun[i + 1]
         )
+        u = np.clip(u, un[i], un[i + 1])
+        du = u - un[i]
+        xq = un[i][:, None] + du[:, None] * (_GL_X[None, :] + 1.0) / 2.0
+        sp = np.linalg.norm(np.asarray(self._d1(xq.ravel())), axis=-1).reshape(xq.shape)
+        s_u = sn[i] + (sp @ _GL_W) * du / 2.0
+        speed = np.maximum(np.linalg.norm(np.asarray(self._d1(u)), axis=-1), 1e-12)
+        out: FloatArray = np.clip(u - (s_u - s) / speed, un[i], un[i + 1])
         return out
 
     def eval(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

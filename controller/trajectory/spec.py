@@ -72,6 +72,9 @@ MAX_WAYPOINTS = 2000
 MIN_SEGMENT_LENGTH = 1e-4
 #: Smallest joint-space move, rad (about 0.01 deg).
 MIN_JOINT_MOVE = 2e-4
+#: Sharpest turn a spline may take at a waypoint, rad (170 deg); beyond it the curve would
+#: (nearly) double back on itself.
+MAX_SPLINE_TURN = math.radians(170.0)
 _MAX_COORD = 5.0  # m: anything farther from the shoulder is not this robot
 _TWO_PI = 2.0 * math.pi
 
@@ -118,6 +121,21 @@ def _check_spacing(
             raise ValueError(
                 f"point {i} is only {d * scale:.4g} {unit} from point {i - 1}"
                 f" (consecutive points must be at least {min_gap * scale:g} {unit} apart)"
+            )
+
+
+def _check_turns(points: tuple[tuple[float, float], ...], closed: bool, max_turn: float) -> None:
+    """Reject waypoints where the path doubles back (a smooth curve would have a cusp)."""
+    pts = list(points) + ([points[0], points[1]] if closed else [])
+    for i in range(1, len(pts) - 1):
+        ax, ay = pts[i][0] - pts[i - 1][0], pts[i][1] - pts[i - 1][1]
+        bx, by = pts[i + 1][0] - pts[i][0], pts[i + 1][1] - pts[i][1]
+        turn = abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by))
+        if turn > max_turn:
+            raise ValueError(
+                f"the path turns back by {math.degrees(turn):.0f} deg at waypoint"
+                f" {i % len(points)} (at most {math.degrees(max_turn):.0f} deg): a smooth curve"
+                " cannot reverse; use a polyline, which stops at its corners"
             )
 
 
@@ -176,6 +194,14 @@ class JointWaypoints(_Spec):
     @classmethod
     def _spaced(cls, v: tuple[JointPoint, ...]) -> tuple[JointPoint, ...]:
         _check_spacing(v, MIN_JOINT_MOVE, "rad", 1.0)
+        return v
+
+    @field_validator("interpolation")
+    @classmethod
+    def _smooth_ok(cls, v: str, info: ValidationInfo) -> str:
+        pts = info.data.get("waypoints")
+        if v != "stop" and pts is not None:
+            _check_turns(pts, False, MAX_SPLINE_TURN)
         return v
 
 
@@ -283,6 +309,7 @@ class Spline(_Spec):
     @classmethod
     def _spaced(cls, v: tuple[Point, ...]) -> tuple[Point, ...]:
         _check_spacing(v, MIN_SEGMENT_LENGTH, "mm", 1e3)
+        _check_turns(v, False, MAX_SPLINE_TURN)
         return v
 
     @field_validator("closed")
@@ -294,6 +321,8 @@ class Spline(_Spec):
                 raise ValueError("a closed spline needs at least 3 waypoints")
             if _dist(pts[0], pts[-1]) < MIN_SEGMENT_LENGTH:
                 raise ValueError("closed is set but the last waypoint already repeats the first")
+        if v and pts is not None:
+            _check_turns(pts, True, MAX_SPLINE_TURN)
         return v
 
 
