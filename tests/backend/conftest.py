@@ -30,7 +30,7 @@ from typing import Any
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
-from sqlalchemy import create_engine, text
+from sqlalchemy import create_engine, inspect, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session
 
@@ -79,12 +79,11 @@ def postgres_url() -> Iterator[str]:
 
 
 def _truncate_all(url: str) -> None:
-    import backend.models
-
-    names = ", ".join(f'"{t.name}"' for t in backend.models.Base.metadata.sorted_tables)
     eng = create_engine(url)
     with eng.begin() as conn:
-        conn.execute(text(f"TRUNCATE {names} CASCADE"))
+        tables = [t for t in inspect(conn).get_table_names() if t != "alembic_version"]
+        if tables:
+            conn.execute(text("TRUNCATE " + ", ".join(f'"{t}"' for t in tables) + " CASCADE"))
     eng.dispose()
 
 
@@ -181,8 +180,12 @@ def make_clinic(app: FastAPI, name: str, tag: str) -> ClinicWorld:
                 s,
                 app.state.hasher,
                 clinic.id,
-                UserCreate(email=email, full_name=f"{role.title()} {tag.upper()}", role=role,
-                           password=PASSWORD),
+                UserCreate(
+                    email=email,
+                    full_name=f"{role.title()} {tag.upper()}",
+                    role=role,
+                    password=PASSWORD,
+                ),
             )
             people[role] = Person(user.id, email, role)
         key_row, key = create_api_key(s, clinic.id, f"integration {tag}", sorted(SCOPES))
