@@ -26,3 +26,16 @@ ROUTERS: list[APIRouter] = [
 # --- part B (clinical domains): one line per router, e.g. ---------------------------------------
 # from backend.patients.router import router as patients_router
 # ROUTERS.append(patients_router)
+from backend.assessments.router import router as assessments_router  # noqa: E402
+from backend.exercises.router import router as exercises_router  # noqa: E402
+from backend.patients.router import router as patients_router  # noqa: E402
+from backend.plans.router import router as plans_router  # noqa: E402
+from backend.sessions.router import router as sessions_router  # noqa: E402
+from backend.telemetry.router import router as telemetry_router  # noqa: E402
+
+ROUTERS.append(patients_router)
+ROUTERS.append(exercises_router)
+ROUTERS.append(plans_router)
+ROUTERS.append(sessions_router)
+ROUTERS.append(telemetry_router)
+ROUTERS.append(assessments_router)

@@ -62,7 +62,7 @@ class ExerciseRepository(TenantRepository[Exercise]):
         )
         total = self.db.scalar(select(func.count()).select_from(base.subquery()))
         ordered = apply_sort(base, sort, self.sort_fields, default=Exercise.id)
-        rows = self.db.execute(ordered.limit(page.limit).offset(page.offset)).tuples().all()
+        rows = self.db.execute(ordered.limit(page.limit).offset(page.offset)).all()
         return rows, int(total or 0)
 
 

@@ -12,6 +12,7 @@ from backend.core.errors import problem_responses
 from backend.core.pagination import Page, Pagination, sort_param
 from backend.core.security import Principal
 from backend.exercises import service
+from backend.exercises.preview import PreviewRequest, PreviewResult, preview
 from backend.exercises.schemas import (
     ControllerName,
     ExerciseCreate,
@@ -140,3 +141,21 @@ def get_version(
     db: DbSession, principal: Reader, exercise_id: uuid.UUID, version: VersionNo
 ) -> ExerciseVersionRead:
     return ExerciseVersionRead.of(service.get_version(db, principal, exercise_id, version))
+
+
+@router.post(
+    "/preview",
+    response_model=PreviewResult,
+    summary="Check an exercise against the robot (and a patient) and sample it for drawing",
+    description=(
+        "Plans the trajectory with the robot model and, given `patient_id`, the patient's range"
+        " of motion, speed cap and arm weight. Returns every feasibility violation (kind,"
+        " sample index, time, worst value, limit, plain-language message) and the path (mm)"
+        " and joint angles (deg) at `max_points` evenly spaced times. Nothing is stored."
+    ),
+    responses=problem_responses(404),
+)
+def preview_exercise(
+    request: Request, db: DbSession, principal: Reader, body: PreviewRequest
+) -> PreviewResult:
+    return preview(db, principal, body, request)

@@ -48,6 +48,9 @@ __all__ = [
     "TherapySession",
 ]
 
+# Nullable JSON columns store SQL NULL for None (not the JSON literal null).
+NullableJSON = JSON(none_as_null=True)
+
 SEXES = ("female", "male", "other", "unknown")  # FHIR administrative gender
 AFFECTED_SIDES = ("left", "right", "both")
 EXERCISE_MODES = ("passive", "active-constrained", "active-assistive")
@@ -199,7 +202,7 @@ class TherapySession(UUIDPk, Timestamps, TenantMixin, Base):
     pain_before: Mapped[int | None] = mapped_column(Integer, default=None)
     pain_after: Mapped[int | None] = mapped_column(Integer, default=None)
     notes: Mapped[str] = mapped_column(Text, default="")
-    summary: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    summary: Mapped[dict[str, Any] | None] = mapped_column(NullableJSON, default=None)
     telemetry_samples: Mapped[int] = mapped_column(BigInteger, default=0)
 
 
@@ -218,7 +221,7 @@ class SessionEvent(UUIDPk, TenantMixin, Base):
     kind: Mapped[str] = mapped_column(String(20))
     priority: Mapped[str] = mapped_column(String(10), default="info")
     message: Mapped[str] = mapped_column(String(1000), default="")
-    data: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    data: Mapped[dict[str, Any] | None] = mapped_column(NullableJSON, default=None)
     source: Mapped[str] = mapped_column(String(20), default="console")
     actor_id: Mapped[str | None] = mapped_column(String(64), default=None)
 
@@ -272,11 +275,11 @@ class Assessment(UUIDPk, Timestamps, TenantMixin, Base):
     )
     assessed_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
     fma_ue_total: Mapped[int | None] = mapped_column(Integer, default=None)
-    fma_ue_items: Mapped[dict[str, int] | None] = mapped_column(JSON, default=None)
-    ashworth: Mapped[dict[str, str] | None] = mapped_column(JSON, default=None)
+    fma_ue_items: Mapped[dict[str, int] | None] = mapped_column(NullableJSON, default=None)
+    ashworth: Mapped[dict[str, str] | None] = mapped_column(NullableJSON, default=None)
     pain_before: Mapped[int | None] = mapped_column(Integer, default=None)
     pain_after: Mapped[int | None] = mapped_column(Integer, default=None)
-    rom: Mapped[dict[str, float] | None] = mapped_column(JSON, default=None)
+    rom: Mapped[dict[str, float] | None] = mapped_column(NullableJSON, default=None)
     rom_applied_at: Mapped[dt.datetime | None] = mapped_column(default=None)
     rom_applied_by_id: Mapped[uuid.UUID | None] = mapped_column(
         ForeignKey("users.id", ondelete="SET NULL"), default=None

@@ -1,0 +1,111 @@
+"""SQL for therapy sessions and their events (scoped by clinic)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import uuid
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+from sqlalchemy import ColumnElement, select
+
+from backend.core.errors import NotFoundError
+from backend.core.pagination import PageParams, SortSpec
+from backend.core.repository import TenantRepository
+from backend.models import Robot, User
+from backend.models.clinical import ExerciseVersion, SessionEvent, TherapySession
+
+__all__ = ["EventRepository", "SessionRepository"]
+
+
+class SessionRepository(TenantRepository[TherapySession]):
+    model = TherapySession
+    not_found_name = "session"
+    sort_fields: ClassVar[dict[str, Any]] = {
+        "scheduled_at": TherapySession.scheduled_at,
+        "started_at": TherapySession.started_at,
+        "created_at": TherapySession.created_at,
+        "status": TherapySession.status,
+    }
+
+    def get_for_update(self, session_id: uuid.UUID) -> TherapySession:
+        """The session, row-locked until the transaction ends (PostgreSQL; SQLite writers are
+        serialised anyway). 404 for other clinics' sessions."""
+        stmt = self.select(TherapySession.id == session_id).with_for_update()
+        s = self.db.scalars(stmt).one_or_none()
+        if s is None:
+            raise NotFoundError(f"session {session_id} not found")
+        return s
+
+    def filters(
+        self,
+        *,
+        patient_id: uuid.UUID | None = None,
+        status: Sequence[str] | None = None,
+        robot_id: uuid.UUID | None = None,
+        therapist_id: uuid.UUID | None = None,
+        exercise_id: uuid.UUID | None = None,
+        plan_id: uuid.UUID | None = None,
+        date_from: dt.datetime | None = None,
+        date_to: dt.datetime | None = None,
+    ) -> list[ColumnElement[bool]]:
+        where: list[ColumnElement[bool]] = []
+        if patient_id is not None:
+            where.append(TherapySession.patient_id == patient_id)
+        if status:
+            where.append(TherapySession.status.in_(list(status)))
+        if robot_id is not None:
+            where.append(TherapySession.robot_id == robot_id)
+        if therapist_id is not None:
+            where.append(TherapySession.therapist_id == therapist_id)
+        if plan_id is not None:
+            where.append(TherapySession.plan_id == plan_id)
+        if exercise_id is not None:
+            sub = select(ExerciseVersion.id).where(
+                ExerciseVersion.clinic_id == self.clinic_id,
+                ExerciseVersion.exercise_id == exercise_id,
+            )
+            where.append(TherapySession.exercise_version_id.in_(sub))
+        if date_from is not None:
+            where.append(TherapySession.scheduled_at >= date_from)
+        if date_to is not None:
+            where.append(TherapySession.scheduled_at < date_to)
+        return where
+
+    def versions_of(self, ids: Sequence[uuid.UUID]) -> dict[uuid.UUID, ExerciseVersion]:
+        if not ids:
+            return {}
+        stmt = select(ExerciseVersion).where(
+            ExerciseVersion.clinic_id == self.clinic_id, ExerciseVersion.id.in_(list(ids))
+        )
+        return {v.id: v for v in self.db.scalars(stmt)}
+
+    def robot(self, robot_id: uuid.UUID) -> Robot | None:
+        stmt = select(Robot).where(Robot.clinic_id == self.clinic_id, Robot.id == robot_id)
+        return self.db.scalars(stmt).one_or_none()
+
+    def user(self, user_id: uuid.UUID) -> User | None:
+        stmt = select(User).where(User.clinic_id == self.clinic_id, User.id == user_id)
+        return self.db.scalars(stmt).one_or_none()
+
+
+class EventRepository(TenantRepository[SessionEvent]):
+    model = SessionEvent
+    not_found_name = "session event"
+    sort_fields: ClassVar[dict[str, Any]] = {"at": SessionEvent.at, "t": SessionEvent.t}
+
+    def of_session(
+        self,
+        session_id: uuid.UUID,
+        page: PageParams,
+        sort: SortSpec | None,
+        *,
+        kind: Sequence[str] | None = None,
+        priority: Sequence[str] | None = None,
+    ) -> tuple[Sequence[SessionEvent], int]:
+        where: list[ColumnElement[bool]] = [SessionEvent.session_id == session_id]
+        if kind:
+            where.append(SessionEvent.kind.in_(list(kind)))
+        if priority:
+            where.append(SessionEvent.priority.in_(list(priority)))
+        return self.list(page, sort, *where)

@@ -1,0 +1,211 @@
+"""``/api/v1/sessions``: therapy sessions, their lifecycle and their events.
+
+Transitions: ``POST /sessions/{id}/start|pause|resume|complete|stop|estop|abort``; an illegal
+one answers 409 naming the current state (see ``backend.sessions.state``)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import uuid
+from typing import Annotated
+
+from fastapi import APIRouter, Body, Depends, Query, Request, Response, status
+
+from backend.core.deps import DbSession, require_scope
+from backend.core.errors import problem_responses
+from backend.core.pagination import Page, Pagination, sort_param
+from backend.core.security import Principal
+from backend.sessions import service
+from backend.sessions.schemas import (
+    EventCreate,
+    EventKind,
+    EventRead,
+    Priority,
+    SessionCreate,
+    SessionRead,
+    SessionUpdate,
+    Status,
+    TransitionIn,
+)
+from backend.sessions.state import SessionAction
+
+router = APIRouter(
+    prefix="/sessions", tags=["sessions"], responses=problem_responses(401, 403, 422)
+)
+
+Reader = Annotated[Principal, Depends(require_scope("read:sessions"))]
+Writer = Annotated[Principal, Depends(require_scope("write:sessions"))]
+SessionSort = sort_param(["scheduled_at", "started_at", "created_at", "status"], "-scheduled_at")
+EventSort = sort_param(["at", "t"], default="at")
+
+
+@router.get("", response_model=Page[SessionRead], summary="List sessions")
+def list_sessions(
+    request: Request,
+    db: DbSession,
+    principal: Reader,
+    page: Pagination,
+    sort: SessionSort,
+    patient_id: uuid.UUID | None = None,
+    status: Annotated[list[Status] | None, Query(description="One or more states")] = None,
+    robot_id: uuid.UUID | None = None,
+    therapist_id: uuid.UUID | None = None,
+    exercise_id: uuid.UUID | None = None,
+    plan_id: uuid.UUID | None = None,
+    date_from: Annotated[
+        dt.datetime | None, Query(description="scheduled_at >= this (ISO 8601, UTC if no zone)")
+    ] = None,
+    date_to: Annotated[
+        dt.datetime | None, Query(description="scheduled_at < this (ISO 8601, UTC if no zone)")
+    ] = None,
+) -> Page[SessionRead]:
+    rows, total = service.list_sessions(
+        db, principal, page, sort, request,
+        patient_id=patient_id, status=status, robot_id=robot_id, therapist_id=therapist_id,
+        exercise_id=exercise_id, plan_id=plan_id,
+        date_from=_utc(date_from), date_to=_utc(date_to),
+    )  # fmt: skip
+    return Page[SessionRead](
+        items=[SessionRead.of(s, v) for s, v in rows],
+        total=total,
+        limit=page.limit,
+        offset=page.offset,
+    )
+
+
+def _utc(t: dt.datetime | None) -> dt.datetime | None:
+    return t.replace(tzinfo=dt.UTC) if t is not None and t.tzinfo is None else t
+
+
+@router.post(
+    "",
+    response_model=SessionRead,
+    status_code=status.HTTP_201_CREATED,
+    summary="Plan a session (freezes the exercise version it uses)",
+)
+def create_session(
+    request: Request, db: DbSession, principal: Writer, body: SessionCreate
+) -> SessionRead:
+    return SessionRead.of(*service.create_session(db, principal, body, request))
+
+
+@router.get(
+    "/{session_id}",
+    response_model=SessionRead,
+    summary="Read a session",
+    responses=problem_responses(404),
+)
+def get_session(
+    request: Request, db: DbSession, principal: Reader, session_id: uuid.UUID
+) -> SessionRead:
+    return SessionRead.of(*service.get_session(db, principal, session_id, request))
+
+
+@router.patch(
+    "/{session_id}",
+    response_model=SessionRead,
+    summary="Update a session's notes, outcome, pain scores (robot and time while planned)",
+    responses=problem_responses(404, 409),
+)
+def update_session(
+    request: Request,
+    db: DbSession,
+    principal: Writer,
+    session_id: uuid.UUID,
+    body: SessionUpdate,
+) -> SessionRead:
+    return SessionRead.of(*service.update_session(db, principal, session_id, body, request))
+
+
+@router.delete(
+    "/{session_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    response_class=Response,
+    summary="Delete a session that never started",
+    responses=problem_responses(404, 409),
+)
+def delete_session(
+    request: Request, db: DbSession, principal: Writer, session_id: uuid.UUID
+) -> Response:
+    service.delete_session(db, principal, session_id, request)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+_DESCRIPTIONS = {
+    SessionAction.START: "planned -> running",
+    SessionAction.PAUSE: "running -> paused",
+    SessionAction.RESUME: "paused -> running",
+    SessionAction.COMPLETE: "running -> completed",
+    SessionAction.STOP: "running | paused -> stopped (a 'stop' event is recorded)",
+    SessionAction.ESTOP: "running | paused -> stopped (a high-priority 'estop' event)",
+    SessionAction.ABORT: "planned | running | paused -> aborted",
+}
+
+
+def _transition_route(action: SessionAction) -> None:
+    def endpoint(
+        request: Request,
+        db: DbSession,
+        principal: Writer,
+        session_id: uuid.UUID,
+        body: Annotated[TransitionIn | None, Body()] = None,
+    ) -> SessionRead:
+        b = body or TransitionIn()
+        s, v = service.apply_action(
+            db, service.Actor.of(principal), session_id, action, request,
+            message=b.message, outcome=b.outcome, pain_after=b.pain_after,
+        )  # fmt: skip
+        return SessionRead.of(s, v)
+
+    endpoint.__name__ = f"{action.value}_session"
+    router.add_api_route(
+        f"/{{session_id}}/{action.value}",
+        endpoint,
+        methods=["POST"],
+        response_model=SessionRead,
+        summary=f"{action.value.capitalize()} a session ({_DESCRIPTIONS[action]})",
+        responses=problem_responses(404, 409),
+    )
+
+
+for _action in SessionAction:
+    _transition_route(_action)
+
+
+@router.get(
+    "/{session_id}/events",
+    response_model=Page[EventRead],
+    summary="List a session's events",
+    responses=problem_responses(404),
+)
+def list_events(
+    request: Request,
+    db: DbSession,
+    principal: Reader,
+    session_id: uuid.UUID,
+    page: Pagination,
+    sort: EventSort,
+    kind: Annotated[list[EventKind] | None, Query()] = None,
+    priority: Annotated[list[Priority] | None, Query()] = None,
+) -> Page[EventRead]:
+    items, total = service.list_events(
+        db, principal, session_id, page, sort, request, kind=kind, priority=priority
+    )
+    return Page.build(items, total, page, EventRead)
+
+
+@router.post(
+    "/{session_id}/events",
+    response_model=EventRead,
+    status_code=status.HTTP_201_CREATED,
+    summary="Record an event (note, alarm, limit hit, fault)",
+    responses=problem_responses(404),
+)
+def add_event(
+    request: Request,
+    db: DbSession,
+    principal: Writer,
+    session_id: uuid.UUID,
+    body: EventCreate,
+) -> EventRead:
+    return EventRead.model_validate(service.add_event(db, principal, session_id, body, request))

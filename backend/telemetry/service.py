@@ -1,0 +1,311 @@
+"""Telemetry ingest (:func:`store_batch`) and time-window queries with LTTB downsampling
+(:func:`query_window`). Services never commit.
+
+Storage invariants (``backend.models.clinical.TelemetryChunk``):
+
+- a session's chunks never overlap in ``seq``: ``[seq_start, seq_end]`` belongs to one chunk,
+  and a sample whose ``seq`` falls in a stored range counts as already stored (replays after a
+  reconnect may resend overlapping batches: they are dropped, never duplicated);
+- small batches are appended to the chunk just before them when they continue it (next
+  ``seq``, same channels, no long time gap) while it holds fewer than :data:`CHUNK_MAX`
+  samples, so the robot may send batches of any size and storage stays compact; larger
+  batches are split into chunks of :data:`CHUNK_MAX` samples. A batch that arrives early
+  (after a gap) gets its own chunk, and the missing batch fills the gap when it comes.
+
+Ingest per session is serialised by a row lock on the session (PostgreSQL; SQLite writers are
+serialised by ``BEGIN IMMEDIATE``).
+"""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from backend.core.errors import ConflictError
+from backend.models.clinical import TelemetryChunk, TherapySession
+from backend.sessions.repository import SessionRepository
+from backend.sessions.state import TERMINAL, SessionStatus
+from backend.telemetry.channels import CHANNEL_BY_NAME
+from backend.telemetry.codec import CODEC_VERSION, SampleBlock, decode_chunk, encode_chunk
+from backend.telemetry.lttb import lttb_indices, lttb_indices_multi
+from backend.telemetry.metrics import session_summary
+from backend.telemetry.repository import ChunkRepository
+
+__all__ = [
+    "CHUNK_MAX",
+    "ChannelSeries",
+    "IngestResult",
+    "Window",
+    "load_block",
+    "query_window",
+    "store_batch",
+    "summarise_session",
+]
+
+CHUNK_MAX = 2048  # samples per chunk (about 4 s at 500 Hz)
+MERGE_MAX_GAP_S = 2.0  # a batch more than this after the previous chunk starts a new chunk
+
+
+@dataclass(frozen=True, slots=True)
+class IngestResult:
+    """``received`` samples, of which ``stored`` were new and ``duplicates`` already stored;
+    ``chunks_created`` / ``chunks_extended``; ``through_seq``: every seq from the session's
+    first stored one up to this is stored (no gap), what a controller may consider
+    acknowledged; ``max_seq``: the highest stored seq."""
+
+    received: int
+    stored: int
+    duplicates: int
+    chunks_created: int
+    chunks_extended: int
+    through_seq: int | None
+    max_seq: int | None
+
+
+def _mask(names: Sequence[str]) -> int:
+    m = 0
+    for name in names:
+        m |= 1 << CHANNEL_BY_NAME[name].id
+    return m
+
+
+def _present(block: SampleBlock) -> SampleBlock:
+    """Drop channels that are NaN for every sample (not measured)."""
+    keep = {k: v for k, v in block.values.items() if not bool(np.all(np.isnan(v)))}
+    return SampleBlock(block.seq, block.t, keep)
+
+
+def _normalise(block: SampleBlock) -> SampleBlock:
+    """Sort by seq and drop repeated seqs within the batch (first occurrence kept)."""
+    _, first = np.unique(block.seq, return_index=True)
+    if first.shape[0] == block.n and bool(np.all(np.diff(block.seq) > 0)):
+        return block
+    idx = np.sort(first)
+    idx = idx[np.argsort(block.seq[idx], kind="stable")]
+    return SampleBlock(block.seq[idx], block.t[idx], {k: v[idx] for k, v in block.values.items()})
+
+
+def _write_chunk(repo: ChunkRepository, session_id: uuid.UUID, block: SampleBlock) -> None:
+    repo.add(
+        TelemetryChunk(
+            session_id=session_id,
+            seq_start=int(block.seq[0]),
+            seq_end=int(block.seq[-1]),
+            t_start=float(block.t.min()),
+            t_end=float(block.t.max()),
+            n=block.n,
+            codec=CODEC_VERSION,
+            channels=_mask(list(block.values)),
+            blob=encode_chunk(block),
+        )
+    )
+
+
+def store_batch(
+    db: Any, session_id: uuid.UUID, samples: SampleBlock, *, clinic_id: uuid.UUID
+) -> IngestResult:
+    """Store ``samples`` of a session of ``clinic_id`` idempotently (see module doc).
+
+    Raises :class:`backend.telemetry.codec.CodecError` (a ValueError naming the channel) for
+    invalid samples, NotFoundError for another clinic's session and ConflictError if the
+    session has not started."""
+    srepo = SessionRepository(db, clinic_id)
+    session = srepo.get_for_update(session_id)
+    if session.status == SessionStatus.PLANNED.value:
+        raise ConflictError("the session has not started; start it before sending telemetry")
+    block = _normalise(samples)
+    block.validate()
+    received = block.n
+    if received == 0:
+        return IngestResult(0, 0, 0, 0, 0, *_through(db, clinic_id, session_id))
+    block = _present(block)
+    repo = ChunkRepository(db, clinic_id)
+    chunks = repo.around(session_id, int(block.seq[0]), int(block.seq[-1]))
+    seq = block.seq
+    covered = np.zeros(received, dtype=bool)
+    for c in chunks:
+        lo = np.searchsorted(seq, c.seq_start, side="left")
+        hi = np.searchsorted(seq, c.seq_end, side="right")
+        covered[lo:hi] = True
+    fresh = block.select(~covered)
+    created = extended = 0
+    if fresh.n:
+        starts = np.array([c.seq_start for c in chunks], dtype=np.int64)
+        group = np.searchsorted(starts, fresh.seq, side="right")  # index of the next chunk
+        mask = _mask(list(fresh.values))
+        for g in np.unique(group):
+            part = fresh.select(group == g)
+            prev = chunks[g - 1] if g > 0 else None
+            if (
+                prev is not None
+                and prev.n < CHUNK_MAX
+                and prev.channels == mask
+                and int(part.seq[0]) == prev.seq_end + 1
+                and float(part.t[0]) - prev.t_end <= MERGE_MAX_GAP_S
+            ):
+                room = CHUNK_MAX - prev.n
+                head = part.select(np.arange(part.n) < room)
+                merged = SampleBlock.concat([decode_chunk(prev.blob), head])
+                prev.seq_end = int(merged.seq[-1])
+                prev.t_start = float(merged.t.min())
+                prev.t_end = float(merged.t.max())
+                prev.n = merged.n
+                prev.blob = encode_chunk(merged)
+                extended += 1
+                part = part.select(np.arange(part.n) >= room)
+            for k in range(0, part.n, CHUNK_MAX):
+                piece = part.select((np.arange(part.n) >= k) & (np.arange(part.n) < k + CHUNK_MAX))
+                _write_chunk(repo, session_id, piece)
+                created += 1
+        db.flush()
+    stored = fresh.n
+    session.telemetry_samples = int(session.telemetry_samples or 0) + stored
+    if stored and SessionStatus(session.status) in TERMINAL and session.summary is not None:
+        session.summary = {**session.summary, "stale": True}
+    return IngestResult(
+        received, stored, received - stored, created, extended, *_through(db, clinic_id, session_id)
+    )
+
+
+def _through(db: Any, clinic_id: uuid.UUID, session_id: uuid.UUID) -> tuple[int | None, int | None]:
+    """(end of the gap-free run from the first stored seq, highest stored seq)."""
+    ranges = ChunkRepository(db, clinic_id).ranges(session_id)
+    if not ranges:
+        return None, None
+    through = ranges[0][1]
+    for start, end in ranges[1:]:
+        if start != through + 1:
+            break
+        through = end
+    return through, max(end for _, end in ranges)
+
+
+def load_block(
+    db: Any,
+    clinic_id: uuid.UUID,
+    session_id: uuid.UUID,
+    channels: Sequence[str] | None = None,
+    t_from: float | None = None,
+    t_to: float | None = None,
+) -> SampleBlock:
+    """Decoded samples of a session (optionally only ``channels`` and a time window), sorted by
+    seq. A channel missing from some chunks is NaN there; one missing everywhere is absent."""
+    rows = ChunkRepository(db, clinic_id).in_window(session_id, t_from, t_to)
+    blocks = [decode_chunk(r[4], channels) for r in rows]
+    if not blocks:
+        return SampleBlock(np.empty(0, np.int64), np.empty(0), {})
+    names = sorted({k for b in blocks for k in b.values}, key=lambda k: CHANNEL_BY_NAME[k].id)
+    for b in blocks:
+        for k in names:
+            if k not in b.values:
+                b.values[k] = np.full(b.n, np.nan)
+    out = SampleBlock.concat(blocks)
+    order = np.argsort(out.seq, kind="stable")
+    if not bool(np.all(np.diff(order) == 1)):
+        out = SampleBlock(
+            out.seq[order], out.t[order], {k: v[order] for k, v in out.values.items()}
+        )
+    if t_from is not None or t_to is not None:
+        keep = np.ones(out.n, dtype=bool)
+        if t_from is not None:
+            keep &= out.t >= t_from
+        if t_to is not None:
+            keep &= out.t <= t_to
+        out = out.select(keep)
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class ChannelSeries:
+    """One channel in a window: ``t`` (s) and ``v`` (SI ``unit``), at most ``max_points``;
+    ``min`` / ``max`` over every sample of the window (not only the kept points)."""
+
+    name: str
+    unit: str
+    t: list[float]
+    v: list[float]
+    min: float | None
+    max: float | None
+    downsampled: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Window:
+    t_from: float | None
+    t_to: float | None
+    samples: int
+    max_points: int
+    channels: list[ChannelSeries]
+
+
+def _series(name: str, t: np.ndarray, v: np.ndarray, idx: np.ndarray | None) -> ChannelSeries:
+    finite = v[np.isfinite(v)]
+    tt, vv = (t, v) if idx is None else (t[idx], v[idx])
+    return ChannelSeries(
+        name=name,
+        unit=CHANNEL_BY_NAME[name].unit,
+        t=[round(float(x), 6) for x in tt],
+        v=[float(x) for x in vv],
+        min=float(finite.min()) if finite.size else None,
+        max=float(finite.max()) if finite.size else None,
+        downsampled=idx is not None,
+    )
+
+
+def query_window(
+    db: Any,
+    clinic_id: uuid.UUID,
+    session_id: uuid.UUID,
+    *,
+    channels: Sequence[str],
+    t_from: float | None = None,
+    t_to: float | None = None,
+    max_points: int = 1000,
+) -> Window:
+    """Samples of ``channels`` in ``[t_from, t_to]`` s, each downsampled by LTTB to at most
+    ``max_points`` points (first and last kept; NaN samples skipped)."""
+    block = load_block(db, clinic_id, session_id, channels, t_from, t_to)
+    out: list[ChannelSeries] = []
+    t = block.t
+    dense = [
+        k for k in channels if k in block.values and bool(np.all(np.isfinite(block.values[k])))
+    ]
+    if dense and block.n > max_points:
+        idx = lttb_indices_multi(t, np.vstack([block.values[k] for k in dense]), max_points)
+        picked = dict(zip(dense, idx, strict=True))
+    else:
+        picked = {}
+    for name in channels:
+        if name not in block.values:
+            continue
+        v = block.values[name]
+        if name in picked:
+            out.append(_series(name, t, v, picked[name]))
+            continue
+        ok = np.isfinite(v)
+        tt, vv = t[ok], v[ok]
+        if tt.shape[0] > max_points:
+            out.append(_series(name, tt, vv, lttb_indices(tt, vv, max_points)))
+        else:
+            out.append(_series(name, tt, vv, None))
+    return Window(t_from, t_to, block.n, max_points, out)
+
+
+def summarise_session(
+    db: Any, clinic_id: uuid.UUID, session_id: uuid.UUID
+) -> dict[str, Any] | None:
+    """:func:`backend.telemetry.metrics.session_summary` of the stored telemetry (None if
+    there is none)."""
+    block = load_block(db, clinic_id, session_id)
+    if block.n == 0:
+        return None
+    return session_summary(block)
+
+
+def session_is(db: Any, clinic_id: uuid.UUID, session_id: uuid.UUID) -> TherapySession:
+    """The session (404 for other clinics')."""
+    return SessionRepository(db, clinic_id).get_or_404(session_id)
