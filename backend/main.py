@@ -100,20 +100,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     _mount_spa(app)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
-    route_limits.extend(_route_body_limits(app))
+    route_limits.extend(_route_body_limits(ROUTERS, API_PREFIX))
     return app
 
 
-def _route_body_limits(app: FastAPI) -> list[tuple[re.Pattern[str], int]]:
-    """Routes declaring ``openapi_extra=body_limit(n)`` get their own body limit (read from
-    the OpenAPI document, where the extra lands, so nested routers need no special walk)."""
+def _route_body_limits(routers: list[Any], prefix: str) -> list[tuple[re.Pattern[str], int]]:
+    """Routes declaring ``openapi_extra=body_limit(n)`` get their own body limit (read from the
+    routers themselves: generating the OpenAPI document here would cost every app start ~1 s)."""
+    from starlette.routing import compile_path
+
     out = []
-    for path, item in app.openapi().get("paths", {}).items():
-        limits = [op.get(BODY_LIMIT_KEY) for op in item.values() if isinstance(op, dict)]
-        limit = max((int(x) for x in limits if x), default=0)
-        if limit:
-            regex = "^" + re.sub(r"\\{[^}]+\\}", "[^/]+", re.escape(path)) + "/?$"
-            out.append((re.compile(regex), limit))
+    for router in routers:
+        for route in getattr(router, "routes", []):
+            extra = getattr(route, "openapi_extra", None) or {}
+            limit = extra.get(BODY_LIMIT_KEY)
+            if limit:
+                regex, _, _ = compile_path(prefix + route.path)
+                out.append((regex, int(limit)))
     return out
 
 
