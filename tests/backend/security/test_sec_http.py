@@ -104,7 +104,7 @@ def test_non_finite_numbers_are_refused(clients: Any, world: Any, value: str) ->
     rid = r.json()["id"]
     r = clients.a_admin.patch(
         f"/api/v1/robots/{rid}",
-        content=('{"calibration": {"offset": %s}}' % value).encode(),
+        content=('{"calibration": {"offset": ' + value + "}}").encode(),
         headers={"content-type": "application/json"},
     )
     assert _assert_problem(r, 422)["errors"][0]["loc"].startswith("body.calibration")
