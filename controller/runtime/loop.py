@@ -417,6 +417,7 @@ class Runtime:
         self._reading_pressure = pressure
         self._ticked = True
         # control
+        ran = self.sm.state
         self.sm.during()
         duty = self._duty
         # safety
@@ -448,14 +449,17 @@ class Runtime:
         if sup.stop and self.sm.state in _ARMABLE:
             msg = "; ".join(b.message for b in breaches if b.stops)
             self.sm.fire(Command.PROTECTIVE_STOP, t, msg)
-            self.sm.during()  # the stop command replaces the controller's on this tick
         if self._estop_pending:
             self._estop("e-stop command (during a tick)")
-            self.sm.during()
         elif self._complete_pending and self.sm.state is State.RUNNING:
-            self._complete_pending = False
             self.sm.fire(Command.COMPLETE, t, "job finished")
         self._complete_pending = False
+        if self.sm.state is not ran:
+            # a stop (or e-stop, or the end of the job) on this tick: the new state's command
+            # replaces the one computed above, before anything is written
+            self.sm.during()
+            if ctx.pressure is not None:
+                self.supervisor.limit_supply(ctx)
         # telemetry record (copied in place: no allocation)
         self.record.fill(
             t,

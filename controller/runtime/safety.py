@@ -12,6 +12,7 @@ four couples): cheaper than numpy for arrays this small.
 
 from __future__ import annotations
 
+from controller.runtime import rules
 from controller.runtime.rules import RULES, Rule
 from controller.runtime.safety_types import (
     Breach,
@@ -94,6 +95,11 @@ class SafetySupervisor:
             self.breaches = tuple(found)
             self.stop = any(b.stops for b in found)
         return self.breaches
+
+    def limit_supply(self, ctx: SafetyContext) -> None:
+        """Re-apply the pressure-cap supply block to ``ctx.duty`` (after a state change
+        recomputed the duties on the same tick)."""
+        rules.pressure_limit(ctx, self.config, self.limits, self.memory)
 
     def stopping(self) -> tuple[Breach, ...]:
         """The last tick's breaches that disable motion."""
