@@ -147,10 +147,14 @@ class CoreMiddleware:
             request_id_var.reset(token)
 
 
+KNOWN_PREFIXES = frozenset({"/api/v1"})
+
+
 def route_template(scope: Scope) -> str:
     """The matched route's full path template (``/api/v1/robots/{robot_id}``), never the raw
-    path; ``<unmatched>`` when no route matched. Router prefixes (which hold no parameters
-    here) are taken from the leading segments of the raw path."""
+    path; ``<unmatched>`` when no route matched. A router prefix is taken from the leading
+    segments of the raw path only when it is one of :data:`KNOWN_PREFIXES` (so no raw path
+    segment, which could hold a name, ever reaches a log or a metric label)."""
     route = scope.get("route")
     fmt = getattr(route, "path_format", None) or getattr(route, "path", None)
     if not isinstance(fmt, str) or not fmt:
@@ -163,9 +167,7 @@ def route_template(scope: Scope) -> str:
     if extra <= 0:
         return fmt
     prefix = "/".join(segments[: extra + 1])
-    if "{" in prefix or not re.fullmatch(r"[A-Za-z0-9_./\-]*", prefix):
-        return fmt
-    return prefix + fmt
+    return prefix + fmt if prefix in KNOWN_PREFIXES else fmt
 
 
 def _header(scope: Scope, name: bytes) -> str | None:
