@@ -11,8 +11,9 @@ One tick::
 
 ``stiffness`` (ControlInput.stiffness in [0, 1]) raises the common-mode pressure of both
 couples of a joint (co-contraction), which stiffens the joint without changing the torque.
-The law is told the torque the muscles could actually deliver so it can stop integrating when
-the actuator saturates (anti-windup).
+The law is told how far the muscles lag behind the request (model torque at the present
+pressures) so it can stop integrating while the valves are still filling or the request is
+beyond the muscles' capacity (conditional-integration anti-windup).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from controller.control.pressure import PneumaticGuess, PressureLoop, PressureOb
 from controller.model.params import RobotModel
 from controller.model.patient import PatientProfile
 
-__all__ = ["CascadeController", "InnerMode", "TorqueLaw"]
+__all__ = ["CascadeController", "InnerMode", "TorqueLaw", "lagging"]
 
 FloatArray = npt.NDArray[np.float64]
 InnerMode = Literal["auto", "measured", "observer"]
@@ -47,8 +48,16 @@ class TorqueLaw(abc.ABC):
         """tau_fb (2,) N m. e = q_ref - q (rad), ed = qd_ref - qd (rad/s)."""
 
     def saturated(self, excess: FloatArray) -> None:  # noqa: B027 - optional hook
-        """Told after each tick how much torque (2,) N m the actuators could not deliver
-        (requested - achievable; 0 when unsaturated)."""
+        """Told after each tick how far (2,) N m the actuators lag behind the request: the
+        requested torque minus the torque the model gives at the present (measured or
+        estimated) pressures. Large while the valves are still filling or emptying, and when
+        the request is beyond the muscles' capacity: a law should not integrate then."""
+
+
+def lagging(e: float, lag: float, band: float) -> bool:
+    """True when integrating the error e would push further in the direction in which the
+    actuator already lags by more than ``band`` N m (conditional-integration anti-windup)."""
+    return abs(lag) > band and e * lag > 0.0
 
 
 class CascadeController(Controller):
@@ -65,11 +74,12 @@ class CascadeController(Controller):
         inner: InnerMode = "auto",
         feedforward: bool = True,
         inertia_ff: bool = True,
-        p_floor: float = 0.02e6,
-        tau_p: float = 0.04,
-        hold_band: float = 1500.0,
+        p_floor: float = 0.01e6,
+        tau_p: float = 0.08,
+        hold_band: float = 3000.0,
         guess: PneumaticGuess | None = None,
-        muscle_gamma: float = 1.5,
+        muscle_gamma: float = 1.0,
+        muscle_k_el: float = 1.5,
     ) -> None:
         if inner not in ("auto", "measured", "observer"):
             raise ValueError(f"inner must be 'auto', 'measured' or 'observer', got {inner!r}")
@@ -80,7 +90,7 @@ class CascadeController(Controller):
         self.inner = inner
         self.use_ff = feedforward
         self.ff = Feedforward(model, profile, inertia=inertia_ff)
-        self.muscles = ApproxMuscleModel.from_robot(model, gamma=muscle_gamma)
+        self.muscles = ApproxMuscleModel.from_robot(model, gamma=muscle_gamma, k_el=muscle_k_el)
         g = guess or PneumaticGuess(supply=model.max_pressure)
         self.observer = PressureObserver(model, g)
         self.loop = PressureLoop(model, g, tau_p=tau_p, hold_band=hold_band)
@@ -94,8 +104,14 @@ class CascadeController(Controller):
         self.last_p = np.zeros(4)
 
     def reset(self, q: FloatArray) -> None:
+        """Forget the feedback state. Without pressure sensors the observer starts from the
+        pressures the model says hold the arm at rest at q (the arm is assumed at rest when a
+        controller is started)."""
         self.law.reset()
-        self.observer.reset(np.asarray(q, dtype=np.float64))
+        qa = np.asarray(q, dtype=np.float64)
+        tau0 = self.ff.gravity(qa) if self.use_ff else np.zeros(2)
+        p0, _ = self.muscles.pressures(qa, tau0, 0.0, self.p_floor)
+        self.observer.reset(qa, p0)
         self._u = np.zeros(4)
         self._started = False
 
@@ -119,8 +135,8 @@ class CascadeController(Controller):
         tau_ff = self.ff.torque(inp.q_ref, inp.qd_ref, inp.qdd_ref) if self.use_ff else np.zeros(2)
         tau_fb = self.law.torque(inp, e, ed)
         tau = tau_ff + tau_fb
-        p_des, tau_ach = self.muscles.pressures(inp.q, tau, inp.stiffness, self.p_floor)
-        self.law.saturated(tau - tau_ach)
+        p_des, _ = self.muscles.pressures(inp.q, tau, inp.stiffness, self.p_floor)
+        self.law.saturated(tau - self.muscles.torques(inp.q, p))
         u = clip_commands(self.loop.command(p_des, p, inp.q))
         self._u = u
         self.last_tau_ff, self.last_tau_fb, self.last_p_des, self.last_p = tau_ff, tau_fb, p_des, p

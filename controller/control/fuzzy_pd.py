@@ -3,7 +3,7 @@
 Per joint (e = q_ref - q rad, e_dot = qd_ref - qd rad/s, from the estimator)::
 
     y      = F_j(k_e e, k_d e_dot)                 the 2-input rule base (fuzzy_pd.toml), in [-1, 1]
-    I     <- I + dt (k_i e - excess / t_t)         slow integral, back-calculated when saturated
+    I     <- I + dt k_i e                           slow integral, frozen while the muscles lag
     tau_fb = tau_max,j y + I                       N m
 
 and the cascade (:mod:`controller.control.cascade`) adds the feed-forward torque (kineto-static
@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.control.base import ControlInput
-from controller.control.cascade import TorqueLaw
+from controller.control.cascade import TorqueLaw, lagging
 
 __all__ = ["FuzzyPdLaw", "pd_evaluators"]
 
@@ -65,7 +65,7 @@ class FuzzyPdLaw(TorqueLaw):
         k_d: tuple[float, float] = (1.0, 1.0),
         k_i: tuple[float, float] = (0.0, 0.0),
         i_max: tuple[float, float] = (10.0, 3.0),
-        t_t: float = 0.3,
+        lag_band: tuple[float, float] = (2.0, 0.5),
         rule_file: str | Path = "fuzzy-pd",
     ) -> None:
         for name, vals in (("tau_max", tau_max), ("k_e", k_e), ("k_d", k_d), ("k_i", k_i)):
@@ -77,7 +77,7 @@ class FuzzyPdLaw(TorqueLaw):
         self.k_d = k_d
         self.k_i = k_i
         self.i_max = i_max
-        self.t_t = t_t
+        self.lag_band = lag_band
         self.i = np.zeros(2)
         self._excess = np.zeros(2)
 
@@ -92,7 +92,9 @@ class FuzzyPdLaw(TorqueLaw):
         out = np.empty(2)
         for j in (0, 1):
             y = self.eval[j](self.k_e[j] * float(e[j]), self.k_d[j] * float(ed[j]))
-            di = self.k_i[j] * float(e[j]) - float(self._excess[j]) / self.t_t
-            self.i[j] = min(max(self.i[j] + inp.dt * di, -self.i_max[j]), self.i_max[j])
+            ej = float(e[j])
+            if not lagging(ej, float(self._excess[j]), self.lag_band[j]):
+                i = self.i[j] + inp.dt * self.k_i[j] * ej
+                self.i[j] = min(max(i, -self.i_max[j]), self.i_max[j])
             out[j] = self.tau_max[j] * y + self.i[j]
         return out

@@ -2,21 +2,25 @@
 
 This is deliberately not the digital twin's force law (controller.plant is never imported by
 controller.control). It uses only published design data from the robot file (pulley radius,
-muscles per couple, the muscle's length, segment count, maximum contraction, maximum pressure
-and the shoulder muscle's rated force) and one generic shape:
+muscles per couple, the muscle's maximum contraction, the maximum pressure and the shoulder
+muscle's rated force) and the generic textbook shape of a pneumatic muscle's isobaric curves:
+an effective area that falls with contraction, and a bladder-elasticity threshold pressure
+below which the muscle pulls nothing, rising so that the free contraction at the maximum
+pressure is the rated maximum contraction::
 
-    per-segment contraction ratio  e = x / (N_seg * l_seg)           (l_seg = length / N_seg)
-    F(p, x) = p * A0 * (1 - x / x_max) ** gamma          (N, p gauge Pa, x m; 0 outside)
+    F(p, x) = A(x) * max(0, p - p_el(x))                 (N; p gauge Pa; x contraction m)
+    A(x)    = A0 * (1 - x / x_max) ** gamma               (m^2)
+    p_el(x) = p_max * (x / x_max) ** k                    (Pa)
 
 A0 is set so that the SHOULDER muscle gives its Table 2 force (508 N) at mid-stroke at the
 maximum pressure; both muscles have the same 100 mm segments and rest diameter, so the elbow
-muscle uses the same per-segment law (the elbow's 142 N in Table 2 is a sizing requirement,
-not a capacity: plant-model.md section 1). gamma = 1.5 is a generic guess (real curves fall
-faster than linear). Errors of tens of percent against the plant are expected: feedback
-(integral action, the pressure loop) absorbs them.
+muscle uses the same law on its own x_max (the elbow's 142 N in Table 2 is a sizing
+requirement, not a capacity: plant-model.md section 1). gamma = 1 and k = 1.5 are generic
+guesses. Errors of tens of percent against the plant are expected: feedback (integral action,
+the pressure loop) absorbs them.
 
 Belt kinematics (docs/conventions.md): the flexion muscle's contraction grows with the angle,
-x_flex = r (q - q_min) * k, x_ext = r (q_max - q) * k, with k = x_max / (r (q_max - q_min)) so
+x_flex = r (q - q_min) * c, x_ext = r (q_max - q) * c, with c = x_max / (r (q_max - q_min)) so
 that each muscle sweeps 0 .. x_max over the joint range.
 
 Torque of a joint: tau = n r (F_flex - F_ext), N m, positive = flexion.
@@ -49,6 +53,8 @@ class JointMuscles:
     a0: float  # effective area at zero contraction, m^2
     gamma: float
     p_max: float  # gauge Pa
+    k_el: float = 1.5  # exponent of the elastic threshold pressure
+    slack_fraction: float = 0.7  # pressure of an unloaded muscle, fraction of its threshold
 
     def contractions(self, q: float) -> tuple[float, float]:
         """(x_flex, x_ext) in m at joint angle q rad, clipped to [0, x_max]."""
@@ -62,6 +68,16 @@ class JointMuscles:
         s = 1.0 - x / self.x_max
         return self.a0 * s**self.gamma if s > 0.0 else 0.0
 
+    def threshold(self, x: float) -> float:
+        """Elastic threshold pressure p_el(x), gauge Pa."""
+        r = min(max(x / self.x_max, 0.0), 1.0)
+        return float(self.p_max * r**self.k_el)
+
+    def thresholds(self, q: float) -> tuple[float, float]:
+        """(p_el flex, p_el ext) at joint angle q, Pa."""
+        xf, xe = self.contractions(q)
+        return self.threshold(xf), self.threshold(xe)
+
     def areas(self, q: float) -> tuple[float, float]:
         """(A_flex, A_ext) of one couple at q, m^2 per muscle times muscles per couple * r,
         i.e. the torque per pascal of each couple, N m / Pa."""
@@ -72,7 +88,8 @@ class JointMuscles:
     def torque(self, q: float, p_flex: float, p_ext: float) -> float:
         """Joint torque, N m (positive = flexion) from couple gauge pressures in Pa."""
         af, ae = self.areas(q)
-        return af * p_flex - ae * p_ext
+        ef, ee = self.thresholds(q)
+        return af * max(0.0, p_flex - ef) - ae * max(0.0, p_ext - ee)
 
     def pressures_for_torque(
         self, q: float, tau: float, stiffness: float, p_floor: float = 0.0
@@ -80,34 +97,45 @@ class JointMuscles:
         """Couple pressures (p_flex, p_ext), Pa, that give torque ``tau`` N m at q with a
         co-contraction level ``stiffness`` in [0, 1], and the torque actually achievable.
 
-        The common-mode ("mean") pressure is p_floor + stiffness * (p_max / 2 - p_floor); the
-        difference is solved from tau = A_f (p_m + d) - A_e (p_m - d). When a pressure leaves
-        [0, p_max] the other is moved to keep the torque, and the torque saturates when both are
-        at their bounds (the third return value is then smaller in magnitude than tau).
+        Solved on the EFFECTIVE pressures p' = p - p_el(x) (what makes force): each muscle's
+        common mode is b = p_floor + stiffness * (cap - p_floor) / 2 with cap = p_max - p_el(x)
+        its remaining range, and the difference d follows from
+        tau = A_f (b_f + d) - A_e (b_e - d). A muscle whose effective pressure would be
+        negative is unloaded (p' = 0) and kept at ``slack_fraction`` of its threshold (ready to
+        pull again); the other then carries the whole torque. Pressures are capped at p_max,
+        where the torque saturates (the third return value is then smaller than tau).
         """
         af, ae = self.areas(q)
         af = max(af, 1e-9)
         ae = max(ae, 1e-9)
+        ef, ee = self.thresholds(q)
+        cap_f = max(self.p_max - ef, 0.0)
+        cap_e = max(self.p_max - ee, 0.0)
         s = min(max(stiffness, 0.0), 1.0)
-        pm = p_floor + s * (0.5 * self.p_max - p_floor)
-        d = (tau - pm * (af - ae)) / (af + ae)
-        pf, pe = pm + d, pm - d
-        pmax = self.p_max
+        # common mode per muscle: the floor plus a fraction of ITS OWN remaining range, so that a
+        # muscle near its free contraction is not asked for an effective pressure it cannot make
+        bf = min(p_floor, cap_f) + s * 0.5 * max(cap_f - p_floor, 0.0)
+        be = min(p_floor, cap_e) + s * 0.5 * max(cap_e - p_floor, 0.0)
+        d = (tau - (af * bf - ae * be)) / (af + ae)
+        pf, pe = bf + d, be - d
         if pe < 0.0:
             pe = 0.0
             pf = tau / af
         elif pf < 0.0:
             pf = 0.0
             pe = -tau / ae
-        if pf > pmax:
-            pf = pmax
-            pe = (af * pf - tau) / ae
-        elif pe > pmax:
-            pe = pmax
-            pf = (tau + ae * pe) / af
-        pf = min(max(pf, 0.0), pmax)
-        pe = min(max(pe, 0.0), pmax)
-        return pf, pe, af * pf - ae * pe
+        if pf > cap_f:
+            pf = cap_f
+            pe = min(max((af * pf - tau) / ae, 0.0), cap_e)
+        elif pe > cap_e:
+            pe = cap_e
+            pf = min(max((tau + ae * pe) / af, 0.0), cap_f)
+        pf = min(max(pf, 0.0), cap_f)
+        pe = min(max(pe, 0.0), cap_e)
+        ach = af * pf - ae * pe
+        p_f = ef + pf if pf > 0.0 else self.slack_fraction * ef
+        p_e = ee + pe if pe > 0.0 else self.slack_fraction * ee
+        return min(p_f, self.p_max), min(p_e, self.p_max), ach
 
     def stiffness_at(self, q: float, p_flex: float, p_ext: float) -> float:
         """Passive joint stiffness -d tau / d q at constant pressures, N m / rad (>= 0 when the
@@ -124,7 +152,12 @@ class ApproxMuscleModel:
 
     @classmethod
     def from_robot(
-        cls, model: RobotModel, gamma: float = 1.5, force_scale: float = 1.0
+        cls,
+        model: RobotModel,
+        gamma: float = 1.0,
+        force_scale: float = 1.0,
+        k_el: float = 1.5,
+        slack_fraction: float = 0.7,
     ) -> ApproxMuscleModel:
         """Build from the robot file only (see the module docstring).
 
@@ -135,8 +168,10 @@ class ApproxMuscleModel:
         if not (math.isfinite(force_scale) and force_scale > 0.0):
             raise ValueError(f"force_scale must be a positive number, got {force_scale!r}")
         sh = model.shoulder_muscle
-        # Calibrate the common per-segment law on the shoulder muscle: F = Fmax at x_max / 2.
-        a0 = force_scale * sh.max_force / (model.max_pressure * 0.5**gamma)
+        if not (math.isfinite(k_el) and 0.5 <= k_el <= 5.0):
+            raise ValueError(f"k_el must be in [0.5, 5], got {k_el!r}")
+        # Calibrate on the shoulder muscle: F(p_max, x_max / 2) = its rated force.
+        a0 = force_scale * sh.max_force / (model.max_pressure * 0.5**gamma * (1 - 0.5**k_el))
         out = []
         for lim, m in ((model.shoulder, sh), (model.elbow, model.elbow_muscle)):
             out.append(
@@ -149,6 +184,8 @@ class ApproxMuscleModel:
                     a0=a0 * _segment_scale(m, sh),
                     gamma=gamma,
                     p_max=model.max_pressure,
+                    k_el=k_el,
+                    slack_fraction=slack_fraction,
                 )
             )
         return cls((out[0], out[1]))

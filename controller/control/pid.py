@@ -18,7 +18,9 @@ Discrete law (sample time dt, error e = q_ref - q)::
     v_sat =  clip(v)
     I     <- I + dt (Ki e + (v_sat - v) / T_t)               back-calculation anti-windup
 
-The integrator is also clamped to +-i_max.
+The integrator is also clamped to +-i_max. In cascade mode the error is not integrated while
+the muscles lag behind the requested torque (conditional integration, see
+:func:`controller.control.cascade.lagging`).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.control.base import ControlInput, Controller
-from controller.control.cascade import TorqueLaw
+from controller.control.cascade import TorqueLaw, lagging
 from controller.control.valves import paper_mapping
 
 __all__ = ["PidController", "PidGains", "PidLaw", "PidState"]
@@ -75,11 +77,10 @@ class PidState:
         self.y_f = y
         self.y_prev = y
 
-    def step(self, e: float, y: float, yd_ref: float, dt: float, excess: float = 0.0) -> float:
+    def step(self, e: float, y: float, yd_ref: float, dt: float, freeze: bool = False) -> float:
         """Output for error e (rad), measurement y (rad), reference rate yd_ref (rad/s).
 
-        ``excess`` > 0 says the previous output could not be delivered downstream (by that much,
-        in output units): it is fed into the anti-windup like an output clip."""
+        ``freeze``: do not integrate the error this tick (the actuator downstream lags)."""
         g = self.gains
         if not math.isfinite(self.y_f):
             self.y_f = y
@@ -89,8 +90,8 @@ class PidState:
         yd = (self.y_f - self.y_prev) / dt if dt > 0.0 else 0.0
         v = g.kp * e + self.i + g.kd * (yd_ref - yd)
         v_sat = min(max(v, -g.u_max), g.u_max)
-        back = (v_sat - v - excess) / g.t_t
-        self.i += dt * (g.ki * e + back)
+        back = (v_sat - v) / g.t_t
+        self.i += dt * ((0.0 if freeze else g.ki * e) + back)
         self.i = min(max(self.i, -g.i_max), g.i_max)
         return v_sat
 
@@ -119,8 +120,11 @@ class PidController(Controller):
 class PidLaw(TorqueLaw):
     """PID feedback torque for the cascade (gains in N m per rad)."""
 
-    def __init__(self, shoulder: PidGains, elbow: PidGains) -> None:
+    def __init__(
+        self, shoulder: PidGains, elbow: PidGains, lag_band: tuple[float, float] = (2.0, 0.5)
+    ) -> None:
         self.states = (PidState(shoulder), PidState(elbow))
+        self.lag_band = lag_band
         self._excess = np.zeros(2)
 
     def reset(self) -> None:
@@ -131,9 +135,9 @@ class PidLaw(TorqueLaw):
     def torque(self, inp: ControlInput, e: FloatArray, ed: FloatArray) -> FloatArray:
         out = np.empty(2)
         for j, s in enumerate(self.states):
-            out[j] = s.step(
-                float(e[j]), float(inp.q[j]), float(inp.qd_ref[j]), inp.dt, float(self._excess[j])
-            )
+            ej = float(e[j])
+            freeze = lagging(ej, float(self._excess[j]), self.lag_band[j])
+            out[j] = s.step(ej, float(inp.q[j]), float(inp.qd_ref[j]), inp.dt, freeze)
         return out
 
     def saturated(self, excess: FloatArray) -> None:

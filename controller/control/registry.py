@@ -13,7 +13,7 @@ Names (``CONTROLLERS``):
 
 Cascade options shared by fuzzy-pd, gpc and pid(cascade): ``inner`` ("auto" | "measured" |
 "observer"), ``feedforward`` (bool), ``inertia_ff`` (bool), ``p_floor`` (Pa), ``tau_p`` (s),
-``hold_band`` (Pa), ``muscle_gamma``.
+``hold_band`` (Pa), ``muscle_gamma``, ``muscle_k_el``.
 
 Unknown names and options raise ValueError naming them.
 """
@@ -49,6 +49,7 @@ _CASCADE_KEYS = (
     "tau_p",
     "hold_band",
     "muscle_gamma",
+    "muscle_k_el",
 )
 
 #: Default options per controller (tuned on the twin, docs/controllers.md).
@@ -99,7 +100,7 @@ def _pair(v: Any) -> tuple[float, float]:
 
 
 def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    cas = _split(o, (*DEFAULTS["fuzzy-pd"], "t_t"), "fuzzy-pd")
+    cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band"), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     law = FuzzyPdLaw(
         tau_max=_pair(p["tau_max"]),
@@ -107,7 +108,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         k_d=_pair(p["k_d"]),
         k_i=_pair(p["k_i"]),
         i_max=_pair(p["i_max"]),
-        t_t=float(p.get("t_t", 0.3)),
+        lag_band=_pair(p.get("lag_band", (2.0, 0.5))),
         rule_file=p["rule_file"],
     )
     c = CascadeController(model, law, profile, **cas)
@@ -116,7 +117,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
 
 
 def _pid(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    cas = _split(o, (*DEFAULTS["pid"], "t_t"), "pid")
+    cas = _split(o, (*DEFAULTS["pid"], "t_t", "lag_band"), "pid")
     p = {**DEFAULTS["pid"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     kp, ki, kd, im = _pair(p["kp"]), _pair(p["ki"]), _pair(p["kd"]), _pair(p["i_max"])
     t_t = float(p.get("t_t", 0.2))
@@ -129,7 +130,8 @@ def _pid(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -
         return PidController(gains[0], gains[1])
     if mode != "cascade":
         raise ValueError(f"pid mode must be 'direct' or 'cascade', got {mode!r}")
-    c = CascadeController(model, PidLaw(gains[0], gains[1]), profile, **cas)
+    law = PidLaw(gains[0], gains[1], _pair(p.get("lag_band", (2.0, 0.5))))
+    c = CascadeController(model, law, profile, **cas)
     c.name = "pid"
     return c
 

@@ -19,7 +19,6 @@ real rig's NI-DAQmx driver applies its per-robot table).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -169,9 +168,3 @@ class CalibratedHardware(HardwareInterface):
         if name in ("inner", "calibration"):
             raise AttributeError(name)
         return getattr(self.inner, name)
-
-
-def grid_poses(lower: float, upper: float, step: float, margin: float) -> list[float]:
-    """Calibration poses (rad) every ``step`` from lower + margin to upper - margin."""
-    n = max(1, math.floor((upper - lower - 2 * margin) / step + 1e-9))
-    return [lower + margin + i * (upper - lower - 2 * margin) / n for i in range(n + 1)]

@@ -26,13 +26,17 @@ def test_muscle_model_calibrated_on_table2_and_signs() -> None:
     mm = ApproxMuscleModel.from_robot(ROBOT)
     sh = mm.joints[0]
     # 508 N per muscle at mid-stroke at 0.24 MPa (the published sizing point)
-    assert sh.area(sh.x_max / 2) * ROBOT.max_pressure == pytest.approx(508.0)
+    xm = sh.x_max / 2
+    assert sh.area(xm) * (ROBOT.max_pressure - sh.threshold(xm)) == pytest.approx(508.0)
+    # free contraction at the maximum pressure is the rated maximum contraction
+    assert sh.threshold(sh.x_max) == pytest.approx(ROBOT.max_pressure)
+    assert sh.area(sh.x_max) == 0.0
     q = np.array([0.0, units.deg(60.0)])
     # flexion couple pressurised alone -> positive (flexion) torque, extension alone -> negative
-    assert mm.torques(q, np.array([1e5, 0, 1e5, 0]))[0] > 0
-    assert mm.torques(q, np.array([1e5, 0, 1e5, 0]))[1] > 0
-    assert mm.torques(q, np.array([0, 1e5, 0, 1e5]))[0] < 0
-    assert mm.torques(q, np.array([0, 1e5, 0, 1e5]))[1] < 0
+    assert mm.torques(q, np.array([2e5, 0, 2e5, 0]))[0] > 0
+    assert mm.torques(q, np.array([2e5, 0, 2e5, 0]))[1] > 0
+    assert mm.torques(q, np.array([0, 2e5, 0, 2e5]))[0] < 0
+    assert mm.torques(q, np.array([0, 2e5, 0, 2e5]))[1] < 0
     # passive spring: at constant pressures the torque falls as the joint flexes
     assert sh.stiffness_at(0.0, 1e5, 1e5) > 0
 
@@ -62,8 +66,10 @@ def test_torque_saturates_at_max_pressure() -> None:
     mm = ApproxMuscleModel.from_robot(ROBOT)
     q = np.array([0.0, units.deg(60.0)])
     p, ach = mm.pressures(q, np.array([1e4, -1e4]), 0.0)
-    assert p[0] == ROBOT.max_pressure and p[1] == 0.0
-    assert p[3] == ROBOT.max_pressure and p[2] == 0.0
+    ef, ee = mm.joints[0].thresholds(float(q[0]))
+    assert p[0] == ROBOT.max_pressure and p[1] < ee  # extension unloaded (below threshold)
+    ef, ee = mm.joints[1].thresholds(float(q[1]))
+    assert p[3] == ROBOT.max_pressure and p[2] < ef
     assert 0 < ach[0] < 1e4 and -1e4 < ach[1] < 0
 
 

@@ -56,7 +56,9 @@ def test_unknown_name_and_option_are_rejected_with_the_known_ones() -> None:
 @pytest.mark.parametrize("pressure", ["none", "measured"])
 def test_positive_error_supplies_flexion_exhausts_extension(name: str, pressure: str) -> None:
     """From the equilibrium the controller settles into at zero error (co-contraction 0.5 so
-    that both couples hold air), a positive error supplies flexion and exhausts extension."""
+    that both couples hold air), a positive error supplies flexion and exhausts extension.
+    (The error is large, 25 deg, because the cascade's inner loop has a deliberate hold band
+    in which both valves stay closed.)"""
     c = make_controller(name, ROBOT, PROFILE)
     z = np.zeros(2)
 
@@ -78,7 +80,7 @@ def test_positive_error_supplies_flexion_exhausts_extension(name: str, pressure:
     for sign in (1.0, -1.0):
         if isinstance(c, CascadeController):
             saved = (c.observer.p.copy(), c._u.copy())
-        u = step(sign * units.deg(10.0), 600, p)
+        u = step(sign * units.deg(25.0), 600, p)
         assert np.sign(u[0]) == sign and np.sign(u[1]) == -sign, u
         assert np.sign(u[2]) == sign and np.sign(u[3]) == -sign, u
         assert np.all(np.abs(u) <= 1.0)

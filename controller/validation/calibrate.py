@@ -1,0 +1,81 @@
+"""The potentiometer calibration procedure (see :mod:`controller.validation.calibration`).
+
+Both joints are driven together through a grid of poses (13 poses: shoulder every ~16 deg
+from -105 to 85 deg, elbow every 12.5 deg from 5 to 155 deg; quick: 6 poses) with smooth
+minimum-jerk moves under the paper-fuzzy controller (any controller would do: only where the
+arm ends up matters, not how well it got there). At each pose, after 2 s of settling, the mean
+sensor reading over the last second is paired with one reading of the external reference.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.control import make_controller
+from controller.model import units
+from controller.model.params import RobotModel
+from controller.validation.calibration import SensorCalibration, TwinInclinometer
+from controller.validation.loop import run_reference
+from controller.validation.references import hold_reference
+
+__all__ = ["measure_calibration"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def measure_calibration(
+    factory: Any, model: RobotModel, rate_hz: float, quick: bool = False, seed: int = 777
+) -> tuple[SensorCalibration, dict[str, Any]]:
+    """Run the procedure on a fresh plant from ``factory`` (a PlantFactory); returns the table
+    and a summary (number of points, the largest correction applied, deg)."""
+    n = 5 if quick else 12
+    margin = units.deg(5.0)
+    sh = np.linspace(model.shoulder.lower + margin, model.shoulder.upper - margin, n + 1)
+    el = np.linspace(model.elbow.lower + margin, model.elbow.upper - margin, n + 1)
+    poses = [np.array([a, b]) for a, b in zip(sh, el, strict=True)]
+    hold = 3.0
+    ref = hold_reference(
+        poses[0], poses[1:], rate_hz, move=2.5, hold=hold, settle=hold, name="calibration"
+    )
+    plant = factory(poses[0])
+    inclinometer = TwinInclinometer(plant.true_angles, seed=seed)
+    pairs: tuple[list[tuple[float, float]], list[tuple[float, float]]] = ([], [])
+    # hold windows: the settle period (first pose) and one per later pose
+    ends = [hold] + [w.t1 for w in ref.windows]
+    dt = 1.0 / rate_hz
+    marks = {round(te * rate_hz) for te in ends}
+    readings: list[FloatArray] = []
+
+    def on_tick(k: int, t: float) -> None:
+        if k in marks:
+            readings.append(inclinometer.measure())
+
+    try:
+        rec = run_reference(
+            plant.hardware,
+            make_controller("paper-fuzzy", model),
+            ref,
+            rate_hz,
+            None,
+            on_tick=on_tick,
+        )
+    finally:
+        plant.close()
+    for te, r_ref in zip(ends, readings, strict=False):
+        m = (rec.t > te - 1.0 - dt / 2) & (rec.t <= te + dt / 2)
+        s = rec.q_sensor[m].mean(axis=0)
+        for j in (0, 1):
+            pairs[j].append((float(s[j]), float(r_ref[j])))
+    cal = SensorCalibration.from_pairs(pairs)
+    corr = [
+        max(abs(r - s) for s, r in zip(cal.sensor[j], cal.reference[j], strict=True))
+        for j in (0, 1)
+    ]
+    info = {
+        "calibration_points": int(cal.sensor[0].size),
+        "calibration_max_correction_deg": [round(units.to_deg(float(c)), 3) for c in corr],
+    }
+    return cal, info

@@ -1,0 +1,153 @@
+"""Run the paper's experiments on the digital twin and score them (``pneumarm validate``).
+
+Each experiment gets a fresh twin (same seed, same patient, started at rest at the
+experiment's start pose) and a fresh controller from :func:`controller.control.make_controller`
+with the PATIENT PROFILE the clinic would enter (body mass, segment lengths), never the twin's
+parameters. With ``calibration`` the potentiometers are first calibrated by the lab procedure
+of :mod:`controller.validation.calibration` on the same twin unit, and every reading the
+controller gets passes through that table.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.control import make_controller
+from controller.control.base import Controller
+from controller.hardware.interface import HardwareInterface
+from controller.model.params import RobotModel, default_robot
+from controller.model.patient import PatientEnvelope, PatientProfile
+from controller.validation.calibration import CalibratedHardware, SensorCalibration
+from controller.validation.experiments import Experiment, experiments
+from controller.validation.loop import Record, run_reference
+from controller.validation.scoring import score
+
+__all__ = ["Plant", "PlantFactory", "ValidationConfig", "ValidationRun", "run_validation"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class Plant(Protocol):
+    """A configured, active hardware and the hidden true angles (scoring only)."""
+
+    hardware: HardwareInterface
+
+    def true_angles(self) -> FloatArray: ...
+
+    def close(self) -> None: ...
+
+
+#: (q0 (2,) rad) -> a Plant at rest at q0.
+PlantFactory = Callable[[FloatArray], Plant]
+
+
+@dataclass(frozen=True, slots=True)
+class ValidationConfig:
+    """What to run. ``patient``: a twin patient preset ("passive", "spastic-moderate", ...);
+    ``body_mass`` kg is what the clinic enters in the profile (the twin's patient has the same
+    body mass but its own anthropometric table and segment lengths)."""
+
+    controller: str = "fuzzy-pd"
+    patient: str = "passive"
+    body_mass: float = 80.0
+    seed: int | None = 1
+    quick: bool = False
+    rate_hz: float = 200.0
+    calibration: bool = True
+    pressure_sensors: bool = False
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class ValidationRun:
+    report: dict[str, Any]
+    experiments: list[Experiment]
+    records: list[Record]
+
+
+def profile_for(model: RobotModel, body_mass: float) -> PatientProfile:
+    """The clinic's profile: body mass and segment lengths equal to the robot's links (the
+    patient is strapped along them), ROM = the machine's."""
+    return PatientProfile(body_mass, model.l1, model.l2, PatientEnvelope.machine(model))
+
+
+def _controller(cfg: ValidationConfig, model: RobotModel) -> Controller:
+    return make_controller(cfg.controller, model, profile_for(model, cfg.body_mass), **cfg.options)
+
+
+def run_validation(
+    cfg: ValidationConfig,
+    factory: PlantFactory | None = None,
+    model: RobotModel | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> ValidationRun:
+    """Run every experiment (quick: a reduced set) and return the scored report."""
+    model = model or default_robot()
+    if factory is None:
+        from controller.validation.twin import twin_factory
+
+        factory = twin_factory(
+            model, cfg.seed, cfg.patient, cfg.body_mass, pressure_sensors=cfg.pressure_sensors
+        )
+    wall0 = time.perf_counter()
+    cal: SensorCalibration | None = None
+    cal_info: dict[str, Any] = {}
+    if cfg.calibration:
+        from controller.validation.calibrate import measure_calibration
+
+        if progress:
+            progress("calibrating the potentiometers against the external reference")
+        cal, cal_info = measure_calibration(factory, model, cfg.rate_hz, quick=cfg.quick)
+    exps = experiments(model, cfg.rate_hz, quick=cfg.quick)
+    # make sure the controller can be built before running anything (bad options fail fast)
+    _controller(cfg, model)
+    records: list[Record] = []
+    simulated = 0.0
+    for ex in exps:
+        if progress:
+            progress(f"{ex.key}: {ex.detail}")
+        plant = factory(ex.reference.q[0])
+        hw: HardwareInterface = plant.hardware
+        if cal is not None:
+            hw = CalibratedHardware(hw, cal)
+        try:
+            rec = run_reference(
+                hw, _controller(cfg, model), ex.reference, cfg.rate_hz, plant.true_angles
+            )
+        finally:
+            plant.close()
+        records.append(rec)
+        simulated += ex.reference.duration
+    results = score(exps, records, model)
+    report: dict[str, Any] = {
+        "controller": cfg.controller,
+        "patient": cfg.patient,
+        "body_mass_kg": cfg.body_mass,
+        "seed": cfg.seed,
+        "quick": cfg.quick,
+        "rate_hz": cfg.rate_hz,
+        "calibration": "measured" if cal is not None else "none",
+        "pressure_sensors": cfg.pressure_sensors,
+        "options": {k: _jsonable(v) for k, v in cfg.options.items()},
+        "results": results,
+        "simulated_s": simulated,
+        "wall_s": time.perf_counter() - wall0,
+    }
+    if cal is not None:
+        report["calibration_table"] = cal.to_dict()
+        report.update(cal_info)
+    return ValidationRun(report, exps, records)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, tuple | list):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, float | int | str | bool) or v is None:
+        return v
+    return str(v)
