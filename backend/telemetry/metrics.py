@@ -20,15 +20,15 @@ _JOINTS = ("shoulder", "elbow")
 
 
 def _joint_angles(block: SampleBlock, prefix: str) -> np.ndarray | None:
-    cols = [block.values.get(f"{prefix}_{j}") for j in range(2)]
+    cols = [block.values.get(f"{prefix}_{joint}") for joint in _JOINTS]
     if any(c is None for c in cols):
         return None
     return np.column_stack(cols)  # type: ignore[arg-type]
 
 
 def measured_rom(block: SampleBlock) -> dict[str, float] | None:
-    """Observed range of the measured angles ``q_*``: ``{"shoulder_min", "shoulder_max",
-    "elbow_min", "elbow_max"}`` in rad, or None without angle samples.
+    """Observed range of the measured angles ``q_shoulder`` / ``q_elbow``: ``{"shoulder_min",
+    "shoulder_max", "elbow_min", "elbow_max"}`` in rad, or None without angle samples.
 
     The 0.5th and 99.5th percentiles are used instead of the raw extremes so that isolated
     sensor spikes do not widen the range."""

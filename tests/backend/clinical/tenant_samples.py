@@ -48,20 +48,36 @@ def _plan(ctx: SampleContext) -> Sample:
 
 
 def _session(ctx: SampleContext) -> Sample:
-    s = _post(ctx, "/api/v1/sessions", {
-        "patient_id": ctx.need("patient_id"), "exercise_id": ctx.need("exercise_id"),
-        "notes": "A secret session note"})  # fmt: skip
+    s = _post(
+        ctx,
+        "/api/v1/sessions",
+        {
+            "patient_id": ctx.need("patient_id"),
+            "exercise_id": ctx.need("exercise_id"),
+            "notes": "A secret session note",
+        },
+    )
     _post(ctx, f"/api/v1/sessions/{s['id']}/start", {})
     _post(ctx, f"/api/v1/sessions/{s['id']}/telemetry", batch(0, 50, q_shoulder=[-1.0] * 50))
     return Sample(s["id"], markers=["A secret session note"])
 
 
 def _assessment(ctx: SampleContext) -> Sample:
-    a = _post(ctx, "/api/v1/assessments", {
-        "patient_id": ctx.need("patient_id"), "fma_ue": {"total": 41},
-        "rom": {"shoulder_min_deg": -90, "shoulder_max_deg": 30, "elbow_min_deg": 5,
-                "elbow_max_deg": 120},
-        "notes": "A secret assessment note"})  # fmt: skip
+    a = _post(
+        ctx,
+        "/api/v1/assessments",
+        {
+            "patient_id": ctx.need("patient_id"),
+            "fma_ue": {"total": 41},
+            "rom": {
+                "shoulder_min_deg": -90,
+                "shoulder_max_deg": 30,
+                "elbow_min_deg": 5,
+                "elbow_max_deg": 120,
+            },
+            "notes": "A secret assessment note",
+        },
+    )
     return Sample(a["id"], markers=["A secret assessment note"])
 
 

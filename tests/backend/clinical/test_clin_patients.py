@@ -42,73 +42,73 @@ def test_si_storage(clients: Any, app: Any) -> None:
         assert row.max_ee_speed == pytest.approx(0.080)
 
 
-@pytest.mark.parametrize(
-    ("over", "field"),
-    [
-        ({"body_mass_kg": -5}, "body.body_mass_kg"),
-        ({"body_mass_kg": 1000}, "body.body_mass_kg"),
-        ({"upper_arm_length_mm": 5}, "body.upper_arm_length_mm"),
-        ({"forearm_length_mm": 4000}, "body.forearm_length_mm"),
-        ({"given_name": "Ma\u0007ria"}, "body.given_name"),
-        ({"family_name": "Ros\x00si"}, "body.family_name"),
-        ({"family_name": ""}, "body.family_name"),
-        ({"identifier": "bad id with spaces"}, "body.identifier"),
-        ({"max_ee_speed_mm_s": 150.0}, "body.max_ee_speed_mm_s"),
-        ({"birth_date": "2999-01-01"}, "body.birth_date"),
-        ({"sex": "robot"}, "body.sex"),
-        ({"affected_side": "up"}, "body.affected_side"),
-        (
-            {
-                "rom": {
-                    "shoulder_min_deg": -120,
-                    "shoulder_max_deg": 40,
-                    "elbow_min_deg": 10,
-                    "elbow_max_deg": 130,
-                }
-            },
-            "body.rom.shoulder_min_deg",
-        ),
-        (
-            {
-                "rom": {
-                    "shoulder_min_deg": -100,
-                    "shoulder_max_deg": 40,
-                    "elbow_min_deg": 10,
-                    "elbow_max_deg": 170,
-                }
-            },
-            "body.rom.elbow_max_deg",
-        ),
-        (
-            {
-                "rom": {
-                    "shoulder_min_deg": 20,
-                    "shoulder_max_deg": 10,
-                    "elbow_min_deg": 10,
-                    "elbow_max_deg": 130,
-                }
-            },
-            "body.rom.shoulder_max_deg",
-        ),
-        ({"consent": {"given": True}}, "body.consent"),
-        ({"unexpected": 1}, "body.unexpected"),
-    ],
-)
-def test_invalid_input_names_the_field(clients: Any, over: dict[str, Any], field: str) -> None:
-    p = problem(clients.a_therapist.post(URL, json=patient_body(**over)), 422)
-    assert field in fields(p), p
+INVALID: list[tuple[dict[str, Any], str]] = [
+    ({"body_mass_kg": -5}, "body.body_mass_kg"),
+    ({"body_mass_kg": 1000}, "body.body_mass_kg"),
+    ({"upper_arm_length_mm": 5}, "body.upper_arm_length_mm"),
+    ({"forearm_length_mm": 4000}, "body.forearm_length_mm"),
+    ({"given_name": "Ma\u0007ria"}, "body.given_name"),
+    ({"family_name": "Ros\x00si"}, "body.family_name"),
+    ({"family_name": ""}, "body.family_name"),
+    ({"identifier": "bad id with spaces"}, "body.identifier"),
+    ({"max_ee_speed_mm_s": 150.0}, "body.max_ee_speed_mm_s"),
+    ({"birth_date": "2999-01-01"}, "body.birth_date"),
+    ({"sex": "robot"}, "body.sex"),
+    ({"affected_side": "up"}, "body.affected_side"),
+    (
+        {
+            "rom": {
+                "shoulder_min_deg": -120,
+                "shoulder_max_deg": 40,
+                "elbow_min_deg": 10,
+                "elbow_max_deg": 130,
+            }
+        },
+        "body.rom.shoulder_min_deg",
+    ),
+    (
+        {
+            "rom": {
+                "shoulder_min_deg": -100,
+                "shoulder_max_deg": 40,
+                "elbow_min_deg": 10,
+                "elbow_max_deg": 170,
+            }
+        },
+        "body.rom.elbow_max_deg",
+    ),
+    (
+        {
+            "rom": {
+                "shoulder_min_deg": 20,
+                "shoulder_max_deg": 10,
+                "elbow_min_deg": 10,
+                "elbow_max_deg": 130,
+            }
+        },
+        "body.rom.shoulder_max_deg",
+    ),
+    ({"consent": {"given": True}}, "body.consent"),
+    ({"unexpected": 1}, "body.unexpected"),
+]
 
 
-@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity"])
-def test_non_finite_numbers_rejected(clients: Any, literal: str) -> None:
+def test_invalid_input_names_the_field(clients: Any) -> None:
+    for over, field in INVALID:
+        p = problem(clients.a_therapist.post(URL, json=patient_body(**over)), 422)
+        assert field in fields(p), (over, p)
+
+
+def test_non_finite_numbers_rejected(clients: Any) -> None:
     import json
 
-    text = json.dumps(patient_body(body_mass_kg=1.5)).replace("1.5", literal)
-    r = clients.a_therapist.post(
-        URL, content=text.encode(), headers={"Content-Type": "application/json"}
-    )
-    p = problem(r, 422)
-    assert "body.body_mass_kg" in fields(p)
+    for literal in ("NaN", "Infinity", "-Infinity"):
+        text = json.dumps(patient_body(body_mass_kg=1.5)).replace("1.5", literal)
+        r = clients.a_therapist.post(
+            URL, content=text.encode(), headers={"Content-Type": "application/json"}
+        )
+        p = problem(r, 422)
+        assert "body.body_mass_kg" in fields(p), (literal, p)
 
 
 def test_identifier_unique_per_clinic(clients: Any) -> None:
@@ -136,8 +136,9 @@ def test_search_filter_sort_paginate(clients: Any) -> None:
     c = clients.a_therapist
     make_patient(c, identifier="MRN-A1", family_name="Bianchi", given_name="Luca", sex="male")
     make_patient(c, identifier="MRN-A2", family_name="Verdi", given_name="Anna")
-    make_patient(c, identifier="MRN-A3", family_name="Ferrari", given_name="Giulia",
-                 affected_side="left")  # fmt: skip
+    make_patient(
+        c, identifier="MRN-A3", family_name="Ferrari", given_name="Giulia", affected_side="left"
+    )
     page = ok(c.get(URL, params={"sort": "name"}))
     assert page["total"] == 3
     assert [p["family_name"] for p in page["items"]] == ["Bianchi", "Ferrari", "Verdi"]
@@ -162,8 +163,9 @@ def test_every_read_and_change_is_audited(clients: Any) -> None:
     c.get(f"{URL}/{p['id']}")
     c.get(URL)
     c.patch(f"{URL}/{p['id']}", json={"notes": "x"})
-    entries = ok(clients.a_admin.get("/api/v1/audit", params={"entity_type": "patient",
-                                                              "limit": 200}))["items"]  # fmt: skip
+    entries = ok(
+        clients.a_admin.get("/api/v1/audit", params={"entity_type": "patient", "limit": 200})
+    )["items"]
     actions = [e["action"] for e in entries]
     for a in ("patient.create", "patient.read", "patient.list", "patient.update"):
         assert a in actions, actions
