@@ -129,6 +129,7 @@ def run_fixed_rate(
     body: Callable[[float, float, float], bool],
     stats: TimingStats,
     n_max: int | None = None,
+    first: float | None = None,
 ) -> int:
     """Call ``body(start, period, last_compute)`` every ``dt`` s of ``clock`` time.
 
@@ -137,9 +138,9 @@ def run_fixed_rate(
     the clock's time base: 0 compute for a SimClock). A tick that ends after the next deadline
     is a miss; the schedule then skips to the next deadline in the future (no burst of
     catch-up ticks). Stops after ``n_max`` ticks or when ``body`` returns True. Returns the
-    number of ticks run.
+    number of ticks run. ``first``: the first deadline (default: now).
     """
-    deadline = clock.now()
+    deadline = clock.now() if first is None else first
     prev_start: float | None = None
     last_compute = 0.0
     k = 0

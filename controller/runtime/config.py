@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from controller.control.base import Controller
 from controller.model.params import RobotModel
+from controller.model.patient import PatientProfile
 from controller.runtime.estimator import EstimatorConfig
 from controller.runtime.safety import SafetyConfig
 from controller.runtime.states import State
@@ -14,9 +15,10 @@ from controller.runtime.stop import StopConfig
 
 __all__ = ["Ack", "ControllerFactory", "RuntimeConfig", "RuntimeEvent"]
 
-#: Builds the controller a job names: ``factory(name, model)``; raises KeyError / ValueError
-#: for an unknown name.
-ControllerFactory = Callable[[str, RobotModel], Controller]
+#: Builds the controller a job names: ``factory(name, model, profile)`` (the profile may be
+#: None); raises KeyError / ValueError for an unknown name. ``controller.control.make_controller``
+#: has this signature.
+ControllerFactory = Callable[[str, RobotModel, PatientProfile | None], Controller]
 
 
 @dataclass(frozen=True, slots=True)

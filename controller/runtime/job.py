@@ -26,7 +26,7 @@ import numpy.typing as npt
 from controller.kinematics.planar import jacobian_batch
 from controller.model import units
 from controller.model.params import RobotModel
-from controller.model.patient import PatientEnvelope
+from controller.model.patient import PatientEnvelope, PatientProfile
 from controller.runtime.modes import ModeConfig, Path, TherapyMode
 
 __all__ = [
@@ -75,8 +75,10 @@ class Job:
 
     reference: sampled (``SampledReference``) or a function of time with ``duration`` (s).
     issued_at: when the console issued it, in the controller's clock (s); stale if older than
-    ``JobBook.max_age``. max_joint_speed / max_ee_speed: the job's own caps (rad/s, m/s), None =
-    the envelope's. stiffness: co-contraction in [0, 1] (ControlInput.stiffness).
+    ``JobBook.max_age``. profile: the patient's anthropometrics for the controller's
+    feed-forward (None: the robot alone). max_joint_speed / max_ee_speed: the job's own caps
+    (rad/s, m/s), None = the envelope's. stiffness: co-contraction in [0, 1]
+    (ControlInput.stiffness).
     """
 
     job_id: str
@@ -89,6 +91,7 @@ class Job:
     max_ee_speed: float | None = None
     stiffness: float = 0.0
     issued_at: float | None = None
+    profile: PatientProfile | None = None
     mode_config: ModeConfig = field(default_factory=ModeConfig)
 
 

@@ -71,6 +71,8 @@ FloatArray = npt.NDArray[np.float64]
 
 _SENSOR_RULES = frozenset({"sensor_nonfinite", "sensor_range", "sensor_jump", "sensor_stale"})
 _ARMABLE = frozenset({State.ARMED, State.RUNNING, State.PAUSED})
+#: s: a rule that flickers is reported again only after being clear this long
+ALARM_REPEAT = 1.0
 
 
 class Runtime:
@@ -111,6 +113,7 @@ class Runtime:
         self._estop_pending = False
         self._estop_latched = False
         self._complete_pending = False
+        self._ctrl_error = ""
         self._t = 0.0
         self._seq = 0
         self._ticked = False
@@ -124,6 +127,7 @@ class Runtime:
         self._ctx = SafetyContext(dt=self.dt, period_s=self.dt)
         self._ctx.duty = self._duty
         self._alarms: frozenset[str] = frozenset()
+        self._alarm_seen: dict[str, tuple[float, bool]] = {}  # rule -> (last active t, stopped)
         S = State
         self.sm = StateMachine(
             {
@@ -197,7 +201,7 @@ class Runtime:
             ctrl: Controller | None = None
             if vj is not None and not reasons:
                 try:
-                    ctrl = self._factory(job.controller, self.model)
+                    ctrl = self._factory(job.controller, self.model, job.profile)
                 except (KeyError, ValueError, TypeError) as exc:
                     reasons.append(f"controller {job.controller!r} unavailable: {exc}")
             if reasons or vj is None or ctrl is None:
@@ -323,7 +327,8 @@ class Runtime:
         self.estimator.reset(None)
 
     def _fault(self, exc: BaseException) -> None:
-        self.sm.fire(Command.FAULT, self._t, f"hardware fault: {exc}")
+        kind = "" if isinstance(exc, HardwareFault) else f"{type(exc).__name__}: "
+        self.sm.fire(Command.FAULT, self._t, f"hardware fault: {kind}{exc}")
 
     # ------------------------------------------------------------------ during actions
 
@@ -354,10 +359,10 @@ class Runtime:
         p = self._reading_pressure
         inp = ControlInput(self._t, self.dt, r.q, r.qd, r.qdd, q, qd, p, r.stiffness)
         try:
-            u = ctrl.update(inp)
-            self._u[:] = u
-        except (ValueError, FloatingPointError, ArithmeticError):
-            self._u.fill(np.nan)  # closes the valves; the supervisor sees the stall
+            self._u[:] = ctrl.update(inp)
+        except Exception as exc:  # a controller bug must not take the loop down
+            self._u.fill(np.nan)  # closes the valves; a protective stop follows this tick
+            self._ctrl_error = f"controller {type(exc).__name__}: {exc}"
         couple_to_duty(self._u, out=self._duty)
         return self._duty
 
@@ -383,7 +388,7 @@ class Runtime:
                 return self._closed_tick(t)
             try:
                 reading = self.hw.read(t, self.dt)
-            except HardwareFault as exc:
+            except Exception as exc:  # any driver error is a hardware fault
                 self._fault(exc)
                 return self._closed_tick(t)
             duty = self.process(
@@ -391,7 +396,7 @@ class Runtime:
             )
             try:
                 self.hw.write(t, self.dt, ValveCommand(duty.copy()))
-            except HardwareFault as exc:
+            except Exception as exc:  # any driver error is a hardware fault
                 self._fault(exc)
                 self.record.duty.fill(0.0)
             self.record.compute_s = time.perf_counter() - c0
@@ -449,6 +454,10 @@ class Runtime:
         if sup.stop and self.sm.state in _ARMABLE:
             msg = "; ".join(b.message for b in breaches if b.stops)
             self.sm.fire(Command.PROTECTIVE_STOP, t, msg)
+        if self._ctrl_error:
+            if self.sm.state in _ARMABLE:
+                self.sm.fire(Command.PROTECTIVE_STOP, t, self._ctrl_error)
+            self._ctrl_error = ""
         if self._estop_pending:
             self._estop("e-stop command (during a tick)")
         elif self._complete_pending and self.sm.state is State.RUNNING:
@@ -500,17 +509,22 @@ class Runtime:
             self.sink(rec)
 
     def _alarm(self, breaches: tuple[Breach, ...]) -> None:
+        """Alarm events: a rule that becomes active, unless it was active less than
+        ALARM_REPEAT s ago at the same or a higher priority (no flood from a flickering
+        warning; an escalation to a stop is always reported)."""
         names = frozenset(b.rule for b in breaches)
         new = names - self._alarms
         self._alarms = names
-        if new and self.on_event is not None:
-            for b in breaches:
-                if b.rule in new:
-                    self.on_event(
-                        RuntimeEvent(
-                            self._t, "alarm", b.message, self.state, b.severity.value, b.rule
-                        )
-                    )
+        t = self._t
+        seen = self._alarm_seen
+        for b in breaches:
+            last = seen.get(b.rule)
+            seen[b.rule] = (t, b.stops or (last is not None and last[1] and t - last[0] < 1.0))
+            if b.rule not in new or self.on_event is None:
+                continue
+            if last is not None and t - last[0] <= ALARM_REPEAT and (last[1] or not b.stops):
+                continue
+            self.on_event(RuntimeEvent(t, "alarm", b.message, self.state, b.severity.value, b.rule))
 
     def _emit(self, kind: str, message: str) -> None:
         if self.on_event is not None:
@@ -544,5 +558,9 @@ class Runtime:
             self.tick(start - epoch, period, last_compute)
             return until is not None and until(self)
 
-        run_fixed_rate(self.clock, self.dt, body, self.stats, n_max)
+        # continue after the last tick (a second run() must not repeat a tick time)
+        first = self.clock.now()
+        if self._seq > 0:
+            first = max(first, epoch + self._t + self.dt)
+        run_fixed_rate(self.clock, self.dt, body, self.stats, n_max, first=first)
         return self.stats

@@ -22,6 +22,11 @@ __all__ = ["RULES", "Rule"]
 Rule = Callable[[SafetyContext, SafetyConfig, SafetyLimits, SafetyMemory], Breach | None]
 
 
+def _ema_gain(dt: float, tau: float) -> float:
+    """Gain of a first-order filter with time constant tau sampled every dt (1 if tau = 0)."""
+    return 1.0 if tau <= 0.0 else dt / (tau + dt)
+
+
 def _dwell(since: float | None, cond: bool, t: float) -> float | None:
     """Start / keep / clear a dwell timer."""
     if not cond:
@@ -92,8 +97,18 @@ def patient_rom(
 def joint_speed(
     c: SafetyContext, k: SafetyConfig, L: SafetyLimits, m: SafetyMemory
 ) -> Breach | None:
-    """Estimated joint speed above the cap: warn; above cap x stop factor for the dwell: stop."""
-    v = max(abs(c.qdh[0]), abs(c.qdh[1]))
+    """Smoothed joint speed above the cap: warn; above cap x stop factor for the dwell: stop.
+
+    The speed is the estimate's |qd| through a first-order filter of ``speed_filter_time``: the
+    12-bit potentiometer leaves several deg/s of noise on the estimate, which alone would trip
+    a tight threshold; the filter reads a real overspeed within a fraction of its time."""
+    a = _ema_gain(c.dt, k.speed_filter_time)
+    f = m.qd_abs
+    f[0] += a * (abs(c.qdh[0]) - f[0])
+    f[1] += a * (abs(c.qdh[1]) - f[1])
+    v = f[0] if f[0] > f[1] else f[1]
+    if v != v:  # NaN estimate: restart the filter (sensor rules report the cause)
+        f[0] = f[1] = 0.0
     cap = L.max_joint_speed
     m.speed_since = _dwell(m.speed_since, v > cap * k.speed_stop_factor, c.t)
     if m.speed_since is not None and c.t - m.speed_since >= k.speed_dwell:
@@ -110,7 +125,8 @@ def joint_speed(
 
 
 def ee_speed(c: SafetyContext, k: SafetyConfig, L: SafetyLimits, m: SafetyMemory) -> Breach | None:
-    """End-effector speed |J(q) qd| above the cap: warn; above cap x factor for the dwell: stop."""
+    """Smoothed end-effector speed |J(q) qd| above the cap: warn; above cap x factor for the
+    dwell: stop (filtered like :func:`joint_speed`)."""
     q1, q2 = c.qh
     w1, w2 = c.qdh
     a = q1 + q2
@@ -118,7 +134,10 @@ def ee_speed(c: SafetyContext, k: SafetyConfig, L: SafetyLimits, m: SafetyMemory
     wa = w1 + w2
     vx = -L.l1 * s1 * w1 - L.l2 * sa * wa
     vy = L.l1 * c1 * w1 + L.l2 * ca * wa
-    v = math.hypot(vx, vy)
+    m.ee_f += _ema_gain(c.dt, k.speed_filter_time) * (math.hypot(vx, vy) - m.ee_f)
+    v = m.ee_f
+    if v != v:
+        m.ee_f = 0.0
     cap = L.max_ee_speed
     m.ee_since = _dwell(m.ee_since, v > cap * k.speed_stop_factor, c.t)
     if m.ee_since is not None and c.t - m.ee_since >= k.speed_dwell:

@@ -59,7 +59,8 @@ class SafetyConfig:
     machine_stop_tolerance: float = units.deg(2.0)  # rad beyond a machine limit -> stop
     rom_stop_margin: float = units.deg(4.0)  # rad beyond the patient ROM -> stop (0..: warn)
     speed_stop_factor: float = 1.5  # x the speed cap -> stop (above 1x: warn)
-    speed_dwell: float = 0.02  # s above the stop factor before stopping
+    speed_filter_time: float = 0.1  # s, first-order filter on the speeds (sensor noise)
+    speed_dwell: float = 0.05  # s above the stop factor before stopping
     tracking_error_bound: float = units.deg(10.0)  # rad |q_ref - q| per joint
     tracking_dwell: float = 1.0  # s
     pressure_tolerance: float = units.kpa(10.0)  # Pa above the pressure cap -> stop
@@ -144,6 +145,8 @@ class SafetyMemory:
 
     speed_since: float | None = None
     ee_since: float | None = None
+    qd_abs: list[float] = field(default_factory=lambda: [0.0, 0.0])  # filtered |qd|, rad/s
+    ee_f: float = 0.0  # filtered hand speed, m/s
     track_since: float | None = None
     prev_q: tuple[float, float] | None = None
     prev_reading_t: float | None = None

@@ -30,7 +30,7 @@ from controller.hardware.interface import (
 )
 from controller.model import units
 from controller.model.params import RobotModel, default_robot
-from controller.model.patient import PatientEnvelope
+from controller.model.patient import PatientEnvelope, PatientProfile
 from controller.runtime.config import RuntimeConfig, RuntimeEvent
 from controller.runtime.job import Job
 from controller.runtime.loop import Runtime
@@ -329,7 +329,7 @@ def build_rig(
         safety=safety or SafetyConfig(heartbeat_timeout=None), stop=stop or StopConfig(), **config
     )
 
-    def factory(name: str, _m: RobotModel) -> Controller:
+    def factory(name: str, _m: RobotModel, _p: PatientProfile | None) -> Controller:
         if name == "constant":
             return ConstantController(rig)
         if name == "proportional":

@@ -68,7 +68,7 @@ def test_tick_order_read_estimate_control_safety_write_telemetry() -> None:
     rig = build_rig(arm)
     rt = rig.rt
     holder.append(rt)
-    rt._factory = lambda name, m: ctrl
+    rt._factory = lambda name, m, p: ctrl
     sup_eval = rt.supervisor.evaluate
 
     def logged_eval(ctx: Any) -> Any:

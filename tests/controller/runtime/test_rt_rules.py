@@ -65,19 +65,42 @@ def test_patient_rom_bands() -> None:
     assert b is not None and b.severity is Severity.HIGH and b.rule == "patient_rom"
 
 
+RAW = replace(CFG, speed_filter_time=0.0)  # thresholds without the smoothing filter
+
+
 def test_joint_speed_warn_then_stop_after_dwell() -> None:
     L, m = lim(), SafetyMemory()
     cap = L.max_joint_speed
     f = rules.joint_speed
-    assert f(ctx(qdh=(0.9 * cap, 0.0)), CFG, L, m) is None
-    b = f(ctx(qdh=(1.2 * cap, 0.0)), CFG, L, m)
+    assert f(ctx(qdh=(0.9 * cap, 0.0)), RAW, L, m) is None
+    b = f(ctx(qdh=(1.2 * cap, 0.0)), RAW, L, m)
     assert b is not None and b.severity is Severity.LOW
-    assert f(ctx(t=1.0, qdh=(0.0, -1.6 * cap)), CFG, L, m).severity is Severity.LOW  # type: ignore[union-attr]
-    b = f(ctx(t=1.0 + CFG.speed_dwell, qdh=(0.0, -1.6 * cap)), CFG, L, m)
+    assert f(ctx(t=1.0, qdh=(0.0, -1.6 * cap)), RAW, L, m).severity is Severity.LOW  # type: ignore[union-attr]
+    b = f(ctx(t=1.0 + RAW.speed_dwell, qdh=(0.0, -1.6 * cap)), RAW, L, m)
     assert b is not None and b.severity is Severity.HIGH
     # dropping below resets the dwell timer
-    f(ctx(t=1.1, qdh=(0.0, 0.0)), CFG, L, m)
-    assert f(ctx(t=1.11, qdh=(1.6 * cap, 0.0)), CFG, L, m).severity is Severity.LOW  # type: ignore[union-attr]
+    f(ctx(t=1.1, qdh=(0.0, 0.0)), RAW, L, m)
+    assert f(ctx(t=1.11, qdh=(1.6 * cap, 0.0)), RAW, L, m).severity is Severity.LOW  # type: ignore[union-attr]
+
+
+def test_speed_filter_ignores_noise_spikes_but_not_a_sustained_overspeed() -> None:
+    L, m = lim(), SafetyMemory()
+    cap = L.max_joint_speed
+    f = rules.joint_speed
+    rng = np.random.default_rng(0)
+    for k in range(2000):  # 4 s at 0.8 x the cap plus spikes up to 2 x the cap
+        spike = 1.2 * cap if k % 50 == 0 else 0.0
+        v = 0.8 * cap + spike + rng.normal(0.0, 0.05 * cap)
+        b = f(ctx(t=k * 0.002, qdh=(v, 0.0)), CFG, L, m)
+        assert b is None or not b.stops
+    t0 = 4.0
+    k = 0
+    while True:  # a runaway at 3 x the cap is stopped within ~0.1 s
+        k += 1
+        b = f(ctx(t=t0 + k * 0.002, qdh=(3.0 * cap, 0.0)), CFG, L, m)
+        if b is not None and b.stops:
+            break
+    assert k * 0.002 < CFG.speed_dwell + 0.05
 
 
 def test_ee_speed_uses_the_jacobian() -> None:
@@ -85,7 +108,7 @@ def test_ee_speed_uses_the_jacobian() -> None:
     reach = MODEL.l1 + MODEL.l2
     f = rules.ee_speed
     w = 1.2 * MODEL.max_ee_speed / reach  # straight arm: hand speed = reach * w1
-    b = f(ctx(qh=(0.0, 0.0), qdh=(w, 0.0)), CFG, L, m)
+    b = f(ctx(qh=(0.0, 0.0), qdh=(w, 0.0)), RAW, L, m)
     assert b is not None and b.severity is Severity.LOW
     assert b.value == pytest.approx(1.2 * MODEL.max_ee_speed)
     # elbow only: hand speed = l2 * w2
@@ -99,8 +122,9 @@ def test_ee_speed_uses_the_jacobian() -> None:
         is None
     )
     w = 1.6 * MODEL.max_ee_speed / reach
-    f(ctx(t=0.0, qh=(0.0, 0.0), qdh=(w, 0.0)), CFG, L, m)
-    b = f(ctx(t=0.03, qh=(0.0, 0.0), qdh=(w, 0.0)), CFG, L, m)
+    m = SafetyMemory()
+    f(ctx(t=0.0, qh=(0.0, 0.0), qdh=(w, 0.0)), RAW, L, m)
+    b = f(ctx(t=0.06, qh=(0.0, 0.0), qdh=(w, 0.0)), RAW, L, m)
     assert b is not None and b.severity is Severity.HIGH
 
 

@@ -109,8 +109,8 @@ INJECT: dict[str, tuple[Callable[[Rig[Any]], None], int]] = {
     "sensor_stale": (_sensor_stale, 40),
     "machine_limit": (_machine_limit, 3),
     "patient_rom": (_patient_rom, 3),
-    "joint_speed": (_joint_speed, 40),
-    "ee_speed": (_ee_speed, 40),
+    "joint_speed": (_joint_speed, 200),
+    "ee_speed": (_ee_speed, 200),
     "pressure_limit": (_pressure_limit, 3),
     "supply_pressure": (_supply_loss, 3),
 }
