@@ -13,12 +13,12 @@ uniform grid over the input universe(s) and returns a :class:`CompiledFuzzy`:
   piecewise-linearly on two triangles per cell, the cell's diagonal chosen from the exact value
   at its centre (data-dependent triangulation). AND = min puts kinks of the surface on the
   diagonals of the corner squares, which are cell diagonals of this grid, so the triangles follow
-  them where a bilinear patch would round them off (measured on the 7x7 fuzzy-PD base at 257 x 257
-  points: bilinear 4.8e-3, triangles 1.6e-3 max error). ``interpolation="bilinear"`` is kept for
-  comparison. Cells double until the error at the cell centres and at 8192 seeded random points
-  is below tol/2; default tol 4e-3 (0.2 % of a [-1, 1] command), cap 512 cells per axis. 2e-5 in
-  2-D would take ~2300 x 2300 points: the curvature of the centroid surface, not the kinks, sets
-  the size.
+  them where a bilinear patch would round them off (measured on fuzzy_pd.toml, 7x7 rules, at
+  257 x 257 points: bilinear 5.9e-3, triangles 1.6e-3 max error on 400 000 random inputs).
+  ``interpolation="bilinear"`` is kept for comparison. Cells double until the error at the cell
+  centres and at 8192 seeded random points is below tol/2; default tol 4e-3 (0.2 % of a [-1, 1]
+  command), cap 512 cells per axis. 2e-5 in 2-D would take ~2300 x 2300 points: the curvature
+  of the centroid surface, not the kinks, sets the size.
 
 Inputs are clipped to the universe exactly like the exact engine clips them, so table and engine
 agree everywhere, not only inside. The scalar path (``evaluate`` / ``scalar()``) is pure Python

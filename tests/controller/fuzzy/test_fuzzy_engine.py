@@ -83,7 +83,7 @@ def test_inputs_are_clipped_to_the_universe(paper):
 
 
 def test_nan_and_arity_raise(paper):
-    with pytest.raises(FuzzyInputError, match="input 'e'.*NaN"):
+    with pytest.raises(FuzzyInputError, match=r"input 'e'.*NaN"):
         paper.evaluate(math.nan)
     with pytest.raises(FuzzyInputError, match="contains NaN"):
         paper.evaluate_array(np.array([0.0, math.nan]))
@@ -164,6 +164,10 @@ RANDOM_SETS = st.lists(
 
 
 def _make_set(c: float, wl: float, wr: float, kind: int):
+    # centres within 0.01 of an end snap onto it, so no edge is narrower than the brute-force
+    # grid can resolve (a 1e-5 wide edge cut off-grid misleads a 400 001-point trapezoid by 1e-7;
+    # the exact centroid is right, it agrees with a 40 000 001-point grid)
+    c = 1.0 if c > 0.99 else -1.0 if c < -0.99 else c
     a, b = max(-1.0, c - wl), min(1.0, c + wr)
     if kind == 0:
         return Triangle(a, c, b)

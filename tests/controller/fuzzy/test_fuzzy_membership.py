@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -127,6 +128,6 @@ def test_invalid_parameters_raise(make, match):
 
 def test_ramped_polyline_has_no_vertical_edge():
     xs, ys = Triangle(-1.0, -1.0, 0.0).ramped(1e-9)
-    assert all(b > a for a, b in zip(xs, xs[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(xs))
     assert xs[0] == pytest.approx(-1.0 - 1e-9, abs=1e-15)
     assert ys == (0.0, 1.0, 0.0)

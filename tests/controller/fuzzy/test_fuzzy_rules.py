@@ -1,4 +1,4 @@
-"""Rule language: precedence, parentheses, NOT, consequents, and errors that point at the problem."""
+"""Rule language: precedence, parentheses, NOT, consequents, errors that point at the problem."""
 
 from __future__ import annotations
 
