@@ -39,3 +39,12 @@ ROUTERS.append(plans_router)
 ROUTERS.append(sessions_router)
 ROUTERS.append(telemetry_router)
 ROUTERS.append(assessments_router)
+
+# --- issue 5: robot link (controllers' WebSocket, robot commands) and consoles' live views ------
+from backend.link.router import router as link_router  # noqa: E402
+from backend.link.router import sessions_router as link_sessions_router  # noqa: E402
+from backend.live.router import router as live_router  # noqa: E402
+
+ROUTERS.append(link_router)
+ROUTERS.append(link_sessions_router)
+ROUTERS.append(live_router)

@@ -151,8 +151,10 @@ def _transition_route(action: SessionAction) -> None:
         body: Annotated[TransitionIn | None, Body()] = None,
     ) -> SessionRead:
         b = body or TransitionIn()
-        s, v = service.apply_action(
-            db, service.Actor.of(principal), session_id, action, request,
+        from backend.link.dispatch import transition  # the robot link (issue 5)
+
+        s, v = transition(
+            request, db, principal, session_id, action,
             message=b.message, outcome=b.outcome, pain_after=b.pain_after,
         )  # fmt: skip
         return SessionRead.of(s, v)
