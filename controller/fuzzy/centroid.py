@@ -278,7 +278,6 @@ class OutputPlan:
                 if (pp := self.polys[t]) is not None
             ]
             g = _Group(
-                active=np.array(active, dtype=np.intp),
                 fixed=np.array(sorted(fixed), dtype=np.float64),
                 lev=np.array([r[1] for r in rows], dtype=np.intp),
                 seg=arr,
@@ -313,7 +312,6 @@ class OutputPlan:
 
 @dataclass(frozen=True)
 class _Group:
-    active: npt.NDArray[np.intp]
     fixed: FloatArray
     lev: npt.NDArray[np.intp]
     seg: FloatArray

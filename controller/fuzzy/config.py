@@ -422,4 +422,4 @@ def load_compiled(name_or_path: str | Path) -> dict[str, CompiledFuzzy]:
     """Compiled evaluator per joint (``{"shoulder": ..., "elbow": ...}``), cached per process
     while the file is unchanged. This is what controllers call at construction."""
     path = _resolve(name_or_path).resolve()
-    return _compiled_cached(str(path), path.stat().st_mtime_ns)
+    return dict(_compiled_cached(str(path), path.stat().st_mtime_ns))

@@ -170,7 +170,8 @@ def test_load_compiled_per_joint_and_cached():
     tables = load_compiled("paper")
     assert set(tables) == {"shoulder", "elbow"}
     assert tables["shoulder"] is tables["elbow"]  # identical rule bases compile once
-    assert load_compiled("paper") is tables
+    again = load_compiled("paper")
+    assert again is not tables and again["elbow"] is tables["elbow"]  # cached, copied dict
     u_flex, u_ext = tables["elbow"].evaluate(units.deg(-17.3))
     assert u_flex == pytest.approx(-0.564044, abs=2e-5)
     assert u_ext == pytest.approx(0.564044, abs=2e-5)
