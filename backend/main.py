@@ -98,7 +98,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics=app.state.metrics,
         route_limits=route_limits,
     )
-    _mount_spa(app)
+    _mount_spa(app, settings.static_dir)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     route_limits.extend(_route_body_limits(ROUTERS, API_PREFIX))
     return app
@@ -120,9 +120,9 @@ def _route_body_limits(routers: list[Any], prefix: str) -> list[tuple[re.Pattern
     return out
 
 
-def _mount_spa(app: FastAPI) -> None:
-    """Serve the built SPA (``frontend/dist``) at ``/`` when it exists."""
-    dist = Path(__file__).resolve().parents[1] / "frontend" / "dist"
+def _mount_spa(app: FastAPI, static_dir: Path | None) -> None:
+    """Serve the built SPA (``static_dir``, default ``frontend/dist``) at ``/`` when it exists."""
+    dist = static_dir or Path(__file__).resolve().parents[1] / "frontend" / "dist"
     if (dist / "index.html").is_file():
         from fastapi.staticfiles import StaticFiles
 
