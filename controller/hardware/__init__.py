@@ -8,6 +8,7 @@ then, so the vendor driver is never needed for the simulator).
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from typing import Any
 
 from controller.hardware.interface import HardwareFault, HardwareInterface
@@ -25,8 +26,8 @@ def make_hardware(kind: str, **config: Any) -> HardwareInterface:
     """A new, unconfigured hardware of ``kind`` ("sim" or "nidaq") built from ``config``.
 
     "sim": keyword arguments of controller.hardware.sim.SimHardware (params, patient, seed,
-    q0, ...). "nidaq": keyword arguments of controller.hardware.nidaq.NidaqHardware (the module
-    may instead expose ``make_hardware(**config)``).
+    q0, ...). "nidaq": keyword arguments of controller.hardware.nidaq.NidaqHardware
+    (``config=NidaqConfig``), or ``rig=<path of a rig file>`` (controller/hardware/rigs/).
 
     Raises:
         ValueError: unknown ``kind``.
@@ -38,13 +39,20 @@ def make_hardware(kind: str, **config: Any) -> HardwareInterface:
 
         return SimHardware(**config)
     if kind == "nidaq":
+        if importlib.util.find_spec("nidaqmx") is None:
+            raise HardwareUnavailable(
+                "hardware kind 'nidaq' is not available: the NI-DAQmx Python driver (nidaqmx)"
+                " is not installed (pip install 'pneumarm[hardware]')"
+            )
         try:
             mod = importlib.import_module("controller.hardware.nidaq")
         except ModuleNotFoundError as exc:
             raise HardwareUnavailable(
                 f"hardware kind 'nidaq' is not available: cannot import {exc.name!r}"
-                " (install the NI-DAQmx driver with: pip install 'pneumarm[hardware]')"
             ) from exc
+        if "rig" in config:  # convenience: a rig file path instead of a NidaqConfig
+            config = dict(config)
+            config["config"] = mod.load_nidaq_config(config.pop("rig"))
         factory = getattr(mod, "make_hardware", None) or getattr(mod, "NidaqHardware", None)
         if factory is None:
             raise HardwareUnavailable(
