@@ -1,0 +1,236 @@
+"""Operator actions -> protocol messages to the robot that runs the session, wherever its link is.
+
+Called from synchronous endpoints (a worker thread): the bus call runs on the event loop
+through ``anyio.from_thread.run``; the request transaction stays open until the robot answered,
+so a refusal rolls the console's state back and the session never says ``running`` for a robot
+that did not start.
+
+- :func:`transition` (``POST /sessions/{id}/<action>``): for a session with a robot, the
+  transition is validated and recorded first (row lock, 409 for an illegal one), then the
+  robot is told: ``start`` sends the ``Job`` (trajectory spec, timing, mode, controller, the
+  patient's envelope in SI and anthropometrics without identity), ``arm`` and ``start`` as
+  needed from the robot's reported state; ``pause`` / ``resume`` / ``stop`` the command. An
+  offline robot -> 409 ``robot-offline``; a refusal -> 409 ``robot-rejected`` with the robot's
+  reason; no answer in time -> 503. ``complete`` and ``abort`` tell the robot to stop when it
+  is online and go ahead when it is not (that is how a session of a dead robot is closed).
+- ``estop`` is never refused: it is sent to the robot first (before anything is written), then
+  recorded; when it could not be delivered the session still stops in the records and a
+  high-priority alarm event says the e-stop was NOT delivered (the controller performs its own
+  protective stop when the link is lost).
+- :func:`arm_session` (``POST /sessions/{id}/arm``): loads the job and arms, or re-arms after a
+  protective stop / e-stop (required before resuming).
+- :func:`robot_command` (``POST /robots/{id}/estop|rearm``): robot-level, with or without a
+  session.
+
+Sessions without a robot are console-only records: their transitions are unchanged.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from typing import Any
+
+import anyio.from_thread
+from fastapi import Request
+from sqlalchemy.orm import Session
+
+from backend.audit import record
+from backend.core.errors import ConflictError, ServiceUnavailableError, ValidationProblem
+from backend.core.security import Principal
+from backend.link import repository as link_repo
+from backend.link.hub import get_link
+from backend.models import utcnow
+from backend.models.clinical import SessionEvent, TherapySession
+from backend.patients.repository import PatientRepository
+from backend.patients.service import patient_envelope
+from backend.robots.repository import RobotRepository
+from backend.sessions import service
+from backend.sessions.repository import EventRepository, SessionRepository
+from backend.sessions.state import SessionAction
+from controller.protocol import Job
+
+__all__ = ["arm_session", "build_job", "robot_command", "robot_status", "transition"]
+
+_TOLERANT = {SessionAction.COMPLETE, SessionAction.ABORT}
+
+
+def _ask(request: Request, robot_id: uuid.UUID, body: dict[str, Any]) -> dict[str, Any]:
+    link = get_link(request.app)
+    t0 = time.perf_counter()
+    answer: dict[str, Any] = anyio.from_thread.run(link.request, robot_id, body)
+    answer.setdefault("round_trip_ms", (time.perf_counter() - t0) * 1e3)
+    return answer
+
+
+def _raise_for(answer: dict[str, Any], what: str) -> None:
+    status = answer.get("status")
+    if status == "acked":
+        return
+    if status == "offline":
+        raise ConflictError(
+            f"robot offline: cannot {what} (no controller is connected for this robot)",
+            slug="robot-offline", title="Robot Offline",
+        )  # fmt: skip
+    if status == "rejected":
+        raise ConflictError(
+            f"the robot refused to {what}: {answer.get('detail', '')}",
+            slug="robot-rejected", title="Robot Refused",
+        )  # fmt: skip
+    raise ServiceUnavailableError(
+        f"the robot did not acknowledge ({what}): {answer.get('detail', status)}"
+    )
+
+
+def build_job(db: Session, clinic_id: uuid.UUID, s: TherapySession) -> dict[str, Any]:
+    """The Job for ``s`` (without ``id`` / ``issued_at`` / ``expires_at``, set when sent)."""
+    version = SessionRepository(db, clinic_id).versions_of([s.exercise_version_id])[
+        s.exercise_version_id
+    ]
+    patient = PatientRepository(db, clinic_id).get(s.patient_id)
+    if patient is None:  # the session's patient is in the same clinic by construction
+        raise ValidationProblem("the session's patient is missing", field="patient_id")
+    env = patient_envelope(patient)
+    spec = dict(version.spec)
+    job = {
+        "job_id": uuid.uuid4().hex,
+        "session_id": str(s.id),
+        "trajectory": spec,
+        "timing": dict(spec.get("timing") or {}),
+        "mode": version.mode,
+        "controller": version.controller,
+        "envelope": {
+            "shoulder_min": env.shoulder_min, "shoulder_max": env.shoulder_max,
+            "elbow_min": env.elbow_min, "elbow_max": env.elbow_max,
+            "max_ee_speed": env.max_ee_speed,
+        },
+        "patient": {
+            "body_mass": patient.body_mass,
+            "upper_arm_length": patient.upper_arm_length,
+            "forearm_length": patient.forearm_length,
+        },
+    }  # fmt: skip
+    try:  # validate now: a bad job is the console's 422, not a robot refusal
+        Job.model_validate({**job, "id": 0, "issued_at": 0.0, "expires_at": 0.0})
+    except ValueError as exc:
+        raise ValidationProblem(f"the session cannot be sent to the robot: {exc}") from None
+    return job
+
+
+def _add_event(db: Session, principal: Principal, s: TherapySession, kind: str, priority: str,
+               message: str, data: dict[str, Any] | None = None) -> None:  # fmt: skip
+    EventRepository(db, principal.clinic_id).add(
+        SessionEvent(session_id=s.id, at=utcnow(), kind=kind, priority=priority,
+                     message=message[:1000], data=data, source="console",
+                     actor_id=str(principal.id))  # fmt: skip
+    )
+
+
+def _estop(request: Request, db: Session, principal: Principal, s: TherapySession,
+           **kw: Any) -> service.WithVersion:  # fmt: skip
+    assert s.robot_id is not None
+    answer = _ask(request, s.robot_id, {"op": "action", "action": "estop", "session_id": str(s.id)})
+    delivered = answer.get("status") == "acked"
+    data = {"delivered": delivered, "robot_answer": answer.get("status"),
+            "round_trip_ms": round(float(answer.get("round_trip_ms", 0.0)), 3)}  # fmt: skip
+    try:
+        out = service.apply_action(db, service.Actor.of(principal), s.id, SessionAction.ESTOP,
+                                   request, data=data, **kw)  # fmt: skip
+    except ConflictError:  # not running/paused: record the e-stop without a transition
+        _add_event(db, principal, s, "estop", "high", "emergency stop", data)
+        out = service.get_session(db, principal, s.id, request)
+    if not delivered:
+        _add_event(db, principal, s, "alarm", "high",
+                   f"e-stop NOT delivered to the robot ({answer.get('status')}): the controller"
+                   " stops on its own when its link is lost; check the robot", data)  # fmt: skip
+    request.state.robot_delivery = data
+    return out
+
+
+def transition(
+    request: Request,
+    db: Session,
+    principal: Principal,
+    session_id: uuid.UUID,
+    action: SessionAction | str,
+    **kw: Any,
+) -> service.WithVersion:
+    """``service.apply_action`` plus the robot (see the module doc)."""
+    act = SessionAction(action)
+    s = SessionRepository(db, principal.clinic_id).get_for_update(session_id)
+    if s.robot_id is None:
+        return service.apply_action(db, service.Actor.of(principal), session_id, act, request, **kw)
+    if act == SessionAction.ESTOP:
+        return _estop(request, db, principal, s, **kw)
+    job = build_job(db, principal.clinic_id, s) if act == SessionAction.START else None
+    out = service.apply_action(db, service.Actor.of(principal), session_id, act, request, **kw)
+    body: dict[str, Any] = {"op": "action", "action": act.value, "session_id": str(s.id)}
+    if job is not None:
+        body["job"] = job
+    answer = _ask(request, s.robot_id, body)
+    if act in _TOLERANT and answer.get("status") != "acked":
+        _add_event(db, principal, s, "note", "medium",
+                   f"the robot was not told to stop ({answer.get('status')})",
+                   {"robot_answer": answer.get("status")})  # fmt: skip
+        return out
+    _raise_for(answer, act.value)
+    return out
+
+
+def arm_session(
+    request: Request, db: Session, principal: Principal, session_id: uuid.UUID
+) -> dict[str, Any]:
+    """Load the session's job and arm the robot, or re-arm it after a stop."""
+    s = SessionRepository(db, principal.clinic_id).get_or_404(session_id)
+    if s.robot_id is None:
+        raise ConflictError("the session has no robot", field="robot_id")
+    if s.status not in ("planned", "paused"):
+        raise ConflictError(f"arm applies to planned or paused sessions; this one is {s.status}",
+                            field="status")  # fmt: skip
+    body: dict[str, Any] = {"op": "action", "action": "arm", "session_id": str(s.id)}
+    if s.status == "planned":
+        body["job"] = build_job(db, principal.clinic_id, s)
+    answer = _ask(request, s.robot_id, body)
+    _raise_for(answer, "arm")
+    record(db, principal, "session.arm", "session", s.id, request)
+    return {"robot_id": s.robot_id, "session_id": s.id, "status": "acked",
+            "steps": answer.get("steps", []), "delivered": True}  # fmt: skip
+
+
+def robot_command(
+    request: Request, db: Session, principal: Principal, robot_id: uuid.UUID, command: str
+) -> dict[str, Any]:
+    """Robot-level ``estop`` (never refused; recorded on the robot's running session) or
+    ``rearm``."""
+    robot = RobotRepository(db, principal.clinic_id).get_or_404(robot_id)
+    active = list(link_repo.active_sessions(db, principal.clinic_id, robot.id))
+    sid = str(active[0].id) if active else None
+    answer = _ask(request, robot.id, {"op": "action", "action": command, "session_id": sid})
+    delivered = answer.get("status") == "acked"
+    out: dict[str, Any] = {"robot_id": robot.id, "session_id": sid, "status": answer.get("status"),
+                           "delivered": delivered, "detail": answer.get("detail"),
+                           "round_trip_ms": answer.get("round_trip_ms")}  # fmt: skip
+    if command != "estop":
+        _raise_for(answer, command)
+        return out
+    data = {"delivered": delivered, "robot_answer": answer.get("status")}
+    for s in active:
+        try:
+            with db.begin_nested():
+                service.apply_action(db, service.Actor.of(principal), s.id, SessionAction.ESTOP,
+                                     request, data=data)  # fmt: skip
+        except ConflictError:
+            pass
+        if not delivered:
+            _add_event(db, principal, s, "alarm", "high",
+                       f"e-stop NOT delivered to the robot ({answer.get('status')})", data)
+    return out
+
+
+def robot_status(request: Request, db: Session, principal: Principal, robot_id: uuid.UUID
+                 ) -> dict[str, Any]:  # fmt: skip
+    robot = RobotRepository(db, principal.clinic_id).get_or_404(robot_id)
+    answer = _ask(request, robot.id, {"op": "status"})
+    online = answer.get("status") == "acked"
+    return {"robot_id": robot.id, "online": online, "state": answer.get("state") if online else None,
+            "session_id": answer.get("session_id") if online else None}  # fmt: skip

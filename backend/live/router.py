@@ -1,0 +1,173 @@
+"""``WS /api/v1/live/robots/{robot_id}``: a console's live view of one robot.
+
+Authenticated by the browser's session cookie (``pneumarm_session``) and scoped to the user's
+clinic: no or an ended session -> HTTP 401, a robot of another clinic (or none) -> HTTP 404
+(denial responses on the upgrade; servers without that extension get close codes 4401 /
+4404). A cross-site page cannot open it: an ``Origin`` header must match the host or
+``PNEUMARM_ALLOWED_ORIGINS`` (403 / 4403).
+
+The server sends JSON text frames, one message each, as they come through the live bus
+(from whichever server process holds the robot's link):
+
+- ``{"type": "hello", "robot_id", "online", "state", "session_id"}`` first;
+- ``{"type": "link", "online": bool, "reason"?}`` when the robot connects or is lost;
+- ``{"type": "state", "state", "session_id", "t", "alarms", "q"}`` each robot state report;
+- ``{"type": "event", "kind", "priority", "message", "session_id", "t", "at"}`` (alarms,
+  stops, faults, limit hits, notes);
+- ``{"type": "session", "session_id", "status"}`` when the robot moved its session;
+- ``{"type": "telemetry", "session_id", "seq": [...], "t": [...], "channels": {name: [...]}}``
+  decimated to ``PNEUMARM_LINK_LIVE_RATE_HZ`` (30 Hz), SI units, ``null`` = not measured.
+
+A slow viewer loses the oldest messages, never slows the robot. The login session is
+re-checked every :data:`RECHECK_S` seconds (a logout ends the stream, close 4401).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import uuid
+from typing import Any
+from urllib.parse import urlsplit
+
+from fastapi import APIRouter, WebSocket
+from fastapi.responses import JSONResponse
+from starlette.websockets import WebSocketDisconnect
+
+from backend.core.security import SESSION_COOKIE, Principal, hash_token
+from backend.link.hub import LinkService, get_link
+from backend.models import utcnow
+from backend.robots.repository import RobotRepository
+
+router = APIRouter(prefix="/live", tags=["live"])
+RECHECK_S = 30.0
+
+
+class _Denied(Exception):
+    def __init__(self, status: int, detail: str) -> None:
+        super().__init__(detail)
+        self.status, self.detail = status, detail
+
+
+def _viewer(link: LinkService, token: str | None, robot_id: str) -> Principal:
+    """The logged-in user allowed to view ``robot_id`` (blocking)."""
+    from backend.auth import repository as auth_repo
+
+    if not token:
+        raise _Denied(401, "log in first (no session cookie)")
+    with link.database.reader() as db:
+        found = auth_repo.session_with_user(db, hash_token(token))
+        if found is None:
+            raise _Denied(401, "the session is unknown or has ended")
+        sess, user = found
+        if sess.revoked_at is not None or sess.expires_at <= utcnow() or not user.is_active:
+            raise _Denied(401, "the session is unknown or has ended")
+        principal = Principal(kind="user", id=user.id, clinic_id=user.clinic_id,
+                              label=user.email, role="admin" if user.role == "admin" else "therapist")  # fmt: skip
+        try:
+            rid = uuid.UUID(robot_id)
+        except ValueError:
+            raise _Denied(404, f"robot {robot_id} not found") from None
+        if RobotRepository(db, user.clinic_id).get(rid) is None:
+            raise _Denied(404, f"robot {robot_id} not found")
+    return principal
+
+
+def _origin_ok(ws: WebSocket) -> bool:
+    origin = ws.headers.get("origin")
+    if origin is None:
+        return True  # not a browser
+    allowed = getattr(ws.app.state.settings, "allowed_origins", []) or []
+    if origin in allowed:
+        return True
+    return urlsplit(origin).netloc == ws.headers.get("host", "")
+
+
+async def _deny(ws: WebSocket, status: int, detail: str) -> None:
+    body = {"type": f"urn:pneumarm:problem:{'unauthenticated' if status == 401 else 'not-found' if status == 404 else 'forbidden'}",
+            "title": {401: "Authentication Required", 404: "Not Found"}.get(status, "Forbidden"),
+            "status": status, "detail": detail}  # fmt: skip
+    if "websocket.http.response" in ws.scope.get("extensions", {}):
+        await ws.send_denial_response(
+            JSONResponse(body, status_code=status, media_type="application/problem+json")
+        )
+    else:
+        await ws.close(code=4000 + status, reason=detail[:120])
+
+
+def _clean(v: Any) -> Any:
+    """Non-finite floats -> None (JSON has no NaN), recursively."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_clean(x) for x in v]
+    return v
+
+
+def _json(msg: dict[str, Any]) -> str:
+    return json.dumps(_clean(msg), separators=(",", ":"), allow_nan=False, default=str)
+
+
+@router.websocket("/robots/{robot_id}")
+async def live_robot(websocket: WebSocket, robot_id: str) -> None:
+    """Stream one robot's state, events and decimated telemetry (see the module doc)."""
+    link = get_link(websocket.app)
+    if not _origin_ok(websocket):
+        await _deny(websocket, 403, "cross-origin live connections are not allowed")
+        return
+    token = websocket.cookies.get(SESSION_COOKIE)
+    try:
+        await link.run_db(_viewer, link, token, robot_id)
+    except _Denied as d:
+        await _deny(websocket, d.status, d.detail)
+        return
+    await websocket.accept()
+    sub = await link.bus.subscribe(robot_id)
+    try:
+        status = await link.request(robot_id, {"op": "status"})
+        online = status.get("status") == "acked"
+        await websocket.send_text(_json({
+            "type": "hello", "robot_id": robot_id, "online": online,
+            "state": status.get("state") if online else None,
+            "session_id": status.get("session_id") if online else None,
+        }))  # fmt: skip
+        pump = asyncio.create_task(_pump(websocket, sub))
+        recv = asyncio.create_task(_drain_client(websocket))
+        check = asyncio.create_task(_recheck(link, token, robot_id))
+        done, pending = await asyncio.wait({pump, recv, check}, return_when=asyncio.FIRST_COMPLETED)
+        for t in pending:
+            t.cancel()
+        if check in done and not check.cancelled() and check.exception() is None:
+            with contextlib.suppress(Exception):
+                await websocket.close(code=4401, reason="the login session has ended")
+    except WebSocketDisconnect:
+        pass
+    finally:
+        sub.close()
+
+
+async def _pump(ws: WebSocket, sub: Any) -> None:
+    async for msg in sub:
+        await ws.send_text(_json(msg))
+
+
+async def _drain_client(ws: WebSocket) -> None:
+    """Viewers send nothing meaningful; read until they go."""
+    while True:
+        frame = await ws.receive()
+        if frame["type"] == "websocket.disconnect":
+            return
+
+
+async def _recheck(link: LinkService, token: str | None, robot_id: str) -> None:
+    """Return when the viewer's login session is no longer valid."""
+    while True:
+        await asyncio.sleep(RECHECK_S)
+        try:
+            await link.run_db(_viewer, link, token, robot_id)
+        except _Denied:
+            return
