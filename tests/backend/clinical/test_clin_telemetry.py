@@ -123,7 +123,14 @@ def test_who_may_write(app: Any, clients: Any, world: Any) -> None:
     rid, token = _robot(app, world.a.id, "A-ROBOT-1")
     _, other_token = _robot(app, world.a.id, "A-ROBOT-2")
     _, b_token = _robot(app, world.b.id, "B-ROBOT-1")
-    s = _running(clients.a_admin, robot_id=rid)
+    # started without a robot, then bound to it (starting a session with a robot needs the
+    # robot's live link, issue 5)
+    s = _running(clients.a_admin)
+    from backend.models.clinical import TherapySession
+
+    with app.state.db.writer() as db:
+        db.get(TherapySession, uuid.UUID(s["id"])).robot_id = uuid.UUID(rid)
+        db.commit()
     t_url = f"{URL}/{s['id']}/telemetry"
     from conftest import make_client
 
