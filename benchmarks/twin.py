@@ -116,11 +116,12 @@ def kernel_costs(quick: bool) -> dict[str, float]:
     duty = _couple_duties(np.array([0.4, -0.3]))
     st, buf = hw._st, hw._buf
     advance(st, pk.p, pk.tab, buf, hw._flt, hw._u, duty, 0.01)  # compile / load
-    span = 2.0 if quick else 20.0
-    steps0 = st[lay.S_STEPS]
-    t0 = time.perf_counter()
-    advance(st, pk.p, pk.tab, buf, hw._flt, hw._u, duty, st[lay.S_T] + span)
-    substep_us = (time.perf_counter() - t0) / (st[lay.S_STEPS] - steps0) * 1e6
+    per_step = []
+    for _ in range(3 if quick else 10):  # 1 s segments; the machine is shared: keep the spread
+        steps0 = st[lay.S_STEPS]
+        t0 = time.perf_counter()
+        advance(st, pk.p, pk.tab, buf, hw._flt, hw._u, duty, st[lay.S_T] + 1.0)
+        per_step.append((time.perf_counter() - t0) / (st[lay.S_STEPS] - steps0) * 1e6)
     dt = 1.0 / RATE_HZ
     n = 500 if quick else 5000
     cmd = ValveCommand(duty)
@@ -137,7 +138,8 @@ def kernel_costs(quick: bool) -> dict[str, float]:
         hw.read(t, dt)
         reads[i] = time.perf_counter_ns() - a
     return {
-        "substep_us": substep_us,
+        "substep_us": float(np.median(per_step)),
+        "substep_us_best": float(np.min(per_step)),
         "tick_us": float(np.median(samples)) / 1e3,
         "tick_p99_us": float(np.percentile(samples, 99)) / 1e3,
         "read_us": float(np.median(reads)) / 1e3,
@@ -171,13 +173,17 @@ def pure_python_substep_us() -> float:
 
 
 def run(quick: bool = False) -> dict[str, Any]:
-    loop = closed_loop(2.0 if quick else 30.0)
+    loops = [closed_loop(2.0 if quick else 10.0) for _ in range(1 if quick else 3)]
+    factors = sorted(x["realtime_factor"] for x in loops)
+    loop = loops[-1]
     costs = kernel_costs(quick)
     py_us = pure_python_substep_us()
     metrics: dict[str, Any] = {
-        "realtime_factor": loop["realtime_factor"],
+        "realtime_factor": factors[len(factors) // 2],
+        "realtime_factor_best": factors[-1],
         "control_rate_hz": RATE_HZ,
         "substep_us": costs["substep_us"],
+        "substep_us_best": costs["substep_us_best"],
         "tick_us": costs["tick_us"],
         "tick_p99_us": costs["tick_p99_us"],
         "read_us": costs["read_us"],
@@ -198,8 +204,9 @@ def run(quick: bool = False) -> dict[str, Any]:
             "no external peer: there is no public twin of this robot to compare with; the"
             " reference point is the same kernel equations run as pure Python"
             " (NUMBA_DISABLE_JIT=1): pure_python_substep_us",
-            "tick_us = one write() of a 2 ms control period (20 substeps of 0.1 ms) incl. the"
-            " Python call overhead; substep_us = one long advance() call / substeps",
+            "realtime_factor: median of 3 closed-loop runs of 10 simulated s (quick: one of 2 s);"
+            " tick_us = median write() of a 2 ms control period (20 substeps of 0.1 ms) incl."
+            " the Python call overhead; substep_us = median over 1 s advance() calls / substeps",
             "the proportional controller is a stand-in: switch to controller.runtime's loop and"
             " the best controller when they land",
             "timings are wall-clock on a shared 2-core machine: noisy",
