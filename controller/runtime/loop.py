@@ -33,7 +33,12 @@ import numpy.typing as npt
 
 from controller.control.base import ControlInput, Controller
 from controller.control.valves import couple_to_duty
-from controller.hardware.interface import HardwareFault, HardwareInterface, ValveCommand
+from controller.hardware.interface import (
+    HardwareFault,
+    HardwareInterface,
+    SensorReading,
+    ValveCommand,
+)
 from controller.model.params import RobotModel
 from controller.model.patient import PatientEnvelope
 from controller.runtime.clock import Clock, SimClock, TimingStats, run_fixed_rate
@@ -403,6 +408,17 @@ class Runtime:
             self._publish()
             return self.record
 
+    def step(self, t: float, reading: SensorReading) -> FloatArray:
+        """One tick's computation without hardware I/O (benchmarks, replays): estimate ->
+        control -> safety -> valve mapping -> telemetry record for ``reading`` at time t.
+        Returns the duties (8,) that :meth:`tick` would write (owned by the runtime)."""
+        with self._lock:
+            self._t = t
+            self._seq += 1
+            return self.process(
+                reading.t, reading.q, reading.volts, reading.pressure, reading.supply_pressure
+            )
+
     def process(
         self,
         reading_t: float,
@@ -430,20 +446,29 @@ class Runtime:
         ctx.t = t
         ctx.motion = self.sm.state in (State.RUNNING, State.PAUSED)
         ctx.reading_t = reading_t
-        ctx.q = (float(q_meas[0]), float(q_meas[1]))
-        ctx.volts = (float(volts[0]), float(volts[1]))
-        ctx.pressure = (
-            None
-            if pressure is None
-            else (float(pressure[0]), float(pressure[1]), float(pressure[2]), float(pressure[3]))
-        )
+        # tuples of Python floats: one tolist() each is cheaper than per-element float()
+        qm = q_meas.tolist()
+        ctx.q = (qm[0], qm[1])
+        vv = volts.tolist()
+        ctx.volts = (vv[0], vv[1])
+        if pressure is None:
+            ctx.pressure = None
+        else:
+            pp = pressure.tolist()
+            ctx.pressure = (pp[0], pp[1], pp[2], pp[3])
         ctx.supply = supply
-        ctx.qh = (float(qh[0]), float(qh[1]))
-        ctx.qdh = (float(qdh[0]), float(qdh[1]))
+        a = qh.tolist()
+        ctx.qh = (a[0], a[1])
+        a = qdh.tolist()
+        ctx.qdh = (a[0], a[1])
         r = self._ref if ctx.motion else None
-        ctx.q_ref = None if r is None else (float(r.q[0]), float(r.q[1]))
-        u = self._u
-        ctx.u = None if not ctx.motion else (float(u[0]), float(u[1]), float(u[2]), float(u[3]))
+        if r is None:
+            ctx.q_ref = ctx.u = None
+        else:
+            a = r.q.tolist()
+            ctx.q_ref = (a[0], a[1])
+            a = self._u.tolist()
+            ctx.u = (a[0], a[1], a[2], a[3])
         ctx.last_heartbeat = self._last_hb
         sup = self.supervisor
         breaches = sup.evaluate(ctx)

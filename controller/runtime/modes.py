@@ -78,6 +78,9 @@ class Path:
         steps = np.diff(self.t)
         self.step = float(steps.mean()) if steps.size else 0.0
         self.uniform = bool(steps.size and np.allclose(steps, self.step, rtol=1e-6, atol=1e-9))
+        # one row per sample (q, qd, qdd): two row reads per interpolation instead of twelve
+        # scalar numpy indexings
+        self._rows = np.ascontiguousarray(np.concatenate([self.q, self.qd, self.qdd], axis=1))
 
     def index(self, s: float) -> tuple[int, float]:
         """Segment index i and fraction f in [0, 1] of path time s (clamped to the path)."""
@@ -98,11 +101,16 @@ class Path:
         rate^2) when the path is traversed at another speed."""
         i, f = self.index(s)
         g = 1.0 - f
-        q, qd, qdd = self.q, self.qd, self.qdd
-        for j in (0, 1):
-            out.q[j] = g * q[i, j] + f * q[i + 1, j]
-            out.qd[j] = rate * (g * qd[i, j] + f * qd[i + 1, j])
-            out.qdd[j] = rate * rate * (g * qdd[i, j] + f * qdd[i + 1, j])
+        a0, a1, v0, v1, c0, c1 = self._rows[i].tolist()
+        b0, b1, w0, w1, d0, d1 = self._rows[i + 1].tolist()
+        r2 = rate * rate
+        q, qd, qdd = out.q, out.qd, out.qdd
+        q[0] = g * a0 + f * b0
+        q[1] = g * a1 + f * b1
+        qd[0] = rate * (g * v0 + f * w0)
+        qd[1] = rate * (g * v1 + f * w1)
+        qdd[0] = r2 * (g * c0 + f * d0)
+        qdd[1] = r2 * (g * c1 + f * d1)
         out.s = min(max(s, 0.0), self.duration)
         return out
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -416,3 +417,62 @@ def test_sim_clock_heartbeat_uses_session_time() -> None:
     rig.rt._epoch = 5.0
     rig.rt.heartbeat()
     assert rig.rt._last_hb == pytest.approx(0.0)
+
+
+def test_a_flickering_warning_is_reported_once_and_an_escalation_always() -> None:
+    rig = build_rig()
+    rig.const_u = (0.05, 0.05, 0.05, 0.05)
+    rig.start(controller="constant")
+    sup = rig.rt.supervisor
+    lim = sup.limits
+    for k in range(200):  # the arm sits at the edge of the patient's ROM: warn band on/off
+        edge = float(rig.rt.estimator.q[0]) + (D(0.5) if k % 2 else -D(0.5))
+        sup.set_limits(replace(lim, rom_max=(edge, lim.rom_max[1])))
+        rig.tick()
+    warn = [e for e in rig.events if e.kind == "alarm" and e.rule == "patient_rom"]
+    assert len(warn) == 1 and warn[0].severity == "low"
+    assert rig.rt.state is State.RUNNING
+    sup.set_limits(replace(lim, rom_max=(float(rig.rt.estimator.q[0]) - D(6.0), lim.rom_max[1])))
+    rig.tick()
+    rom = [e for e in rig.events if e.kind == "alarm" and e.rule == "patient_rom"]
+    assert len(rom) == 2 and rom[1].severity == "high"
+    assert rig.rt.state is State.HOLDING
+
+
+def test_a_controller_exception_is_a_protective_stop_on_the_same_tick() -> None:
+    rig = build_rig()
+    rig.const_u = (0.05, 0.05, 0.05, 0.05)
+    rig.start(controller="constant")
+    rig.tick(3)
+    ctrl = rig.rt.controller
+    assert ctrl is not None
+
+    def broken(inp: ControlInput) -> np.ndarray:
+        raise IndexError("bug")
+
+    ctrl.update = broken  # type: ignore[method-assign]
+    rig.tick()
+    assert rig.rt.state is State.HOLDING
+    assert "IndexError" in rig.rt.sm.history[-1].reason
+    assert not rig.arm.writes[-1][1].any() and rig.arm.writes[-2][1].any()
+
+
+def test_a_driver_error_of_any_type_is_a_fault_not_a_crash() -> None:
+    rig = build_rig()
+    rig.start()
+
+    def bad_write(t: float, dt: float, command: ValveCommand) -> None:
+        raise ValueError("write before the device time")
+
+    rig.arm.write = bad_write  # type: ignore[method-assign]
+    rig.tick()
+    assert rig.rt.state is State.FAULT
+    assert "ValueError" in rig.rt.sm.history[-1].reason
+
+
+def test_a_second_run_continues_after_the_last_tick() -> None:
+    rig = build_rig()
+    rig.rt.run(ticks=10)
+    t = rig.rt.t
+    rig.rt.run(ticks=1)
+    assert rig.rt.t == pytest.approx(t + rig.rt.dt)
