@@ -37,6 +37,8 @@ _TABLE_MAX = 200_000
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 # Blends smaller than this are not worth it: the hand stops at the corner instead, m or rad.
 MIN_BLEND_RADIUS = 1e-3
+# A spline turning tighter than this has (nearly) a cusp: it is rejected, m or rad.
+MIN_SPLINE_RADIUS = 2e-4
 
 
 class Curve(ABC):
@@ -45,6 +47,11 @@ class Curve(ABC):
 
     length: float
     knots: FloatArray
+    #: Arc lengths where the time law must look closely (knots, curvature peaks), (F,).
+    features: FloatArray
+    #: Smallest radius of curvature (m or rad; inf for straight paths) and where it is.
+    min_radius: float = math.inf
+    min_radius_at: float = 0.0
 
     @abstractmethod
     def eval(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -110,6 +117,10 @@ class LineArcCurve(Curve):
         self.knots = (
             np.concatenate((self._s0, [self.length])) if knots is None else np.asarray(knots)
         )
+        self.features = np.unique(np.concatenate((self.knots, self._s0, [self.length])))
+        if np.any(self._is_arc):
+            k = int(np.argmin(np.where(self._is_arc, self._r, np.inf)))
+            self.min_radius, self.min_radius_at = float(self._r[k]), float(self._s0[k])
 
     def eval(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length)
@@ -197,7 +208,13 @@ class SplineCurve(Curve):
     smoothly.
     """
 
-    def __init__(self, waypoints: FloatArray, method: str = "catmull_rom", closed: bool = False):
+    def __init__(
+        self,
+        waypoints: FloatArray,
+        method: str = "catmull_rom",
+        closed: bool = False,
+        min_radius: float = MIN_SPLINE_RADIUS,
+    ) -> None:
         pts = np.asarray(waypoints, dtype=np.float64)
         if closed:
             pts = np.vstack((pts, pts[:1]))
@@ -239,6 +256,26 @@ class SplineCurve(Curve):
         self.knots = sn[::per].copy()
         assert len(self.knots) == nseg + 1
         self.waypoints = pts
+        # Curvature peaks sit where |dp/du| is smallest: the roots of d|p_u|^2/du per segment.
+        crit = _speed_minima(np.asarray(self._d1.c), u)
+        uc = np.concatenate((un, crit))
+        d1c = np.asarray(self._d1(uc))
+        d2c = np.asarray(self._d2(uc))
+        sp = np.maximum(np.linalg.norm(d1c, axis=-1), 1e-300)
+        kappa = np.abs(d1c[:, 0] * d2c[:, 1] - d1c[:, 1] * d2c[:, 0]) / sp**3
+        k = int(np.argmax(kappa))
+        s_crit = np.interp(crit, un, sn) if crit.size else crit
+        self.features = np.unique(np.concatenate((self.knots, s_crit)))
+        self.min_radius = float(1.0 / kappa[k]) if kappa[k] > 0 else math.inf
+        self.min_radius_at = float(np.interp(uc[k], un, sn))
+        if self.min_radius < min_radius:
+            wp = int(np.argmin(np.abs(self.knots - self.min_radius_at)))
+            raise TrajectoryError(
+                f"the spline turns too sharply near waypoint {wp} (radius"
+                f" {self.min_radius * 1e3:.3g} mm, at least {min_radius * 1e3:g} mm is needed):"
+                " move the waypoints apart, or use a polyline, which stops at its corners",
+                "waypoints",
+            )
 
     def _u_of_s(self, s: FloatArray) -> FloatArray:
         """Inverse of the arc-length function: a cubic Hermite guess from the table (exact at
@@ -298,3 +335,31 @@ def _catmull_rom_tangents(pts: FloatArray, d: FloatArray, closed: bool) -> Float
             pp, dp = 2 * p0 - pm, dm
         m[i] = (p0 - pm) / dm - (pp - pm) / (dm + dp) + (pp - p0) / dp
     return m
+
+
+def _speed_minima(c: FloatArray, u: FloatArray) -> FloatArray:
+    """Parameters where |dp/du|^2 is stationary, inside each segment of a piecewise quadratic
+    dp/du with coefficients ``c`` (3, nseg, 2) (highest power first, local variable) on knots
+    ``u`` (nseg + 1,)."""
+    a, b, cc = c[0], c[1], c[2]  # (nseg, 2) each
+    # d/dx of sum_dim (a x^2 + b x + c)^2 = 4a^2 x^3 + 6ab x^2 + 2(b^2 + 2ac) x + 2bc
+    coef = np.stack(
+        (
+            np.sum(4 * a * a, axis=1),
+            np.sum(6 * a * b, axis=1),
+            np.sum(2 * (b * b + 2 * a * cc), axis=1),
+            np.sum(2 * b * cc, axis=1),
+        ),
+        axis=1,
+    )
+    out: list[float] = []
+    h = np.diff(u)
+    for i in range(len(h)):
+        co = coef[i]
+        nz = np.flatnonzero(np.abs(co) > 1e-300)
+        if nz.size == 0 or nz[0] == 3:
+            continue
+        for r in np.roots(co[nz[0] :]):
+            if abs(r.imag) < 1e-12 and 0.0 < r.real < h[i]:
+                out.append(float(u[i] + r.real))
+    return np.array(out, dtype=np.float64)

@@ -56,7 +56,7 @@ class MinJerk(TimeLaw):
 
     def eval(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         t = np.asarray(t, dtype=np.float64)
-        inside = (t > 0.0) & (t < self.duration)
+        inside = (t > 0.0) & (t < self.duration * (1.0 - 1e-12))
         u = np.clip(t / self.duration, 0.0, 1.0)
         big_l, big_t = self.length, self.duration
         s = big_l * u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
@@ -127,7 +127,7 @@ class DoubleS(TimeLaw):
         sd = k * (v0 + a0 * d + jj * d * d / 2.0)
         sdd = k * (a0 + jj * d)
         sddd = k * jj
-        at_end = t >= self.duration
+        at_end = t >= self.duration * (1.0 - 1e-12)
         s = np.where(at_end, self.length, s)
         return s, np.where(at_end, 0.0, sd), np.where(at_end, 0.0, sdd), np.where(at_end, 0.0, sddd)
 

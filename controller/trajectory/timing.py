@@ -53,8 +53,13 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Joint limits are not used to time the path closer than this to a singularity, rad (5 deg).
 PLAN_SINGULAR_MARGIN = math.radians(5.0)
+# The fit applies them a little closer, so that samples just outside the margin (between the
+# fit's grid points) are covered too.
+_FIT_SINGULAR_MARGIN = math.radians(4.5)
 _MARGIN = 1e-3  # relative head-room the fit leaves when it stretches a law
-_GRID_MIN, _GRID_MAX = 2001, 20001
+_GRID_MIN, _GRID_MAX = 4001, 40001
+_TIGHT_RADIUS = 0.01  # m or rad: a plan note says the path turns tightly
+_REFINE_PEAKS, _REFINE_POINTS = 16, 33  # local maxima refined per ratio, points across each
 _RES = {"cartesian": 2e-4, "joint": 5e-4}  # grid step along the curve, m or rad
 
 PHASE_OUT, PHASE_BACK, PHASE_REST = 0, 1, 2
@@ -144,34 +149,82 @@ def _points(
     return joint_path(x, x1, x2, model)
 
 
+def _times_of(
+    law: TimeLaw, s_target: FloatArray, t: FloatArray, s: FloatArray, sd: FloatArray
+) -> FloatArray:
+    """Times at which the law reaches arc lengths ``s_target`` (interpolation on the table
+    (t, s), then Newton steps)."""
+    if s_target.size == 0:
+        return s_target
+    tk = np.interp(s_target, s, t)
+    for _ in range(3):
+        sk, sdk, _, _ = law.eval(tk)
+        step = np.where(sdk > 1e-12, (sk - s_target) / np.maximum(sdk, 1e-12), 0.0)
+        tk = np.clip(tk - step, 0.0, law.duration)
+    return tk
+
+
+def _ratio_arrays(
+    law: TimeLaw,
+    curve: Curve,
+    space: Space,
+    branch: int,
+    model: RobotModel,
+    lim: Limits,
+    t: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per-sample (speed, acceleration, jerk) ratios of value to limit at times ``t`` (N,),
+    each the max over the end effector and both joints."""
+    s, sd, sdd, sddd = law.eval(t)
+    pp = _points(curve, space, branch, model, s)
+    sdc, sddc = sd[:, None], sdd[:, None]
+    rv = np.linalg.norm(pp.p1, axis=1) * np.abs(sd) / lim.ee_speed
+    ra = np.linalg.norm(pp.p2 * sdc**2 + pp.p1 * sddc, axis=1) / lim.ee_acceleration
+    v_j = np.max(np.abs(pp.q1) * np.abs(sdc), axis=1) / lim.joint_speed
+    a_j = np.max(np.abs(pp.q2 * sdc**2 + pp.q1 * sddc), axis=1) / lim.joint_acceleration
+    if space == "cartesian":
+        ok = pp.reachable & (singularity_distance(pp.q) >= _FIT_SINGULAR_MARGIN)
+        rv = np.where(ok, np.maximum(rv, v_j), rv)
+        ra = np.where(ok, np.maximum(ra, a_j), ra)
+        rj = np.abs(sddd) * np.linalg.norm(pp.p1, axis=1) / lim.ee_jerk
+    else:
+        rv, ra = np.maximum(rv, v_j), np.maximum(ra, a_j)
+        rj = np.abs(sddd) * np.max(np.abs(pp.q1), axis=1) / lim.joint_jerk
+    return rv, ra, rj
+
+
 def _ratios(
     law: TimeLaw, curve: Curve, space: Space, branch: int, model: RobotModel, lim: Limits
 ) -> tuple[float, float, float]:
-    """(speed, acceleration, jerk) ratios of peak value to limit along the law (max over the
-    end effector and both joints)."""
+    """(speed, acceleration, jerk) ratios of peak value to limit along the law.
+
+    Evaluated on a fine time grid plus the times of the curve's features (knots and curvature
+    peaks), then refined around them and the largest local maxima so that narrow peaks
+    (tight turns of a spline) are not missed between grid points."""
     res = _RES[space]
     n = int(min(max(curve.length / res, _GRID_MIN), _GRID_MAX))
     t = np.linspace(0.0, law.duration, n)
-    s, sd, sdd, sddd = law.eval(t)
-    pp = _points(curve, space, branch, model, s)
-    if space == "cartesian":
-        ok = pp.reachable & (singularity_distance(pp.q) >= PLAN_SINGULAR_MARGIN)
-    else:
-        ok = np.ones(n, dtype=bool)
-    sdc = sd[:, None]
-    v_ee = np.linalg.norm(pp.p1, axis=1) * np.abs(sd)
-    a_ee = np.linalg.norm(pp.p2 * sdc**2 + pp.p1 * sdd[:, None], axis=1)
-    v_j = np.max(np.abs(pp.q1) * np.abs(sdc), axis=1)
-    a_j = np.max(np.abs(pp.q2 * sdc**2 + pp.q1 * sdd[:, None]), axis=1)
-    rv = float(np.max(v_ee)) / lim.ee_speed
-    ra = float(np.max(a_ee)) / lim.ee_acceleration
-    if np.any(ok):
-        rv = max(rv, float(np.max(v_j[ok])) / lim.joint_speed)
-        ra = max(ra, float(np.max(a_j[ok])) / lim.joint_acceleration)
-    if space == "cartesian":
-        rj = float(np.max(np.abs(sddd) * np.linalg.norm(pp.p1, axis=1))) / lim.ee_jerk
-    else:
-        rj = float(np.max(np.abs(sddd) * np.max(np.abs(pp.q1), axis=1))) / lim.joint_jerk
+    s, sd, _, _ = law.eval(t)
+    tk = _times_of(law, curve.features[1:-1], t, s, sd)
+    if tk.size:
+        t = np.unique(np.concatenate((t, tk)))
+    arrays = _ratio_arrays(law, curve, space, branch, model, lim, t)
+    # Refine around the largest local maxima of the speed and acceleration ratios, and around
+    # every knot (tight turns of splines peak next to their waypoints).
+    centres: list[FloatArray] = [np.searchsorted(t, tk)]
+    for r in arrays[:2]:
+        interior = np.flatnonzero((r[1:-1] >= r[:-2]) & (r[1:-1] >= r[2:])) + 1
+        centres.append(interior[np.argsort(r[interior])[-_REFINE_PEAKS:]])
+        centres.append(np.array([int(np.argmax(r))]))
+    idx = np.unique(np.concatenate(centres).astype(np.int64))
+    lo = t[np.clip(idx - 1, 0, len(t) - 1)]
+    hi = t[np.clip(idx + 1, 0, len(t) - 1)]
+    frac = np.linspace(0.0, 1.0, _REFINE_POINTS)
+    tf = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
+    fine = _ratio_arrays(law, curve, space, branch, model, lim, tf)
+    rv, ra, rj = (
+        max(float(np.max(c)), float(np.max(f))) for c, f in zip(arrays, fine, strict=True)
+    )
     return rv, ra, rj
 
 
@@ -414,4 +467,10 @@ def plan(
         )
         laws.append(law)
         notes.extend(law_notes)
+        if curve.min_radius < _TIGHT_RADIUS:
+            unit, scale = ("mm", 1e3) if geometry.space == "cartesian" else ("mrad", 1e3)
+            notes.append(
+                f"The path turns tightly (radius {curve.min_radius * scale:.1f} {unit}); the whole"
+                " movement is slowed so that the acceleration there stays within its limit."
+            )
     return PlannedTrajectory(spec, timing, model, geometry, laws, limits, branch, notes)

@@ -35,7 +35,7 @@ def _smooth_ok(p: np.ndarray, closed: bool = False) -> bool:
 def _check_derivatives(curve: LineArcCurve | SplineCurve, tol1: float, tol2: float) -> None:
     s = np.linspace(0.0, curve.length, 401)[1:-1]
     h = 1e-6
-    p, d1, d2 = curve.eval(s)
+    _, d1, d2 = curve.eval(s)
     pa, d1a, d2a = curve.eval(s + h)
     pb, d1b, d2b = curve.eval(s - h)
     assert np.allclose(np.linalg.norm(d1, axis=1), 1.0, atol=1e-9)
@@ -146,9 +146,7 @@ def test_blend_shrinks_on_short_segments() -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(
-    st.floats(1e-4, 3.0), st.floats(0.01, 1.0), st.floats(0.01, 5.0), st.floats(0.05, 50.0)
-)
+@given(st.floats(1e-4, 3.0), st.floats(0.01, 1.0), st.floats(0.01, 5.0), st.floats(0.05, 50.0))
 def test_double_s_respects_its_bounds(length: float, v: float, a: float, j: float) -> None:
     law = DoubleS(length, v, a, j)
     t = np.linspace(0.0, law.duration, 20001)
