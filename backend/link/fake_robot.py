@@ -96,6 +96,7 @@ class FakeRobot:
         self.welcome: Welcome | None = None
         self.queue: asyncio.Queue[Message] = asyncio.Queue()
         self.heartbeating = True
+        self.heartbeats_received = 0
         self.answering = True
         self.close_code: int | None = None
         self.close_reason = ""
@@ -161,6 +162,7 @@ class FakeRobot:
                 now = time.perf_counter_ns()
                 msg = decode(frame)
                 if isinstance(msg, Heartbeat):
+                    self.heartbeats_received += 1
                     continue
                 self.received.append((now, msg))
                 if self.answering and isinstance(msg, Job | Command):

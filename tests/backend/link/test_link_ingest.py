@@ -1,0 +1,123 @@
+"""Telemetry over the link: stored idempotently, acknowledged only after the commit, replays
+store nothing twice, gaps acknowledge the contiguous prefix only."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from backend.link.fake_robot import telemetry_batch
+from backend.link.ingest import Coverage
+from controller.protocol import Ack, ErrorMsg, SpoolStatus
+
+pytestmark = pytest.mark.timeout(90)
+
+
+def _running(lw: Any, **kw: Any) -> tuple[Any, Any, dict[str, Any]]:
+    r = lw.robot()
+    f = lw.fake(r, **kw)
+    s = lw.session(r)
+    assert lw.clients.a_therapist.post(f"/api/v1/sessions/{s['id']}/start").status_code == 200
+    return r, f, s
+
+
+def test_coverage_contiguous_prefix() -> None:
+    c = Coverage(100)
+    assert c.through() == 99
+    c.add(200, 299)
+    assert c.through() == 99  # a gap: nothing past it is acknowledged
+    c.add(100, 149)
+    assert c.through() == 149
+    c.add(150, 199)
+    assert c.through() == 299
+    c.add(120, 180)  # a replay inside
+    assert c.through() == 299 and c.intervals == [[100, 299]]
+
+
+def test_ingest_ack_replay_and_gap(lw: Any) -> None:
+    r, f, s = _running(lw)
+    sid = s["id"]
+    b1 = telemetry_batch(f.next_id(), sid, 0, 250)
+    f.send(b1)
+    ack = f.expect(Ack, ref_id=b1.id)
+    assert ack.through_seq == 249 and ack.session_id == sid
+    assert lw.samples(sid) == 250
+    # a batch after a gap is stored, but the ack stays at the contiguous prefix
+    b3 = telemetry_batch(f.next_id(), sid, 500, 250)
+    f.send(b3)
+    assert f.expect(Ack, ref_id=b3.id).through_seq == 249
+    assert lw.samples(sid) == 500
+    b2 = telemetry_batch(f.next_id(), sid, 250, 250)
+    f.send(b2)
+    assert f.expect(Ack, ref_id=b2.id).through_seq == 749
+    # replay everything byte for byte (old ids too): nothing is stored twice, acks again
+    for b in (b1, b2, b3):
+        f.send(b)
+        f.expect(Ack, ref_id=b.id)
+    assert lw.samples(sid) == 750
+    # overlapping batch: only the new part is stored
+    f.send(telemetry_batch(f.next_id(), sid, 700, 100))
+    assert f.expect(Ack).through_seq == 799
+    assert lw.samples(sid) == 800
+
+
+def test_replay_after_reconnect_with_spool_status(lw: Any) -> None:
+    from link_helpers import wait_until
+
+    r, f, s = _running(lw)
+    sid = s["id"]
+    batches = [telemetry_batch(f.next_id(), sid, k * 100, 100) for k in range(6)]
+    for b in batches[:3]:
+        f.send(b)
+    f.expect(Ack, ref_id=batches[2].id)
+    f.kill()  # the controller dies; the session is aborted, the data stays
+    wait_until(lambda: lw.status(sid) == "aborted", what="aborted")
+    assert lw.samples(sid) == 300
+    # it comes back with batches 1..5 still spooled (batch 1's ack was lost, say)
+    g = lw.fake(r, spool=[SpoolStatus(session_id=sid, first_unacked_seq=100, last_seq=599)])
+    for b in batches[1:]:
+        g.send(b)
+    acks = [g.expect(Ack, ref_id=b.id) for b in batches[1:]]
+    assert acks[-1].through_seq == 599
+    assert lw.samples(sid) == 600  # 100% of the samples, none twice
+
+
+def test_no_ack_without_commit(lw: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    import backend.link.ingest as ingest
+
+    r, f, s = _running(lw)
+    sid = s["id"]
+    real = ingest.store_batch
+
+    def failing(db: Any, *a: Any, **k: Any) -> Any:
+        real(db, *a, **k)  # stored in the transaction...
+        raise RuntimeError("disk full")  # ...which then fails
+
+    monkeypatch.setattr(ingest, "store_batch", failing)
+    b = telemetry_batch(f.next_id(), sid, 0, 100)
+    f.send(b)
+    err = f.expect(ErrorMsg, ref_id=b.id)
+    assert err.code == "internal"
+    assert not [m for _, m in f.received if isinstance(m, Ack) and m.ref_id == b.id]
+    assert lw.samples(sid) == 0
+    monkeypatch.setattr(ingest, "store_batch", real)
+    f.send(b)  # the controller retries the spooled batch
+    assert f.expect(Ack, ref_id=b.id).through_seq == 99
+    assert lw.samples(sid) == 100
+
+
+def test_batches_for_foreign_sessions_are_rejected(lw: Any) -> None:
+    r, f, s = _running(lw)
+    other = lw.robot()
+    s2 = lw.session(other)
+    b = telemetry_batch(f.next_id(), s2["id"], 0, 10)
+    f.send(b)
+    err = f.expect(ErrorMsg, ref_id=b.id)
+    assert err.code == "rejected"
+    bad = telemetry_batch(f.next_id(), "not-a-session", 0, 10)
+    f.send(bad)
+    assert f.expect(ErrorMsg, ref_id=bad.id).code == "rejected"
+    ok = telemetry_batch(f.next_id(), s["id"], 0, 10)
+    f.send(ok)
+    assert f.expect(Ack, ref_id=ok.id).through_seq == 9
