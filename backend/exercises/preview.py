@@ -20,6 +20,7 @@ from pydantic import BaseModel, Field
 from sqlalchemy.orm import Session
 
 from backend.audit import record
+from backend.core.errors import ValidationProblem
 from backend.core.schemas import InputSchema
 from backend.core.security import Principal
 from backend.patients.repository import PatientRepository
@@ -39,6 +40,7 @@ from controller.trajectory import (
 __all__ = ["PreviewRequest", "PreviewResult", "ViolationRead", "preview"]
 
 MAX_CHECK_SAMPLES = 200_000
+MAX_CHECK_DURATION_S = 4 * 3600.0  # longer (checked part of an) exercise: 422
 CHECK_RATE_HZ = 100.0
 MIN_CHECK_RATE_HZ = 5.0
 
@@ -162,6 +164,14 @@ def preview(
         else:
             planned_check = planned
             reps_checked = reps
+        if planned_check.duration > MAX_CHECK_DURATION_S:
+            hours = planned_check.duration / 3600.0
+            raise ValidationProblem(
+                f"the exercise would last {hours:.3g} h (checked part); at most"
+                f" {MAX_CHECK_DURATION_S / 3600:g} h can be previewed: raise the speed or lower"
+                " the repetitions and rests",
+                field="body.spec.timing",
+            )
     except TrajectoryError as exc:
         report: FeasibilityReport = check_feasibility(spec, model, envelope, profile)
         notes.append(str(exc))

@@ -108,6 +108,8 @@ def create_session(
     exercise = ExerciseRepository(db, cid).get(data.exercise_id)
     if exercise is None:
         raise ValidationProblem("no exercise with this id in your clinic", field="body.exercise_id")
+    if exercise.archived_at is not None:
+        raise ValidationProblem("the exercise is archived", field="body.exercise_id")
     vno = data.exercise_version or exercise.current_version
     try:
         version = ExerciseVersionRepository(db, cid).get_version(exercise.id, vno, for_update=True)

@@ -45,6 +45,7 @@ def synthetic_session(
     *,
     seed: int = 0,
     seq_start: int = 0,
+    t0: float = 0.0,
     centre: tuple[float, float] = (0.42, -0.30),
     radius: float = 0.10,
     speed: float = 0.06,
@@ -53,16 +54,16 @@ def synthetic_session(
     model: RobotModel | None = None,
 ) -> SampleBlock:
     """Samples of a circle exercise: ``duration`` s at ``rate`` Hz, circle ``centre`` (m, shoulder
-    frame) of ``radius`` m traced at ``speed`` m/s. Returns every channel of
-    :mod:`backend.telemetry.channels` (``q_true_*`` only if ``with_truth``, ``duty_*`` only if
-    ``with_duties``)."""
+    frame) of ``radius`` m traced at ``speed`` m/s; ``seq`` counts from ``seq_start`` and ``t``
+    from ``t0``. Returns every channel of :mod:`backend.telemetry.channels` (``q_true_*`` only
+    if ``with_truth``, ``duty_*`` only if ``with_duties``)."""
     model = model or default_robot()
     rng = np.random.default_rng(seed)
     n = max(1, round(duration * rate))
     dt = 1.0 / rate
     seq = np.arange(seq_start, seq_start + n, dtype=np.int64)
     t = (seq - seq_start) * dt + rng.normal(0.0, 20e-6, n)
-    t = np.maximum.accumulate(np.clip(t, 0.0, None))
+    t = t0 + np.maximum.accumulate(np.clip(t, 0.0, None))
     # Reference: smooth start (1 s ramp of the angular speed), then constant speed.
     omega = speed / radius
     ramp = np.clip((seq - seq_start) * dt, 0.0, 1.0)

@@ -145,6 +145,10 @@ def test_preview_errors(clients: Any) -> None:
     assert "body.max_points" in fields(
         problem(c.post(f"{URL}/preview", json={"spec": spec, "max_points": 1}), 422)
     )
+    crawl = {"path": LINE_SPEC["path"], "timing": {"max_ee_speed": 1e-9}}  # ~6 years long
+    assert (
+        problem(c.post(f"{URL}/preview", json={"spec": crawl}), 422)["field"] == "body.spec.timing"
+    )
     unreachable = {"path": {"kind": "line", "start": [0.5, 0.0], "end": [1.2, 0.0]}}
     r = ok(c.post(f"{URL}/preview", json={"spec": unreachable}))
     assert r["feasible"] is False

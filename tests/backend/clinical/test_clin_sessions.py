@@ -58,6 +58,18 @@ def test_references_must_be_in_the_clinic(clients: Any) -> None:
         assert field in fields(problem(c.post(URL, json=body), 422)), body
 
 
+def test_archived_patient_or_exercise_takes_no_new_session(clients: Any) -> None:
+    c = clients.a_therapist
+    p, e = _setup(c)
+    c.delete(f"/api/v1/exercises/{e['id']}")
+    body = {"patient_id": p["id"], "exercise_id": e["id"]}
+    assert problem(c.post(URL, json=body), 422)["field"] == "body.exercise_id"
+    e2 = make_exercise(c)
+    c.delete(f"/api/v1/patients/{p['id']}")
+    body = {"patient_id": p["id"], "exercise_id": e2["id"]}
+    assert problem(c.post(URL, json=body), 422)["field"] == "body.patient_id"
+
+
 def test_full_lifecycle_with_events(clients: Any) -> None:
     c = clients.a_therapist
     p, e = _setup(c)
