@@ -38,7 +38,7 @@ from controller.model.params import RobotModel
 from controller.model.patient import PatientEnvelope, PatientProfile
 from controller.trajectory.errors import TrajectoryError
 from controller.trajectory.mapping import ik_on_branch
-from controller.trajectory.spec import ExerciseSpec, PathSpec
+from controller.trajectory.spec import ExerciseSpec, PathSpec, TimingSpec
 from controller.trajectory.timing import JointSamples, PlannedTrajectory, effective_limits, plan
 
 __all__ = ["FeasibilityReport", "Violation", "ViolationKind", "check_feasibility"]
@@ -69,8 +69,8 @@ class Violation(BaseModel):
 
     ``sample_index`` / ``time`` (s): the region's first sample; ``end_index`` / ``end_time``:
     its last; ``count``: samples in it; ``worst_index``: where ``value`` (the worst value, SI
-    ``unit``) was seen; ``limit``: the bound it crossed; ``joint``: the joint concerned, or
-    None for hand (end-effector) quantities.
+    ``unit``) was seen; ``limit``: the bound it crossed (both None for ``geometry``);
+    ``joint``: the joint concerned, or None for hand (end-effector) quantities.
     """
 
     model_config = ConfigDict(frozen=True)
@@ -79,8 +79,8 @@ class Violation(BaseModel):
     message: str
     sample_index: int
     time: float
-    value: float
-    limit: float
+    value: float | None
+    limit: float | None
     joint: Joint | None = None
     count: int = 1
     end_index: int = 0
@@ -201,6 +201,7 @@ def check_feasibility(
     singularity_margin: float = math.radians(5.0),
     min_manipulability: float | None = None,
     tolerance: float = 1e-3,
+    timing: TimingSpec | None = None,
 ) -> FeasibilityReport:
     """Check every sample of a trajectory against the robot and the patient.
 
@@ -217,6 +218,8 @@ def check_feasibility(
             folded), rad.
         min_manipulability: also flag normalised manipulability |sin q2| below this (None: off).
         tolerance: relative slack on speed, acceleration and torque limits.
+        timing: the speed / acceleration caps to check against (default: the plan's own),
+            always lowered to the robot's and the patient's limits.
     """
     if envelope is None and profile is not None:
         envelope = profile.envelope
@@ -228,7 +231,7 @@ def check_feasibility(
         except TrajectoryError as exc:
             v = Violation(
                 kind="geometry", message=f"The exercise cannot be built: {exc}",
-                sample_index=0, time=0.0, value=math.nan, limit=math.nan,
+                sample_index=0, time=0.0, value=None, limit=None,
             )  # fmt: skip
             return FeasibilityReport(
                 feasible=False, violations=[v], samples_checked=0, rate_hz=rate_hz, duration=0.0
@@ -278,7 +281,7 @@ def check_feasibility(
 
         c.add("branch_flip", flip, flip.astype(float), q_other[:, 1], 0.0, "rad", "elbow", flip_msg)
 
-    lim = effective_limits(planned.timing, model, envelope)
+    lim = effective_limits(timing if timing is not None else planned.timing, model, envelope)
     tol = 1.0 + tolerance
     v_ee = np.linalg.norm(x.pd, axis=1)
     a_ee = np.linalg.norm(x.pdd, axis=1)

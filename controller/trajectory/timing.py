@@ -211,7 +211,7 @@ def _ratios(
     arrays = _ratio_arrays(law, curve, space, branch, model, lim, t)
     # Refine around the largest local maxima of the speed and acceleration ratios, and around
     # every knot (tight turns of splines peak next to their waypoints).
-    centres: list[FloatArray] = [np.searchsorted(t, tk)]
+    centres: list[npt.NDArray[np.intp]] = [np.searchsorted(t, tk)]
     for r in arrays[:2]:
         interior = np.flatnonzero((r[1:-1] >= r[:-2]) & (r[1:-1] >= r[2:])) + 1
         centres.append(interior[np.argsort(r[interior])[-_REFINE_PEAKS:]])
