@@ -72,8 +72,8 @@ class ViolationRead(BaseModel):
 
     @classmethod
     def of(cls, v: Violation) -> ViolationRead:
-        def num(x: float) -> float | None:
-            return x if math.isfinite(x) else None
+        def num(x: float | None) -> float | None:
+            return x if x is not None and math.isfinite(x) else None
 
         return cls(
             kind=v.kind,
