@@ -78,6 +78,7 @@ def closed_loop(sim_s: float) -> dict[str, float]:
     t = 0.0
     half = n // 2
     t0 = time.perf_counter()
+    c0 = time.process_time()
     for i in range(n):
         r = hw.read(t, dt)
         r0, r1 = _reference(t)
@@ -93,9 +94,11 @@ def closed_loop(sim_s: float) -> dict[str, float]:
                 r0, r1 = _reference(t)
                 err_true = max(err_true, abs(r0 - float(q[0])), abs(r1 - float(q[1])))
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     hw.deactivate()
     return {
         "realtime_factor": sim_s / wall,
+        "realtime_factor_cpu": sim_s / cpu,
         "wall_s": wall,
         "sim_s": sim_s,
         "max_abs_error_sensor_deg_2nd_half": math.degrees(err_meas),
@@ -175,12 +178,14 @@ def pure_python_substep_us() -> float:
 def run(quick: bool = False) -> dict[str, Any]:
     loops = [closed_loop(2.0 if quick else 10.0) for _ in range(1 if quick else 3)]
     factors = sorted(x["realtime_factor"] for x in loops)
+    cpu_factors = sorted(x["realtime_factor_cpu"] for x in loops)
     loop = loops[-1]
     costs = kernel_costs(quick)
     py_us = pure_python_substep_us()
     metrics: dict[str, Any] = {
         "realtime_factor": factors[len(factors) // 2],
         "realtime_factor_best": factors[-1],
+        "realtime_factor_cpu": cpu_factors[len(cpu_factors) // 2],
         "control_rate_hz": RATE_HZ,
         "substep_us": costs["substep_us"],
         "substep_us_best": costs["substep_us_best"],
@@ -204,7 +209,9 @@ def run(quick: bool = False) -> dict[str, Any]:
             "no external peer: there is no public twin of this robot to compare with; the"
             " reference point is the same kernel equations run as pure Python"
             " (NUMBA_DISABLE_JIT=1): pure_python_substep_us",
-            "realtime_factor: median of 3 closed-loop runs of 10 simulated s (quick: one of 2 s);"
+            "realtime_factor_cpu = simulated s per CPU s of this process (insensitive to other"
+            " load on the shared machine); realtime_factor: wall clock; both the median of 3"
+            " closed-loop runs of 10 simulated s (quick: one of 2 s);"
             " tick_us = median write() of a 2 ms control period (20 substeps of 0.1 ms) incl."
             " the Python call overhead; substep_us = median over 1 s advance() calls / substeps",
             "the proportional controller is a stand-in: switch to controller.runtime's loop and"

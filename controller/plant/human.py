@@ -29,7 +29,6 @@ from controller.plant.layout import (
     P_QALO,
     P_QREST,
     P_RON,
-    P_TAUA,
     P_TE,
     P_TMAX,
     P_TRA,
@@ -72,15 +71,16 @@ def human_torque(
     u: Arr,
     frac: float,
     t: float,
-    h: float,
+    ka: float,
     q0: float,
     q1: float,
     qd0: float,
     qd1: float,
 ) -> tuple[float, float]:
-    """Patient torque on (shoulder, elbow) for one substep of length h starting at t; ``col``
-    is the history column of this substep (reflex commands are stored there) and ``frac`` the
-    position of t inside the control period (intent interpolation)."""
+    """Patient torque on (shoulder, elbow) for one substep starting at t; ``col`` is the
+    history column of this substep (reflex commands are stored there), ``frac`` the position
+    of t inside the control period (intent interpolation) and ``ka`` = 1 - exp(-h / tau_a)
+    the activation step of the substep h."""
     tau0 = -passive_torque(pr, 0, q0, qd0)
     tau1 = -passive_torque(pr, 1, q1, qd1)
     # stretch reflexes: group g on joint g // 2, flexors (g even) / extensors (g odd)
@@ -88,7 +88,6 @@ def human_torque(
     dcol = col - nrd
     if dcol < 0:
         dcol += nbuf
-    ka = 1.0 - math.exp(-h / pr[P_TAUA])
     for g in range(4):
         j = g // 2
         q = q0 if j == 0 else q1

@@ -55,6 +55,7 @@ from controller.plant.layout import (
     P_RGAS,
     P_RHO0,
     P_T0,
+    P_TAUA,
     P_TAUL,
     P_TAUS,
     P_TS,
@@ -116,6 +117,9 @@ def advance(st: Arr, pr: Arr, tab: Arr, buf: Arr, flt: Arr, u: Arr, duty: Arr, t
     kt = math.sqrt(pr[P_T0] / pr[P_TS])
     rt = pr[P_RGAS] * pr[P_TS]
     human_on = pr[P_HON] > 0.5
+    ka = 1.0 - math.exp(-h / pr[P_TAUA])  # reflex activation step
+    ks_reg = 1.0 - math.exp(-h / pr[P_TAUS])  # supply pressure steps (regulated / lost)
+    ks_loss = 1.0 - math.exp(-h / pr[P_TAUL])
     x_old = np.empty(4)
     v_cur = np.empty(4)  # couple volume and muscle A_g at the current state, carried over
     a_cur = np.empty(4)  # from the end of one substep to the start of the next
@@ -173,7 +177,7 @@ def advance(st: Arr, pr: Arr, tab: Arr, buf: Arr, flt: Arr, u: Arr, duty: Arr, t
         th1 = 0.0
         if human_on:
             frac = (t - t_start) / span
-            th0, th1 = human_torque(st, pr, buf, col, nbuf, u, frac, t, hs, q0, q1, qd0, qd1)
+            th0, th1 = human_torque(st, pr, buf, col, nbuf, u, frac, t, ka, q0, q1, qd0, qd1)
         tf0 = joint_passive(pr, 0, q0, qd0)
         tf1 = joint_passive(pr, 1, q1, qd1)
         te0, te1 = external_torque(pr, q0, q1, u[U_FEXT], u[U_FEXT + 1])
@@ -197,15 +201,16 @@ def advance(st: Arr, pr: Arr, tab: Arr, buf: Arr, flt: Arr, u: Arr, duty: Arr, t
             )  # fmt: skip
             v_cur[c] = vn
             a_cur[c] = an
-            st[S_Z + c] = dahl_update(st[S_Z + c], xn - x_old[c], pr[P_DELTA + c])
+            if xn != x_old[c]:
+                st[S_Z + c] = dahl_update(st[S_Z + c], xn - x_old[c], pr[P_DELTA + c])
             st[S_MIN + c] += m_in[c] * hs
             st[S_MOUT + c] += m_out[c] * hs
         target: float = pr[P_PREG] - pr[P_DROOP] * max(m_sup, 0.0)
-        tau: float = pr[P_TAUS]
+        k_sup = ks_reg
         if t >= flt[F_SUPT]:
             target = patm
-            tau = pr[P_TAUL]
-        st[S_PS] = ps + (1.0 - math.exp(-hs / tau)) * (target - ps)
+            k_sup = ks_loss
+        st[S_PS] = ps + k_sup * (target - ps)
         st[S_MSUP] += m_sup * hs
         st[S_Q] = q0n
         st[S_Q + 1] = q1n

@@ -51,7 +51,8 @@ def elastic_pressure(pr: Arr, c: int, x: float) -> float:
     """Bladder pressure p_el(x) (Pa) of couple c's muscles at contraction x (m)."""
     xe = max(x, 0.0) / pr[P_XMAX + c]
     pth: float = pr[P_PTH + c]
-    out: float = pth + (pr[P_PMAX + c] - pth) * xe ** pr[P_PEXP + c]
+    m: float = pr[P_PEXP + c]
+    out: float = pth + (pr[P_PMAX + c] - pth) * (xe * xe if m == 2.0 else xe**m)
     return out
 
 

@@ -44,12 +44,13 @@ def _constant_motion(
     st, buf = initial_state(pk, np.array(q), np.array(qd), np.zeros(4))
     u = np.zeros(lay.U_SIZE)
     h = pk.p[lay.P_H]
+    ka = 1.0 - math.exp(-h / pk.p[lay.P_TAUA])
     out = []
     col = int(st[lay.S_BIDX])
     for i in range(round(seconds / h)):
         col = (col + 1) % pk.nbuf
         out.append(
-            human_torque(st, pk.p, buf, col, pk.nbuf, u, 0.0, i * h, h, q[0], q[1], qd[0], qd[1])
+            human_torque(st, pk.p, buf, col, pk.nbuf, u, 0.0, i * h, ka, q[0], q[1], qd[0], qd[1])
         )
     return np.array(out)
 
