@@ -23,11 +23,20 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from controller.control.base import Controller
 from controller.kinematics.planar import jacobian_batch
 from controller.model import units
 from controller.model.params import RobotModel
 from controller.model.patient import PatientEnvelope, PatientProfile
-from controller.runtime.modes import ModeConfig, Path, TherapyMode
+from controller.runtime.modes import (
+    Approach,
+    JobReference,
+    ModeConfig,
+    Path,
+    TherapyMode,
+    approach_duration,
+    make_mode,
+)
 
 __all__ = [
     "Job",
@@ -36,6 +45,8 @@ __all__ = [
     "ReferenceFunction",
     "SampledReference",
     "ValidatedJob",
+    "admit",
+    "job_reference",
     "validate_job",
 ]
 
@@ -304,3 +315,53 @@ class JobBook:
         self._order.append(job_id)
         while len(self._order) > self._memory:
             self._seen.discard(self._order.popleft())
+
+
+ControllerFactory = Callable[[str, RobotModel, PatientProfile | None], Controller]
+
+
+def admit(
+    job: Job,
+    model: RobotModel,
+    book: JobBook,
+    now: float,
+    factory: ControllerFactory,
+    *,
+    machine_margin: float = 0.0,
+    controllers: Container[str] | None = None,
+    rate_hz: float = 500.0,
+) -> tuple[ValidatedJob, Controller]:
+    """Everything a submit checks: the job book (stale / duplicate id), :func:`validate_job`,
+    and that the named controller can be built. Raises JobRejected with every reason; on
+    success the id is remembered and (validated job, fresh controller) returned."""
+    reasons = book.check(job, now)
+    vj: ValidatedJob | None = None
+    try:
+        vj = validate_job(
+            job, model, machine_margin=machine_margin, controllers=controllers, rate_hz=rate_hz
+        )
+    except JobRejected as exc:
+        reasons += exc.reasons
+    if vj is None or reasons:
+        raise JobRejected(str(job.job_id), reasons)
+    try:
+        ctrl = factory(job.controller, model, job.profile)
+    except (KeyError, ValueError, TypeError) as exc:
+        raise JobRejected(
+            job.job_id, [f"controller {job.controller!r} unavailable: {exc}"]
+        ) from exc
+    book.remember(job.job_id)
+    return vj, ctrl
+
+
+def job_reference(
+    vj: ValidatedJob, q: FloatArray, t: float, l1: float, l2: float, min_time: float
+) -> JobReference:
+    """The started reference of ``vj`` at time t from where the arm is (q, rad): a safe
+    minimum-jerk approach to the path's start within the job's caps, then the therapy mode."""
+    job, path = vj.job, vj.path
+    dur = approach_duration(q, path.q[0], vj.max_joint_speed, vj.max_ee_speed, l1, l2, min_time)
+    mode = make_mode(job.mode, path, job.mode_config, job.stiffness)
+    ref = JobReference(Approach(path.q[0], dur, job.stiffness), mode)
+    ref.start(t, q)
+    return ref

@@ -1,24 +1,16 @@
-"""The controller runtime: state machine + fixed-rate loop  read -> estimate -> control ->
-safety -> write, at a configurable rate (>= 200 Hz, default 500 Hz).
+"""The controller runtime: state machine + fixed-rate loop (>= 200 Hz, default 500 Hz).
 
-One tick (:meth:`Runtime.tick`):
+One :meth:`Runtime.tick`: **read** (``hardware.read``) -> **estimate** (alpha-beta filter) ->
+**control** (the state's ``during`` action: the reference + controller in Running / Paused,
+valves closed in Idle / Armed, the stop policy in Holding / EStopped) -> **safety** (every rule;
+a high / medium breach in Armed / Running / Paused fires ``protective_stop`` and the stop command
+replaces the controller's on THIS tick) -> **write** -> the telemetry record to the sink. Any
+exception from the hardware moves to Fault (deactivated); docs/safety.md has the whole policy.
 
-1. **read**: ``hardware.read(t, dt)``; a HardwareFault moves to Fault (hardware deactivated).
-2. **estimate**: alpha-beta filter of the measured angle (controller.runtime.estimator).
-3. **control**: the state's ``during`` action gives the valve duties: in Running / Paused the
-   reference generator and the controller (couple commands -> ``couple_to_duty``); in Idle /
-   Armed all valves closed; in Holding / EStopped the stop policy (hold, then paced vent).
-4. **safety**: every rule of controller.runtime.safety. A high/medium breach in Armed, Running
-   or Paused fires ``protective_stop`` and the duties of THIS tick are replaced by the stop
-   command before the write. A pending e-stop is honoured here as well.
-5. **write**: ``hardware.write(t, dt, ValveCommand)``; a HardwareFault moves to Fault.
-6. **telemetry**: the runtime's one :class:`TelemetryRecord` is updated and handed to the sink.
-
-Commands from the link (:meth:`Runtime.command`, :meth:`Runtime.submit`,
-:meth:`Runtime.heartbeat`) may come from another thread: they take the runtime's lock, which a
-tick holds from read to write, and an e-stop additionally raises a lock-free flag that the tick
-checks right before it writes. Illegal commands are answered with an :class:`Ack` that says why
-(never an exception out of the loop).
+Link inputs (:meth:`Runtime.command`, :meth:`Runtime.submit`, :meth:`Runtime.heartbeat`) may come
+from another thread: they take the runtime's lock, which a tick holds from read to write; an
+e-stop also raises a lock-free flag that a tick in progress honours right before it writes.
+Refused commands are answered with an :class:`Ack` that says why, never an exception.
 """
 
 from __future__ import annotations
@@ -44,15 +36,10 @@ from controller.model.patient import PatientEnvelope
 from controller.runtime.clock import Clock, SimClock, TimingStats, run_fixed_rate
 from controller.runtime.config import Ack, ControllerFactory, RuntimeConfig, RuntimeEvent
 from controller.runtime.estimator import AlphaBetaEstimator
-from controller.runtime.job import Job, JobBook, JobRejected, ValidatedJob, validate_job
-from controller.runtime.modes import (
-    Approach,
-    JobReference,
-    RefPoint,
-    approach_duration,
-    make_mode,
-)
+from controller.runtime.job import Job, JobBook, JobRejected, ValidatedJob, admit, job_reference
+from controller.runtime.modes import JobReference, RefPoint
 from controller.runtime.safety import (
+    AlarmFilter,
     Breach,
     SafetyContext,
     SafetyLimits,
@@ -76,8 +63,6 @@ FloatArray = npt.NDArray[np.float64]
 
 _SENSOR_RULES = frozenset({"sensor_nonfinite", "sensor_range", "sensor_jump", "sensor_stale"})
 _ARMABLE = frozenset({State.ARMED, State.RUNNING, State.PAUSED})
-#: s: a rule that flickers is reported again only after being clear this long
-ALARM_REPEAT = 1.0
 
 
 class Runtime:
@@ -132,7 +117,7 @@ class Runtime:
         self._ctx = SafetyContext(dt=self.dt, period_s=self.dt)
         self._ctx.duty = self._duty
         self._alarms: frozenset[str] = frozenset()
-        self._alarm_seen: dict[str, tuple[float, bool]] = {}  # rule -> (last active t, stopped)
+        self._alarm_filter = AlarmFilter()
         S = State
         self.sm = StateMachine(
             {
@@ -191,28 +176,20 @@ class Runtime:
             st = self.state
             if st is not State.IDLE:
                 return Ack(False, "submit", st, f"jobs are accepted only in idle, not {st.value}")
-            reasons = self.book.check(job, self._t if self._ticked else self.now())
             try:
-                vj = validate_job(
+                vj, ctrl = admit(
                     job,
                     self.model,
+                    self.book,
+                    self._t if self._ticked else self.now(),
+                    self._factory,
                     machine_margin=self.config.machine_margin,
                     controllers=self._names,
                     rate_hz=self.config.rate_hz,
                 )
             except JobRejected as exc:
-                reasons += exc.reasons
-                vj = None
-            ctrl: Controller | None = None
-            if vj is not None and not reasons:
-                try:
-                    ctrl = self._factory(job.controller, self.model, job.profile)
-                except (KeyError, ValueError, TypeError) as exc:
-                    reasons.append(f"controller {job.controller!r} unavailable: {exc}")
-            if reasons or vj is None or ctrl is None:
-                msg = f"job {job.job_id!r} rejected: " + "; ".join(reasons)
-                self._emit("job", msg)
-                return Ack(False, "submit", st, msg)
+                self._emit("job", str(exc))
+                return Ack(False, "submit", st, str(exc))
             self.book.remember(job.job_id)
             self.job, self.controller = vj, ctrl
             self.supervisor.set_limits(self._limits(vj))
@@ -295,20 +272,8 @@ class Runtime:
         ctrl = self.controller
         assert vj is not None and ctrl is not None  # guaranteed by the guard
         q = self.estimator.q.copy()
-        path = vj.path
-        dur = approach_duration(
-            q,
-            path.q[0],
-            vj.max_joint_speed,
-            vj.max_ee_speed,
-            self.model.l1,
-            self.model.l2,
-            self.config.approach_min_time,
-        )
-        job = vj.job
-        mode = make_mode(job.mode, path, job.mode_config, job.stiffness)
-        self.reference = JobReference(Approach(path.q[0], dur, job.stiffness), mode)
-        self.reference.start(self._t, q)
+        m = self.model
+        self.reference = job_reference(vj, q, self._t, m.l1, m.l2, self.config.approach_min_time)
         ctrl.reset(q)
         self.supervisor.reset_timers()
 
@@ -396,9 +361,7 @@ class Runtime:
             except Exception as exc:  # any driver error is a hardware fault
                 self._fault(exc)
                 return self._closed_tick(t)
-            duty = self.process(
-                reading.t, reading.q, reading.volts, reading.pressure, reading.supply_pressure
-            )
+            duty = self.process(reading)
             try:
                 self.hw.write(t, self.dt, ValveCommand(duty.copy()))
             except Exception as exc:  # any driver error is a hardware fault
@@ -415,27 +378,20 @@ class Runtime:
         with self._lock:
             self._t = t
             self._seq += 1
-            return self.process(
-                reading.t, reading.q, reading.volts, reading.pressure, reading.supply_pressure
-            )
+            return self.process(reading)
 
-    def process(
-        self,
-        reading_t: float,
-        q_meas: FloatArray,
-        volts: FloatArray,
-        pressure: FloatArray | None,
-        supply: float | None,
-    ) -> FloatArray:
+    def process(self, reading: SensorReading) -> FloatArray:
         """estimate -> control -> safety -> valve mapping -> telemetry record, for one sample
-        (no hardware I/O). Returns the duties (8,) to write; owned by the runtime."""
+        at the current tick time (no hardware I/O). Returns the duties (8,) to write; owned by
+        the runtime."""
         t = self._t
+        reading_t = reading.t
         # estimate
         prev = self._prev_reading_t
         dtm = reading_t - prev if prev is not None and reading_t > prev else self.dt
         self._prev_reading_t = reading_t
-        qh, qdh = self.estimator.update(q_meas, dtm)
-        self._reading_pressure = pressure
+        qh, qdh = self.estimator.update(reading.q, dtm)
+        self._reading_pressure = reading.pressure
         self._ticked = True
         # control
         ran = self.sm.state
@@ -443,39 +399,16 @@ class Runtime:
         duty = self._duty
         # safety
         ctx = self._ctx
-        ctx.t = t
-        ctx.motion = self.sm.state in (State.RUNNING, State.PAUSED)
-        ctx.reading_t = reading_t
-        # tuples of Python floats: one tolist() each is cheaper than per-element float()
-        qm = q_meas.tolist()
-        ctx.q = (qm[0], qm[1])
-        vv = volts.tolist()
-        ctx.volts = (vv[0], vv[1])
-        if pressure is None:
-            ctx.pressure = None
-        else:
-            pp = pressure.tolist()
-            ctx.pressure = (pp[0], pp[1], pp[2], pp[3])
-        ctx.supply = supply
-        a = qh.tolist()
-        ctx.qh = (a[0], a[1])
-        a = qdh.tolist()
-        ctx.qdh = (a[0], a[1])
-        r = self._ref if ctx.motion else None
-        if r is None:
-            ctx.q_ref = ctx.u = None
-        else:
-            a = r.q.tolist()
-            ctx.q_ref = (a[0], a[1])
-            a = self._u.tolist()
-            ctx.u = (a[0], a[1], a[2], a[3])
-        ctx.last_heartbeat = self._last_hb
+        motion = self.sm.state in (State.RUNNING, State.PAUSED)
+        r = self._ref if motion else None
+        ctx.load(t, motion, reading, qh, qdh, None if r is None else r.q, self._u, self._last_hb)
         sup = self.supervisor
         breaches = sup.evaluate(ctx)
         if breaches:
             self._alarm(breaches)
         elif self._alarms:
             self._alarms = frozenset()
+            self._alarm_filter.new(self._t, ())
         if sup.stop and self.sm.state in _ARMABLE:
             msg = "; ".join(b.message for b in breaches if b.stops)
             self.sm.fire(Command.PROTECTIVE_STOP, t, msg)
@@ -495,19 +428,8 @@ class Runtime:
             if ctx.pressure is not None:
                 self.supervisor.limit_supply(ctx)
         # telemetry record (copied in place: no allocation)
-        self.record.fill(
-            t,
-            self._seq,
-            None if r is None else r.q,
-            qh,
-            qdh,
-            q_meas,
-            pressure,
-            duty,
-            self._u,
-            sup.flags,
-            breaches,
-        )
+        q_ref = None if r is None else r.q
+        self.record.fill(t, self._seq, q_ref, qh, qdh, reading, duty, self._u, sup.flags, breaches)
         return duty
 
     def _closed_tick(self, t: float) -> TelemetryRecord:
@@ -534,22 +456,11 @@ class Runtime:
             self.sink(rec)
 
     def _alarm(self, breaches: tuple[Breach, ...]) -> None:
-        """Alarm events: a rule that becomes active, unless it was active less than
-        ALARM_REPEAT s ago at the same or a higher priority (no flood from a flickering
-        warning; an escalation to a stop is always reported)."""
-        names = frozenset(b.rule for b in breaches)
-        new = names - self._alarms
-        self._alarms = names
-        t = self._t
-        seen = self._alarm_seen
-        for b in breaches:
-            last = seen.get(b.rule)
-            seen[b.rule] = (t, b.stops or (last is not None and last[1] and t - last[0] < 1.0))
-            if b.rule not in new or self.on_event is None:
-                continue
-            if last is not None and t - last[0] <= ALARM_REPEAT and (last[1] or not b.stops):
-                continue
-            self.on_event(RuntimeEvent(t, "alarm", b.message, self.state, b.severity.value, b.rule))
+        self._alarms = frozenset(b.rule for b in breaches)
+        for b in self._alarm_filter.new(self._t, breaches):
+            if self.on_event is not None:
+                ev = RuntimeEvent(self._t, "alarm", b.message, self.state, b.severity.value, b.rule)
+                self.on_event(ev)
 
     def _emit(self, kind: str, message: str) -> None:
         if self.on_event is not None:

@@ -25,7 +25,9 @@ from controller.runtime.safety_types import (
 )
 
 __all__ = [
+    "ALARM_REPEAT",
     "RULES",
+    "AlarmFilter",
     "Breach",
     "Rule",
     "SafetyConfig",
@@ -104,3 +106,33 @@ class SafetySupervisor:
     def stopping(self) -> tuple[Breach, ...]:
         """The last tick's breaches that disable motion."""
         return tuple(b for b in self.breaches if b.stops)
+
+
+#: s: a rule that flickers is reported again only after being clear this long
+ALARM_REPEAT = 1.0
+
+
+class AlarmFilter:
+    """Which breaches deserve an alarm event: a rule that becomes active, unless it was active
+    less than ALARM_REPEAT s ago at the same or a higher priority (a flickering warning is one
+    event; an escalation to a stop is always reported)."""
+
+    def __init__(self) -> None:
+        self._active: frozenset[str] = frozenset()
+        self._seen: dict[str, tuple[float, bool]] = {}  # rule -> (last active t, stopped)
+
+    def new(self, t: float, breaches: tuple[Breach, ...]) -> list[Breach]:
+        names = frozenset(b.rule for b in breaches)
+        rising = names - self._active
+        self._active = names
+        out: list[Breach] = []
+        for b in breaches:
+            last = self._seen.get(b.rule)
+            sticky = last is not None and last[1] and t - last[0] < ALARM_REPEAT
+            self._seen[b.rule] = (t, b.stops or sticky)
+            if b.rule not in rising:
+                continue
+            if last is not None and t - last[0] <= ALARM_REPEAT and (last[1] or not b.stops):
+                continue
+            out.append(b)
+        return out

@@ -10,6 +10,7 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
+from controller.hardware.interface import SensorReading
 from controller.model import units
 from controller.model.params import RobotModel
 from controller.model.patient import PatientEnvelope
@@ -137,6 +138,45 @@ class SafetyContext:
     compute_s: float = 0.0
     period_s: float = 0.002
     last_heartbeat: float | None = None
+
+    def load(
+        self,
+        t: float,
+        motion: bool,
+        reading: SensorReading,
+        qh: FloatArray,
+        qdh: FloatArray,
+        q_ref: FloatArray | None,
+        u: FloatArray,
+        last_heartbeat: float | None,
+    ) -> None:
+        """Fill the context for one tick (q_ref and u are kept only when ``motion``).
+        One tolist() per array is cheaper than per-element float()."""
+        self.t = t
+        self.motion = motion
+        self.reading_t = reading.t
+        a = reading.q.tolist()
+        self.q = (a[0], a[1])
+        a = reading.volts.tolist()
+        self.volts = (a[0], a[1])
+        if reading.pressure is None:
+            self.pressure = None
+        else:
+            a = reading.pressure.tolist()
+            self.pressure = (a[0], a[1], a[2], a[3])
+        self.supply = reading.supply_pressure
+        a = qh.tolist()
+        self.qh = (a[0], a[1])
+        a = qdh.tolist()
+        self.qdh = (a[0], a[1])
+        if not motion or q_ref is None:
+            self.q_ref = self.u = None
+        else:
+            a = q_ref.tolist()
+            self.q_ref = (a[0], a[1])
+            a = u.tolist()
+            self.u = (a[0], a[1], a[2], a[3])
+        self.last_heartbeat = last_heartbeat
 
 
 @dataclass(slots=True)

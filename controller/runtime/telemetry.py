@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from controller.hardware.interface import SensorReading
 from controller.runtime.safety import Breach
 
 __all__ = ["TelemetryRecord", "TelemetrySink"]
@@ -58,8 +59,7 @@ class TelemetryRecord:
         q_ref: FloatArray | None,
         q: FloatArray,
         qd: FloatArray,
-        q_meas: FloatArray,
-        pressure: FloatArray | None,
+        reading: SensorReading,
         duty: FloatArray,
         u: FloatArray,
         flags: int,
@@ -74,11 +74,11 @@ class TelemetryRecord:
             self.q_ref[:] = q_ref
         self.q[:] = q
         self.qd[:] = qd
-        self.q_meas[:] = q_meas
-        if pressure is None:
+        self.q_meas[:] = reading.q
+        if reading.pressure is None:
             self.pressure.fill(np.nan)
         else:
-            self.pressure[:] = pressure
+            self.pressure[:] = reading.pressure
         self.duty[:] = duty
         self.u[:] = u
         self.flags = flags
