@@ -57,7 +57,7 @@ PLAN_SINGULAR_MARGIN = math.radians(5.0)
 # fit's grid points) are covered too.
 _FIT_SINGULAR_MARGIN = math.radians(4.5)
 _MARGIN = 1e-3  # relative head-room the fit leaves when it stretches a law
-_GRID_MIN, _GRID_MAX = 4001, 40001
+_GRID_MIN, _GRID_MAX = 1001, 40001
 _TIGHT_RADIUS = 0.01  # m or rad: a plan note says the path turns tightly
 _REFINE_PEAKS, _REFINE_POINTS = 16, 33  # local maxima refined per ratio, points across each
 _RES = {"cartesian": 2e-4, "joint": 5e-4}  # grid step along the curve, m or rad

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from pathlib import Path
 
 import pytest
 from pydantic import ValidationError
@@ -162,3 +164,25 @@ def test_specs_are_immutable() -> None:
     c = Circle(centre=(0.45, 0.0), radius=0.15)
     with pytest.raises(ValidationError):
         c.radius = 0.2  # type: ignore[misc]
+
+
+SNAPSHOT = Path(__file__).with_name("exercise_spec.schema.json")
+
+
+def _structure(node: object) -> object:
+    """The schema without its prose (docstrings are not part of the contract)."""
+    if isinstance(node, dict):
+        return {k: _structure(v) for k, v in node.items() if k != "description"}
+    if isinstance(node, list):
+        return [_structure(v) for v in node]
+    return node
+
+
+def test_schema_snapshot() -> None:
+    """The stored/wire schema changes only on purpose: regenerate the snapshot with
+    PNEUMARM_UPDATE_SNAPSHOTS=1 and bump ExerciseSpec.schema_version if old specs break."""
+    schema = json.dumps(_structure(ExerciseSpec.model_json_schema()), indent=1, sort_keys=True)
+    schema += "\n"
+    if os.environ.get("PNEUMARM_UPDATE_SNAPSHOTS") == "1":
+        SNAPSHOT.write_text(schema, encoding="utf-8")
+    assert SNAPSHOT.read_text(encoding="utf-8") == schema
