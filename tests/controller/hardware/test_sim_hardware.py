@@ -208,3 +208,27 @@ def test_set_state_only_while_inactive() -> None:
     hw.deactivate()
     hw.set_state((D(-30.0), D(20.0)), qd=(0.1, 0.0))
     assert hw.truth().qd[0] == 0.1
+
+
+@pytest.mark.parametrize("seed", [0, 11, 23, 37])
+def test_sampled_plants_integrate_under_bang_bang_driving(seed: int) -> None:
+    # extreme draws (fast valves, stiff hysteresis, low inertia) must stay finite and sane
+    hw = SimHardware(seed=seed, patient="spastic-severe", q0=(D(-70.0), D(60.0)), base_pressure=0.0)
+    hw.configure()
+    hw.activate()
+    rng = np.random.default_rng(seed)
+    t = 0.0
+    for i in range(750):
+        d = np.zeros(8)
+        if i % 100 == 0:
+            pattern = rng.integers(0, 2, 4)
+        for j in range(4):
+            d[2 * j + int(pattern[j])] = 1.0  # each couple either filling or venting, full duty
+        hw.read(t, DT)
+        hw.write(t, DT, ValveCommand(d))
+        t += DT
+        tr = hw.truth()
+        assert np.all(np.abs(tr.qd) < 20.0)
+    assert np.all(np.isfinite(tr.q))
+    assert np.all(tr.pressure > -hw.params.gas.atmosphere) and np.all(tr.pressure < 0.31e6)
+    assert hw.params.mech.stop_lower[0] - D(3.0) < tr.q[0] < hw.params.mech.stop_upper[0] + D(3.0)
