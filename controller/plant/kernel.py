@@ -49,6 +49,7 @@ from controller.plant.layout import (
     P_DROOP,
     P_H,
     P_HON,
+    P_LATCH,
     P_PATM,
     P_PREG,
     P_R,
@@ -65,6 +66,7 @@ from controller.plant.layout import (
     P_X0,
     P_XSIGN,
     S_BIDX,
+    S_DUTY,
     S_FC,
     S_MIN,
     S_MOUT,
@@ -86,7 +88,7 @@ from controller.plant.layout import (
 )
 from controller.plant.mechanics import dynamics, external_torque, joint_passive
 from controller.plant.muscle import couple_force, couple_volume, dahl_update
-from controller.plant.valves import chamber_update, mass_flow, valve_advance
+from controller.plant.valves import chamber_update, mass_flow, valve_advance, valve_restream
 
 __all__ = ["advance"]
 
@@ -128,6 +130,10 @@ def advance(st: Arr, pr: Arr, tab: Arr, buf: Arr, flt: Arr, u: Arr, duty: Arr, t
     for c in range(4):
         q = st[S_Q] if c < 2 else st[S_Q + 1]
         v_cur[c], a_cur[c] = couple_volume(pr, tab, c, pr[P_X0 + c] + pr[P_XSIGN + c] * r * q)
+    if pr[P_LATCH] < 0.5:
+        for k in range(8):
+            if duty[k] != st[S_DUTY + k]:
+                valve_restream(st, pr, k, duty[k], t_start)
     for step in range(n):
         t = t_start + step * h
         tn = t1 if step == n - 1 else t_start + (step + 1) * h

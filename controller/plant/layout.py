@@ -102,6 +102,7 @@ P_VPH = _p(8)  # PWM phase offset, s
 P_BLAM = _p()  # laminar ratio
 P_VM = _p()  # subsonic exponent
 P_TPWM = _p()  # PWM period, s
+P_LATCH = _p()  # 1: duty latched per PWM period, 0: streamed (a new duty acts at once)
 # gas and supply
 P_RGAS = _p()
 P_TS = _p()  # gas / supply temperature, K

@@ -110,6 +110,7 @@ def pack(params: TwinParams, patient: PatientParams) -> Packed:
     p[lay.P_BLAM] = gas.laminar_ratio
     p[lay.P_VM] = gas.subsonic_exponent
     p[lay.P_TPWM] = period
+    p[lay.P_LATCH] = 1.0 if gas.pwm_latched else 0.0
     p[lay.P_RGAS] = gas.gas_constant
     p[lay.P_TS] = gas.temperature
     p[lay.P_PATM] = gas.atmosphere

@@ -110,6 +110,7 @@ class GasSupplyParams:
     laminar_ratio: float
     subsonic_exponent: float
     pwm_frequency: float  # Hz
+    pwm_latched: bool  # duty held per PWM period (else streamed: a new duty acts at once)
     supply_pressure: float  # Pa gauge, regulated
     droop: float  # Pa per kg/s of supply flow
     supply_time_constant: float  # s
@@ -308,6 +309,7 @@ def _build(
         laminar_ratio=_one(vc.laminar_ratio, rng),
         subsonic_exponent=_one(vc.subsonic_exponent, rng),
         pwm_frequency=_one(vc.pwm_frequency_hz, rng),
+        pwm_latched=bool(_one(vc.pwm_latched, rng)),
         supply_pressure=units.mpa(_one(s.pressure_mpa, rng)),
         droop=units.kpa(_one(s.droop_kpa_per_g_s, rng)) * 1e3,  # per g/s -> per kg/s
         supply_time_constant=units.ms(_one(s.time_constant_ms, rng)),

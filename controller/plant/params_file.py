@@ -100,6 +100,7 @@ class _ValveCommon(_Strict):
     laminar_ratio: Entry
     subsonic_exponent: Entry
     pwm_frequency_hz: Entry
+    pwm_latched: Entry
 
 
 class _Gas(_Strict):
@@ -191,6 +192,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "valve_common.laminar_ratio": (0.9, 0.99999),
     "valve_common.subsonic_exponent": (0.1, 2.0),
     "valve_common.pwm_frequency_hz": (1.0, 1000.0),
+    "valve_common.pwm_latched": (0.0, 1.0),
     "gas.gas_constant_j_per_kg_k": (250.0, 320.0),
     "gas.temperature_k": (250.0, 350.0),
     "gas.atmospheric_pressure_mpa": (0.07, 0.11),
@@ -232,10 +234,12 @@ def _check_bounds(f: TwinFile) -> list[tuple[str, str]]:
         bad = [v for v in values if not lo <= v <= hi]
         if bad:
             errors.append((dotted, f"value {bad[0]} outside the admissible [{lo}, {hi}]"))
-    for flag in ("pressure_sensors_fitted", "supply_sensor_fitted", "adc_bits"):
-        e = getattr(f.sensors, flag)
+    flags = [("sensors", "pressure_sensors_fitted"), ("sensors", "supply_sensor_fitted")]
+    flags += [("sensors", "adc_bits"), ("valve_common", "pwm_latched")]
+    for section, flag in flags:
+        e = getattr(getattr(f, section), flag)
         if e.nominal != round(e.nominal) or e.range is not None:
-            errors.append((f"sensors.{flag}", "must be an integer without a range"))
+            errors.append((f"{section}.{flag}", "must be an integer without a range"))
     if f.integration.substep_ms.range is not None:
         errors.append(("integration.substep_ms", "the substep is not a plant uncertainty"))
     return errors

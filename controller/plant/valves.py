@@ -1,7 +1,8 @@
 """On/off valves, ISO 6358 flow and chamber pressure (plant-model.md sections 3.1, 3.3, 3.4).
 
 PWM and spool (per valve k, section 3.3). The driver latches the commanded duty d at the start
-of each PWM period (period T = 1/f_PWM) and drives the coil on for d T. The armature follows
+of each PWM period (period T = 1/f_PWM) and drives the coil on for d T (or, with streamed PWM,
+:func:`valve_restream` applies a new duty at once inside the running period). The armature follows
 the coil with dead times: it starts moving t_on after a rising edge if the coil is still on
 (shorter pulses do nothing: the duty dead zone t_on / T); after a falling edge it keeps being
 driven for t_off * s (s = spool lift at the edge: a spool that had barely lifted has little
@@ -42,7 +43,7 @@ from controller.plant.layout import (
     S_TPER,
 )
 
-__all__ = ["chamber_update", "flow_phi", "mass_flow", "valve_advance"]
+__all__ = ["chamber_update", "flow_phi", "mass_flow", "valve_advance", "valve_restream"]
 
 Arr = npt.NDArray[np.float64]
 P_MIN_ABS = 1000.0  # Pa: numerical floor of a chamber's absolute pressure
@@ -171,3 +172,22 @@ def valve_advance(st: Arr, pr: Arr, k: int, duty: float, t0: float, t1: float) -
         st[S_SP + k] = s_new
         acc += integ
     return acc
+
+
+@njit
+def valve_restream(st: Arr, pr: Arr, k: int, duty: float, t0: float) -> None:
+    """Streamed PWM (``P_LATCH`` = 0): apply a new duty at t0 inside the running period, as a
+    buffered digital-output pattern "on while phase < duty" does: the coil switches at t0 if
+    the new duty says so, and the falling edge moves to the new duty's position."""
+    period: float = pr[P_TPWM]
+    start = st[S_TPER + k] - period  # start of the running PWM period
+    st[S_DUTY + k] = duty
+    on = duty > 0.0 and t0 - start < duty * period
+    if on:
+        if st[S_COIL + k] < 0.5:
+            _coil_on(st, pr, k, t0)
+        st[S_TFALL + k] = start + duty * period if duty < 1.0 else math.inf
+    else:
+        if st[S_COIL + k] > 0.5:
+            _coil_off(st, pr, k, t0)
+        st[S_TFALL + k] = math.inf

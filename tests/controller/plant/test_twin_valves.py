@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses as dc
 import math
 
 import numpy as np
 import pytest
 
 from controller.plant import layout as lay
+from controller.plant.faults import fault_array
 from controller.plant.pack import initial_state, pack
 from controller.plant.params import TwinParams
 from controller.plant.patient import patient_preset
@@ -139,3 +141,28 @@ def test_duty_is_latched_per_pwm_period(valve_state) -> None:  # type: ignore[no
         acc += valve_advance(st, p, 0, 1.0, i * h, (i + 1) * h)
     assert st[lay.S_DUTY] == 1.0
     assert acc > 0.0
+
+
+def test_streamed_pwm_applies_a_new_duty_inside_the_period() -> None:
+    from controller.plant.kernel import advance
+
+    p = TwinParams.nominal()
+    p = dc.replace(p, gas=dc.replace(p.gas, pwm_latched=False))
+    packed = pack(p, patient_preset("none"))
+    st, buf = initial_state(packed, np.zeros(2), np.zeros(2), np.zeros(4))
+    flt = fault_array([])
+    u = np.zeros(lay.U_SIZE)
+    duty = np.zeros(8)
+    assert advance(st, packed.p, packed.tab, buf, flt, u, duty, 0.004) == lay.OK
+    duty[0] = 0.5  # at 4 ms, inside the period that started at 0 with duty 0
+    advance(st, packed.p, packed.tab, buf, flt, u, duty, 0.006)
+    assert st[lay.S_COIL] == 1.0  # on at once (streamed), until 10 ms
+    advance(st, packed.p, packed.tab, buf, flt, u, duty, 0.011)
+    assert st[lay.S_COIL] == 0.0
+    duty[0] = 0.8  # at 11 ms: phase 0.55 < 0.8 -> on again inside the same period
+    advance(st, packed.p, packed.tab, buf, flt, u, duty, 0.012)
+    assert st[lay.S_COIL] == 1.0
+
+
+def test_latched_pwm_is_the_default() -> None:
+    assert TwinParams.nominal().gas.pwm_latched
