@@ -3,9 +3,11 @@
 - ``passive``: follow the time-parameterised reference (the robot moves the arm).
 - ``active_constrained`` (path guidance): the patient moves; progress along the path is the
   patient's projection onto it (monotone, rate-limited). Inside a tunnel of ``tunnel_width``
-  around the path the reference is where the arm is (the robot does not correct); outside it the
-  reference is the nearest point on the tunnel wall, so the robot pulls the arm back into the
-  tunnel, no further.
+  around the path the reference is dragged by the arm (at most ``drag_deadband`` behind it),
+  so it stays where the patient leaves it (the robot does not correct); outside the tunnel the
+  reference
+  is the nearest point on the tunnel wall, so the robot pulls the arm back into the tunnel, no
+  further.
 - ``active_assistive``: the patient drives as in path guidance; when progress stalls for
   ``stall_timeout`` or falls behind ``min_speed`` x the nominal timing, the robot assists by
   advancing the reference along the path at ``assist_speed`` x nominal for ``assist_span`` s of
@@ -223,6 +225,7 @@ class ModeConfig:
     """Parameters of the active modes (rad, s, fractions of the nominal timing)."""
 
     tunnel_width: float = math.radians(5.0)
+    drag_deadband: float = math.radians(1.5)  # rad: how far the arm leads the dragged reference
     max_progress_rate: float = 2.0  # ds/dt cap: the patient may go at most 2x nominal speed
     window: float = 1.0  # s of path time searched ahead for the projection
     stall_timeout: float = 2.0  # s without progress -> assist
@@ -254,11 +257,14 @@ class GuidanceMode(ReferenceGenerator):
         self.t_prev = 0.0
         self.distance = 0.0
         self._p = RefPoint()
+        self._hold = [0.0, 0.0]
+        self._holding = False
 
     def start(self, t0: float, q: FloatArray) -> None:
         self.t0 = t0
         self.t_prev = t0
         self.s = 0.0
+        self._holding = False
 
     def shift(self, dt: float) -> None:
         self.t0 += dt
@@ -275,19 +281,34 @@ class GuidanceMode(ReferenceGenerator):
         self.s = min(max(s_proj, self.s), self.s + cfg.max_progress_rate * dt)
         return self.s
 
-    def tunnel(self, q: FloatArray, out: RefPoint) -> RefPoint:
-        """Reference for the current s: q itself inside the tunnel, the wall point outside."""
+    def tunnel(self, q: FloatArray, qd: FloatArray, out: RefPoint) -> RefPoint:
+        """Reference for the current s. Inside the tunnel: a point the patient drags along,
+        never more than ``drag_deadband`` from the arm (a position controller given ref = q
+        exactly would let the arm float away on its feed-forward errors; with the deadband its
+        position feedback holds the arm wherever the patient leaves it). Outside the tunnel: the
+        nearest point of the tunnel wall."""
         p = self.path.at(self.s, self._p)
         w = self.config.tunnel_width
-        d0 = float(q[0]) - p.q[0]
-        d1 = float(q[1]) - p.q[1]
+        q0, q1 = float(q[0]), float(q[1])
+        d0 = q0 - p.q[0]
+        d1 = q1 - p.q[1]
         d = math.hypot(d0, d1)
+        hold = self._hold
         if d <= w:
-            out.q[0] = float(q[0])
-            out.q[1] = float(q[1])
+            if not self._holding:  # entering the tunnel (or starting): hold here
+                hold[0], hold[1] = q0, q1
+                self._holding = True
+            e0, e1 = q0 - hold[0], q1 - hold[1]
+            e = math.hypot(e0, e1)
+            db = self.config.drag_deadband
+            if e > db:  # dragged: the hold point follows, deadband behind the arm
+                hold[0] = q0 - db * e0 / e
+                hold[1] = q1 - db * e1 / e
         else:
-            out.q[0] = p.q[0] + w * d0 / d
-            out.q[1] = p.q[1] + w * d1 / d
+            hold[0] = p.q[0] + w * d0 / d
+            hold[1] = p.q[1] + w * d1 / d
+            self._holding = False  # back inside, hold where the arm re-enters
+        out.q[0], out.q[1] = hold[0], hold[1]
         out.qd.fill(0.0)
         out.qdd.fill(0.0)
         out.s = self.s
@@ -295,7 +316,7 @@ class GuidanceMode(ReferenceGenerator):
 
     def update(self, t: float, q: FloatArray, qd: FloatArray) -> RefPoint:
         self.progress(t, q)
-        r = self.tunnel(q, self.ref)
+        r = self.tunnel(q, qd, self.ref)
         r.done = self.s >= self.path.duration - 1e-9
         return r
 
@@ -353,7 +374,7 @@ class AssistiveMode(GuidanceMode):
             if t - self.t_mark >= cfg.stall_timeout or self.behind(t):
                 self.assisting = True
                 self.assist_from = self.s
-            self.tunnel(q, r)
+            self.tunnel(q, qd, r)
         r.assisting = self.assisting
         r.done = self.s >= self.path.duration - 1e-9
         return r

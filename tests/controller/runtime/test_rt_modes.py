@@ -86,15 +86,25 @@ def test_guidance_is_transparent_inside_the_tunnel_and_pulls_back_outside() -> N
     for k in range(1, 500):
         t = k * DT
         s_true = 0.5 * t  # the patient moves at half the nominal speed, 2 deg off the path
-        q = path().at(s_true, RefPoint()).q + np.array([0.0, D(2.0)])
-        r = g.update(t, q, np.zeros(2))
-        np.testing.assert_allclose(r.q, q)
+        pt = path().at(s_true, RefPoint(), rate=0.5)
+        q = pt.q + np.array([0.0, D(2.0)])
+        r = g.update(t, q, pt.qd.copy())
+        assert np.hypot(*(r.q - q)) <= cfg.drag_deadband + 1e-12  # dragged along, no pull
     assert g.s == pytest.approx(0.5 * t, abs=0.01)  # progress = the projection
     # the patient leaves the tunnel by 10 deg: the reference is the wall, 5 deg from the path
     base = path().at(g.s, RefPoint()).q.copy()
     q = base + np.array([0.0, D(10.0)])
     r = g.update(t + DT, q, np.zeros(2))
     assert np.hypot(*(r.q - base)) == pytest.approx(D(5.0), rel=0.05)
+    # back inside: held where it re-entered; small moves within the deadband do not move it
+    q_in = base + np.array([0.0, D(1.0)])
+    r = g.update(t + 2 * DT, q_in, np.zeros(2))
+    np.testing.assert_allclose(r.q, q_in)
+    r = g.update(t + 3 * DT, q_in + np.array([0.0, D(1.0)]), np.zeros(2))
+    np.testing.assert_allclose(r.q, q_in)
+    q_mv = q_in + np.array([0.0, D(3.0)])  # pushed further: the reference is dragged
+    r = g.update(t + 4 * DT, q_mv, np.zeros(2))
+    np.testing.assert_allclose(r.q, q_mv - np.array([0.0, cfg.drag_deadband]))
     assert r.q[1] < q[1]  # pulled back towards the path, not past it
     assert not r.qd.any()
 

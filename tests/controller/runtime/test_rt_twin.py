@@ -4,6 +4,7 @@ loss, and the protective stop holding then lowering a passive 80 kg patient's ar
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -153,3 +154,35 @@ def test_protective_stop_holds_then_lowers_the_arm_without_a_drop_and_rearm_rest
     rt.tick(rt.t + rt.dt)
     np.testing.assert_allclose(rt.record.q_ref, rt.estimator.q, atol=D(0.5))
     assert rt.reference is not None and rt.reference.phase == "approach"
+
+
+def test_active_assistive_on_a_passive_patient_is_carried_through_by_assistance() -> None:
+    from controller.runtime.modes import AssistiveMode, ModeConfig, TherapyMode
+
+    rt, _hw, _ = rig()
+    q0 = (float(rt.estimator.q[0]), float(rt.estimator.q[1]))
+    ref = min_jerk_samples(q0, (q0[0] + D(15.0), q0[1] + D(20.0)), 6.0)
+    job = Job(
+        "a",
+        ref,
+        BEST_CONTROLLER,
+        ENV,
+        mode=TherapyMode.ACTIVE_ASSISTIVE,
+        profile=PROFILE,
+        stiffness=0.3,
+        mode_config=ModeConfig(stall_timeout=1.0),
+    )
+    assert rt.submit(job).accepted
+    assert rt.command("arm").accepted and rt.command("start").accepted
+    flags: list[bool] = []
+
+    def watch(r: Any) -> None:
+        ref_gen = rt.reference
+        if ref_gen is not None and isinstance(ref_gen.mode, AssistiveMode):
+            flags.append(ref_gen.mode.assisting)
+
+    rt.sink = watch
+    rt.run(duration=30.0, until=lambda r: r.state is not State.RUNNING)
+    assert rt.state is State.IDLE and rt.sm.history[-1].reason == "job finished"
+    episodes = sum(1 for a, b in itertools.pairwise(flags) if b and not a)
+    assert episodes >= 2  # the patient does nothing: the robot assisted, step by step
