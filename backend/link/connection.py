@@ -63,10 +63,23 @@ __all__ = ["serve_robot"]
 log = logging.getLogger("pneumarm.link")
 SERVER_VERSION = "0.1.0"
 LIVE_CHANNELS = (
-    "q_ref_shoulder", "q_ref_elbow", "q_shoulder", "q_elbow", "qd_shoulder", "qd_elbow",
-    "p_sh_flex", "p_sh_ext", "p_el_flex", "p_el_ext",
-    "u_sh_flex", "u_sh_ext", "u_el_flex", "u_el_ext", "state", "safety",
-)  # fmt: skip
+    "q_ref_shoulder",
+    "q_ref_elbow",
+    "q_shoulder",
+    "q_elbow",
+    "qd_shoulder",
+    "qd_elbow",
+    "p_sh_flex",
+    "p_sh_ext",
+    "p_el_flex",
+    "p_el_ext",
+    "u_sh_flex",
+    "u_sh_ext",
+    "u_el_flex",
+    "u_el_ext",
+    "state",
+    "safety",
+)
 
 
 class Refused(Exception):
@@ -116,8 +129,9 @@ class _Link:
         self._db_q: asyncio.Queue[Callable[[], Any] | None] = asyncio.Queue()
         self._live_next_t: float = -1.0
         self._last_seen = 0.0
-        self.ingest = Ingestor(link.database, robot, self._send_built, link.run_db,
-                               self.s.ingest_group_samples)  # fmt: skip
+        self.ingest = Ingestor(
+            link.database, robot, self._send_built, link.run_db, self.s.ingest_group_samples
+        )
         for sp in hello.spool:
             self.ingest.expect(sp.session_id, sp.first_unacked_seq)
 
@@ -132,7 +146,7 @@ class _Link:
             self._errors.popleft()
         with contextlib.suppress(ConnectionError):
             await self._send_built(
-                lambda i: ErrorMsg(id=i, code=code, message=message[:2000], ref_id=ref_id)  # type: ignore[arg-type]
+                lambda i: ErrorMsg(id=i, code=code, message=message[:2000], ref_id=ref_id)
             )
         return len(self._errors) <= self.s.max_errors
 
@@ -162,7 +176,11 @@ class _Link:
         if isinstance(msg, TelemetryBatch):
             return None
         if msg.id <= self.last_id:
-            return "replayed" if msg.id in self._recent_set or msg.id == self.last_id else "out_of_order"
+            return (
+                "replayed"
+                if msg.id in self._recent_set or msg.id == self.last_id
+                else "out_of_order"
+            )
         self.last_id = msg.id
         if len(self._recent) == self._recent.maxlen:
             self._recent_set.discard(self._recent[0])
@@ -191,7 +209,9 @@ class _Link:
         elif isinstance(msg, Hello):
             return await self.error("rejected", "hello was already received on this link", msg.id)
         else:
-            return await self.error("rejected", f"{msg.type} messages go to robots, not the server", msg.id)
+            return await self.error(
+                "rejected", f"{msg.type} messages go to robots, not the server", msg.id
+            )
         now = time.monotonic()
         if now - self._last_seen > self.s.seen_every_s:
             self._last_seen = now
@@ -202,14 +222,26 @@ class _Link:
     async def _state(self, msg: StateMsg) -> None:
         prev = self.conn.state
         changed = msg.state != prev or msg.session_id != self.conn.session_id
-        self.conn.state, self.conn.session_id, self.conn.job_id = msg.state, msg.session_id, msg.job_id
-        await self.publish({
-            "type": "state", "robot_id": str(self.robot.id), "state": msg.state,
-            "session_id": msg.session_id, "t": msg.t, "alarms": list(msg.alarms),
-            "q": list(msg.q) if msg.q else None,
-        })  # fmt: skip
+        self.conn.state, self.conn.session_id, self.conn.job_id = (
+            msg.state,
+            msg.session_id,
+            msg.job_id,
+        )
+        await self.publish(
+            {
+                "type": "state",
+                "robot_id": str(self.robot.id),
+                "state": msg.state,
+                "session_id": msg.session_id,
+                "t": msg.t,
+                "alarms": list(msg.alarms),
+                "q": list(msg.q) if msg.q else None,
+            }
+        )
         if changed:
-            self._db_q.put_nowait(lambda: mapping.apply_state(self.link.database, self.robot, prev, msg))
+            self._db_q.put_nowait(
+                lambda: mapping.apply_state(self.link.database, self.robot, prev, msg)
+            )
 
     async def _live_telemetry(self, b: TelemetryBatch) -> None:
         """Decimate to ``live_rate_hz`` and fan out (NaN -> None, JSON-friendly)."""
@@ -229,11 +261,16 @@ class _Link:
         for name in LIVE_CHANNELS:
             v = np.frombuffer(b.channels[name], dtype="<f4")[idx].astype(np.float64)
             chans[name] = [None if not np.isfinite(x) else round(float(x), 6) for x in v]
-        await self.publish({
-            "type": "telemetry", "robot_id": str(self.robot.id), "session_id": b.session_id,
-            "seq": [b.seq_start + int(i) for i in idx], "t": [round(float(x), 4) for x in t[idx]],
-            "channels": chans,
-        })  # fmt: skip
+        await self.publish(
+            {
+                "type": "telemetry",
+                "robot_id": str(self.robot.id),
+                "session_id": b.session_id,
+                "seq": [b.seq_start + int(i) for i in idx],
+                "t": [round(float(x), 4) for x in t[idx]],
+                "channels": chans,
+            }
+        )
 
     async def publish(self, msg: dict[str, Any]) -> None:
         try:
@@ -261,7 +298,7 @@ class _Link:
 
 async def _refuse(ws: WebSocket, code: str, message: str, close_code: int) -> None:
     with contextlib.suppress(Exception):
-        err = ErrorMsg(id=1, code=code, message=message[:2000])  # type: ignore[arg-type]
+        err = ErrorMsg(id=1, code=code, message=message[:2000])
         await ws.send_bytes(encode(err))
         await ws.close(code=close_code, reason=message[:120])
 
@@ -318,10 +355,15 @@ async def serve_robot(link: LinkService, ws: WebSocket) -> None:
     s = link.settings
     lk = _Link(link, ws, robot, hello)
     conn = lk.conn
-    await conn.send(Welcome(id=conn.next_id(), protocol_version=PROTOCOL_VERSION,
-                            server_version=SERVER_VERSION,
-                            heartbeat_interval_s=s.heartbeat_interval_s,
-                            heartbeat_timeout_s=s.heartbeat_timeout_s))  # fmt: skip
+    await conn.send(
+        Welcome(
+            id=conn.next_id(),
+            protocol_version=PROTOCOL_VERSION,
+            server_version=SERVER_VERSION,
+            heartbeat_interval_s=s.heartbeat_interval_s,
+            heartbeat_timeout_s=s.heartbeat_timeout_s,
+        )
+    )
     old = link.hub.attach(conn)
     if old is not None:
         old.replaced = True
@@ -334,8 +376,12 @@ async def serve_robot(link: LinkService, ws: WebSocket) -> None:
     lease = await link.bus.hold_robot(conn.key, conn.handle, _taken_over)
     await link.run_db(mapping.robot_online, link.database, robot)
     await lk.publish({"type": "link", "robot_id": str(robot.id), "online": True})
-    log.info("robot %s online (protocol v%d, %s)", robot.serial, hello.protocol_version,
-             hello.software_version)  # fmt: skip
+    log.info(
+        "robot %s online (protocol v%d, %s)",
+        robot.serial,
+        hello.protocol_version,
+        hello.software_version,
+    )
     tasks = {
         "recv": asyncio.create_task(lk.receive_loop()),
         "watchdog": asyncio.create_task(liveness.watchdog(conn, s.offline_timeout_s)),
@@ -354,7 +400,7 @@ async def serve_robot(link: LinkService, ws: WebSocket) -> None:
             log.error("robot %s link failed", robot.serial, exc_info=exc)
             reason = f"link error ({type(exc).__name__})"
         else:
-            reason = first.result()
+            reason = str(first.result())
         if first is tasks["watchdog"]:
             await conn.close(4408, "controller silent: heartbeat timeout")
     except asyncio.CancelledError:

@@ -70,13 +70,15 @@ def _raise_for(answer: dict[str, Any], what: str) -> None:
     if status == "offline":
         raise ConflictError(
             f"robot offline: cannot {what} (no controller is connected for this robot)",
-            slug="robot-offline", title="Robot Offline",
-        )  # fmt: skip
+            slug="robot-offline",
+            title="Robot Offline",
+        )
     if status == "rejected":
         raise ConflictError(
             f"the robot refused to {what}: {answer.get('detail', '')}",
-            slug="robot-rejected", title="Robot Refused",
-        )  # fmt: skip
+            slug="robot-rejected",
+            title="Robot Refused",
+        )
     raise ServiceUnavailableError(
         f"the robot did not acknowledge ({what}): {answer.get('detail', status)}"
     )
@@ -100,8 +102,10 @@ def build_job(db: Session, clinic_id: uuid.UUID, s: TherapySession) -> dict[str,
         "mode": version.mode,
         "controller": version.controller,
         "envelope": {
-            "shoulder_min": env.shoulder_min, "shoulder_max": env.shoulder_max,
-            "elbow_min": env.elbow_min, "elbow_max": env.elbow_max,
+            "shoulder_min": env.shoulder_min,
+            "shoulder_max": env.shoulder_max,
+            "elbow_min": env.elbow_min,
+            "elbow_max": env.elbow_max,
             "max_ee_speed": env.max_ee_speed,
         },
         "patient": {
@@ -109,7 +113,7 @@ def build_job(db: Session, clinic_id: uuid.UUID, s: TherapySession) -> dict[str,
             "upper_arm_length": patient.upper_arm_length,
             "forearm_length": patient.forearm_length,
         },
-    }  # fmt: skip
+    }
     try:  # validate now: a bad job is the console's 422, not a robot refusal
         Job.model_validate({**job, "id": 0, "issued_at": 0.0, "expires_at": 0.0})
     except ValueError as exc:
@@ -117,32 +121,58 @@ def build_job(db: Session, clinic_id: uuid.UUID, s: TherapySession) -> dict[str,
     return job
 
 
-def _add_event(db: Session, principal: Principal, s: TherapySession, kind: str, priority: str,
-               message: str, data: dict[str, Any] | None = None) -> None:  # fmt: skip
+def _add_event(
+    db: Session,
+    principal: Principal,
+    s: TherapySession,
+    kind: str,
+    priority: str,
+    message: str,
+    data: dict[str, Any] | None = None,
+) -> None:
     EventRepository(db, principal.clinic_id).add(
-        SessionEvent(session_id=s.id, at=utcnow(), kind=kind, priority=priority,
-                     message=message[:1000], data=data, source="console",
-                     actor_id=str(principal.id))  # fmt: skip
+        SessionEvent(
+            session_id=s.id,
+            at=utcnow(),
+            kind=kind,
+            priority=priority,
+            message=message[:1000],
+            data=data,
+            source="console",
+            actor_id=str(principal.id),
+        )
     )
 
 
-def _estop(request: Request, db: Session, principal: Principal, s: TherapySession,
-           **kw: Any) -> service.WithVersion:  # fmt: skip
+def _estop(
+    request: Request, db: Session, principal: Principal, s: TherapySession, **kw: Any
+) -> service.WithVersion:
     assert s.robot_id is not None
     answer = _ask(request, s.robot_id, {"op": "action", "action": "estop", "session_id": str(s.id)})
     delivered = answer.get("status") == "acked"
-    data = {"delivered": delivered, "robot_answer": answer.get("status"),
-            "round_trip_ms": round(float(answer.get("round_trip_ms", 0.0)), 3)}  # fmt: skip
+    data = {
+        "delivered": delivered,
+        "robot_answer": answer.get("status"),
+        "round_trip_ms": round(float(answer.get("round_trip_ms", 0.0)), 3),
+    }
     try:
-        out = service.apply_action(db, service.Actor.of(principal), s.id, SessionAction.ESTOP,
-                                   request, data=data, **kw)  # fmt: skip
+        out = service.apply_action(
+            db, service.Actor.of(principal), s.id, SessionAction.ESTOP, request, data=data, **kw
+        )
     except ConflictError:  # not running/paused: record the e-stop without a transition
         _add_event(db, principal, s, "estop", "high", "emergency stop", data)
         out = service.get_session(db, principal, s.id, request)
     if not delivered:
-        _add_event(db, principal, s, "alarm", "high",
-                   f"e-stop NOT delivered to the robot ({answer.get('status')}): the controller"
-                   " stops on its own when its link is lost; check the robot", data)  # fmt: skip
+        _add_event(
+            db,
+            principal,
+            s,
+            "alarm",
+            "high",
+            f"e-stop NOT delivered to the robot ({answer.get('status')}): the controller"
+            " stops on its own when its link is lost; check the robot",
+            data,
+        )
     request.state.robot_delivery = data
     return out
 
@@ -169,9 +199,15 @@ def transition(
         body["job"] = job
     answer = _ask(request, s.robot_id, body)
     if act in _TOLERANT and answer.get("status") != "acked":
-        _add_event(db, principal, s, "note", "medium",
-                   f"the robot was not told to stop ({answer.get('status')})",
-                   {"robot_answer": answer.get("status")})  # fmt: skip
+        _add_event(
+            db,
+            principal,
+            s,
+            "note",
+            "medium",
+            f"the robot was not told to stop ({answer.get('status')})",
+            {"robot_answer": answer.get("status")},
+        )
         return out
     _raise_for(answer, act.value)
     return out
@@ -185,16 +221,22 @@ def arm_session(
     if s.robot_id is None:
         raise ConflictError("the session has no robot", field="robot_id")
     if s.status not in ("planned", "paused"):
-        raise ConflictError(f"arm applies to planned or paused sessions; this one is {s.status}",
-                            field="status")  # fmt: skip
+        raise ConflictError(
+            f"arm applies to planned or paused sessions; this one is {s.status}", field="status"
+        )
     body: dict[str, Any] = {"op": "action", "action": "arm", "session_id": str(s.id)}
     if s.status == "planned":
         body["job"] = build_job(db, principal.clinic_id, s)
     answer = _ask(request, s.robot_id, body)
     _raise_for(answer, "arm")
     record(db, principal, "session.arm", "session", s.id, request)
-    return {"robot_id": s.robot_id, "session_id": s.id, "status": "acked",
-            "steps": answer.get("steps", []), "delivered": True}  # fmt: skip
+    return {
+        "robot_id": s.robot_id,
+        "session_id": s.id,
+        "status": "acked",
+        "steps": answer.get("steps", []),
+        "delivered": True,
+    }
 
 
 def robot_command(
@@ -207,9 +249,14 @@ def robot_command(
     sid = str(active[0].id) if active else None
     answer = _ask(request, robot.id, {"op": "action", "action": command, "session_id": sid})
     delivered = answer.get("status") == "acked"
-    out: dict[str, Any] = {"robot_id": robot.id, "session_id": sid, "status": answer.get("status"),
-                           "delivered": delivered, "detail": answer.get("detail"),
-                           "round_trip_ms": answer.get("round_trip_ms")}  # fmt: skip
+    out: dict[str, Any] = {
+        "robot_id": robot.id,
+        "session_id": sid,
+        "status": answer.get("status"),
+        "delivered": delivered,
+        "detail": answer.get("detail"),
+        "round_trip_ms": answer.get("round_trip_ms"),
+    }
     if command != "estop":
         _raise_for(answer, command)
         return out
@@ -217,20 +264,33 @@ def robot_command(
     for s in active:
         try:
             with db.begin_nested():
-                service.apply_action(db, service.Actor.of(principal), s.id, SessionAction.ESTOP,
-                                     request, data=data)  # fmt: skip
+                service.apply_action(
+                    db, service.Actor.of(principal), s.id, SessionAction.ESTOP, request, data=data
+                )
         except ConflictError:
             pass
         if not delivered:
-            _add_event(db, principal, s, "alarm", "high",
-                       f"e-stop NOT delivered to the robot ({answer.get('status')})", data)
+            _add_event(
+                db,
+                principal,
+                s,
+                "alarm",
+                "high",
+                f"e-stop NOT delivered to the robot ({answer.get('status')})",
+                data,
+            )
     return out
 
 
-def robot_status(request: Request, db: Session, principal: Principal, robot_id: uuid.UUID
-                 ) -> dict[str, Any]:  # fmt: skip
+def robot_status(
+    request: Request, db: Session, principal: Principal, robot_id: uuid.UUID
+) -> dict[str, Any]:
     robot = RobotRepository(db, principal.clinic_id).get_or_404(robot_id)
     answer = _ask(request, robot.id, {"op": "status"})
     online = answer.get("status") == "acked"
-    return {"robot_id": robot.id, "online": online, "state": answer.get("state") if online else None,
-            "session_id": answer.get("session_id") if online else None}  # fmt: skip
+    return {
+        "robot_id": robot.id,
+        "online": online,
+        "state": answer.get("state") if online else None,
+        "session_id": answer.get("session_id") if online else None,
+    }

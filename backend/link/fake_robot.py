@@ -46,20 +46,32 @@ __all__ = ["FakeRobot", "SyncFakeRobot", "telemetry_batch"]
 T = TypeVar("T")
 
 _NEXT = {  # (state, command) -> state: the part of controller.runtime.states a console drives
-    ("idle", "arm"): "armed", ("armed", "start"): "running", ("armed", "stop"): "idle",
-    ("running", "pause"): "paused", ("running", "stop"): "idle", ("paused", "resume"): "running",
-    ("paused", "stop"): "idle", ("holding", "rearm"): "armed", ("estopped", "rearm"): "armed",
-}  # fmt: skip
+    ("idle", "arm"): "armed",
+    ("armed", "start"): "running",
+    ("armed", "stop"): "idle",
+    ("running", "pause"): "paused",
+    ("running", "stop"): "idle",
+    ("paused", "resume"): "running",
+    ("paused", "stop"): "idle",
+    ("holding", "rearm"): "armed",
+    ("estopped", "rearm"): "armed",
+}
 
 
-def telemetry_batch(msg_id: int, session_id: str, seq_start: int, n: int, rate: float = 500.0,
-                    t0: float | None = None) -> TelemetryBatch:  # fmt: skip
+def telemetry_batch(
+    msg_id: int,
+    session_id: str,
+    seq_start: int,
+    n: int,
+    rate: float = 500.0,
+    t0: float | None = None,
+) -> TelemetryBatch:
     """A batch of ``n`` smooth samples from ``seq_start`` (t = seq / rate unless ``t0``)."""
     import math
 
     start = seq_start / rate if t0 is None else t0
     t = [start + i / rate for i in range(n)]
-    cols: dict[str, list[float]] = {"t": t}
+    cols: dict[str, Sequence[float]] = {"t": t}
     for k, name in enumerate(TELEMETRY_CHANNELS[1:]):
         if name.startswith("p_"):
             cols[name] = [2.0e5 + 1.0e4 * math.sin(x + k) for x in t]
@@ -67,8 +79,9 @@ def telemetry_batch(msg_id: int, session_id: str, seq_start: int, n: int, rate: 
             cols[name] = [2.0 if name == "state" else 0.0] * n
         else:
             cols[name] = [0.3 * math.sin(0.5 * x + k) for x in t]
-    return TelemetryBatch(id=msg_id, session_id=session_id, seq_start=seq_start, n=n,
-                          channels=pack_channels(cols))  # fmt: skip
+    return TelemetryBatch(
+        id=msg_id, session_id=session_id, seq_start=seq_start, n=n, channels=pack_channels(cols)
+    )
 
 
 class FakeRobot:
@@ -112,16 +125,30 @@ class FakeRobot:
 
         headers = {"Authorization": f"Bearer {self.token}"} if self.token else {}
         self._ws = await asyncio.wait_for(
-            connect(self.url, additional_headers=headers, max_size=None, open_timeout=timeout,
-                    ping_interval=None), timeout)  # fmt: skip
-        hello = Hello(id=self.next_id(), protocol_version=self.protocol_version,
-                      software_version="fake-0", robot_id=self.robot_id,
-                      robot_config_version=self.config_version,
-                      capabilities=Capabilities(hardware="sim", has_pressure_sensors=True,
-                                                control_rate_hz=500.0,
-                                                controllers=("paper-fuzzy",),
-                                                modes=("passive",)),
-                      spool=self.spool)  # fmt: skip
+            connect(
+                self.url,
+                additional_headers=headers,
+                max_size=None,
+                open_timeout=timeout,
+                ping_interval=None,
+            ),
+            timeout,
+        )
+        hello = Hello(
+            id=self.next_id(),
+            protocol_version=self.protocol_version,
+            software_version="fake-0",
+            robot_id=self.robot_id,
+            robot_config_version=self.config_version,
+            capabilities=Capabilities(
+                hardware="sim",
+                has_pressure_sensors=True,
+                control_rate_hz=500.0,
+                controllers=("paper-fuzzy",),
+                modes=("passive",),
+            ),
+            spool=self.spool,
+        )
         from websockets.exceptions import ConnectionClosed
 
         with contextlib.suppress(ConnectionClosed):  # a refusal may close before our hello
@@ -152,8 +179,9 @@ class FakeRobot:
         while True:
             if self.heartbeating:
                 with contextlib.suppress(Exception):
-                    await self.send(Heartbeat(id=self.next_id(), seq=next(seq),
-                                              t_sent=time.monotonic()))  # fmt: skip
+                    await self.send(
+                        Heartbeat(id=self.next_id(), seq=next(seq), t_sent=time.monotonic())
+                    )
             await asyncio.sleep(self.welcome.heartbeat_interval_s)
 
     async def _reader(self) -> None:
@@ -177,8 +205,14 @@ class FakeRobot:
     async def _answer(self, msg: Job | Command) -> None:
         kind = "job" if isinstance(msg, Job) else msg.type
         if kind in self.refuse:
-            await self.send(ErrorMsg(id=self.next_id(), code="rejected",
-                                     message=f"{kind} refused by the fake robot", ref_id=msg.id))  # fmt: skip
+            await self.send(
+                ErrorMsg(
+                    id=self.next_id(),
+                    code="rejected",
+                    message=f"{kind} refused by the fake robot",
+                    ref_id=msg.id,
+                )
+            )
             return
         await self.send(Ack(id=self.next_id(), ref_id=msg.id))
         if isinstance(msg, Job):
@@ -194,8 +228,15 @@ class FakeRobot:
     async def report(self, state: str | None = None, alarms: Sequence[str] = ()) -> None:
         if state is not None:
             self.state = state
-        await self.send(StateMsg(id=self.next_id(), state=self.state, session_id=self.session_id,
-                                 t=time.monotonic(), alarms=tuple(alarms)))  # fmt: skip
+        await self.send(
+            StateMsg(
+                id=self.next_id(),
+                state=self.state,
+                session_id=self.session_id,
+                t=time.monotonic(),
+                alarms=tuple(alarms),
+            )
+        )
 
     async def send(self, msg: Message) -> None:
         await self._ws.send(encode(msg))

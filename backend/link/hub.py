@@ -42,6 +42,9 @@ IDLE, ARMED, RUNNING, PAUSED = "idle", "armed", "running", "paused"
 HOLDING, ESTOPPED, FAULT = "holding", "estopped", "fault"
 
 
+_BACKGROUND: set[asyncio.Future[None]] = set()
+
+
 @dataclass(eq=False)
 class RobotConnection:
     """One controller link (lives on the loop of its WebSocket)."""
@@ -130,7 +133,9 @@ class RobotConnection:
         """Schedule :meth:`close` on this link's loop (safe from any thread)."""
 
         def _go() -> None:
-            asyncio.ensure_future(self.close(code, reason))
+            task = asyncio.ensure_future(self.close(code, reason))
+            _BACKGROUND.add(task)
+            task.add_done_callback(_BACKGROUND.discard)
 
         try:
             running: asyncio.AbstractEventLoop | None = asyncio.get_running_loop()
@@ -145,8 +150,13 @@ class RobotConnection:
 
     async def _command(self, kind: str, session_id: str | None) -> dict[str, Any]:
         return await self._exchange(
-            lambda i: Command(id=i, type=kind, command_id=uuid.uuid4().hex,  # type: ignore[arg-type]
-                              session_id=session_id, issued_at=time.time()),  # fmt: skip
+            lambda i: Command(
+                id=i,
+                type=kind,
+                command_id=uuid.uuid4().hex,
+                session_id=session_id,
+                issued_at=time.time(),
+            ),
             kind,
         )
 

@@ -117,8 +117,9 @@ def store_group(
                     s = SessionRepository(db, robot.clinic_id).get(session_id)
                     if s is None or s.robot_id != robot.id:
                         raise NotFoundError(f"session {sid} is not a session of this robot")
-                    res = store_batch(db, session_id, _group_blocks(batches),
-                                      clinic_id=robot.clinic_id)  # fmt: skip
+                    res = store_batch(
+                        db, session_id, _group_blocks(batches), clinic_id=robot.clinic_id
+                    )
                 out[sid] = _Outcome(True, stored=res.stored)
             except NotFoundError as exc:
                 out[sid] = _Outcome(False, str(exc))
@@ -218,7 +219,9 @@ class Ingestor:
         except Exception as exc:  # the commit failed: nothing is acknowledged
             log.exception("telemetry ingest failed for robot %s", self.robot.serial)
             for it in ready:
-                await self._error(it.batch, "internal", f"telemetry not stored: {type(exc).__name__}")
+                await self._error(
+                    it.batch, "internal", f"telemetry not stored: {type(exc).__name__}"
+                )
             return
         for sid, batches in groups.items():
             res = outcomes[sid]
@@ -254,5 +257,5 @@ class Ingestor:
             return
         with contextlib.suppress(ConnectionError):
             await self._send(
-                lambda i: ErrorMsg(id=i, code=code, message=message[:2000], ref_id=b.id)  # type: ignore[arg-type]
+                lambda i: ErrorMsg(id=i, code=code, message=message[:2000], ref_id=b.id)
             )

@@ -107,28 +107,60 @@ def _session(db: Any, robot: RobotRef, session_id: str | None) -> TherapySession
 
 
 def _event(
-    db: Any, robot: RobotRef, s: TherapySession, kind: str, priority: str, message: str,
-    t: float | None = None, data: dict[str, Any] | None = None, source: str = "robot",
-) -> SessionEvent:  # fmt: skip
+    db: Any,
+    robot: RobotRef,
+    s: TherapySession,
+    kind: str,
+    priority: str,
+    message: str,
+    t: float | None = None,
+    data: dict[str, Any] | None = None,
+    source: str = "robot",
+) -> SessionEvent:
     return EventRepository(db, robot.clinic_id).add(
         SessionEvent(
-            session_id=s.id, at=utcnow(), t=t, kind=kind, priority=priority,
-            message=message[:1000], data=data, source=source, actor_id=str(robot.id),
+            session_id=s.id,
+            at=utcnow(),
+            t=t,
+            kind=kind,
+            priority=priority,
+            message=message[:1000],
+            data=data,
+            source=source,
+            actor_id=str(robot.id),
         )
-    )  # fmt: skip
+    )
 
 
-def _live_event(robot: RobotRef, s: TherapySession | None, kind: str, priority: str,
-                message: str, t: float | None = None) -> dict[str, Any]:  # fmt: skip
+def _live_event(
+    robot: RobotRef,
+    s: TherapySession | None,
+    kind: str,
+    priority: str,
+    message: str,
+    t: float | None = None,
+) -> dict[str, Any]:
     return {
-        "type": "event", "robot_id": str(robot.id), "session_id": str(s.id) if s else None,
-        "kind": kind, "priority": priority, "message": message, "t": t,
+        "type": "event",
+        "robot_id": str(robot.id),
+        "session_id": str(s.id) if s else None,
+        "kind": kind,
+        "priority": priority,
+        "message": message,
+        "t": t,
         "at": dt.datetime.now(dt.UTC).isoformat(),
-    }  # fmt: skip
+    }
 
 
-def _transition(db: Any, robot: RobotRef, s: TherapySession, action: str, message: str,
-                t: float | None, data: dict[str, Any] | None = None) -> bool:  # fmt: skip
+def _transition(
+    db: Any,
+    robot: RobotRef,
+    s: TherapySession,
+    action: str,
+    message: str,
+    t: float | None,
+    data: dict[str, Any] | None = None,
+) -> bool:
     try:
         with db.begin_nested():
             apply_action(db, robot.actor, s.id, action, None, message=message, t=t, data=data)
@@ -173,18 +205,32 @@ def apply_state(database: Database, robot: RobotRef, prev: str | None, msg: Stat
             if cur in ("running", "paused") and _transition(db, robot, s, "abort", text, t):
                 changed = "aborted"
         elif new == "paused" and cur == "running":
-            changed = "paused" if _transition(db, robot, s, "pause", "paused on the robot", t) else None
+            changed = (
+                "paused" if _transition(db, robot, s, "pause", "paused on the robot", t) else None
+            )
         elif new == "running" and cur == "paused":
-            changed = "running" if _transition(db, robot, s, "resume", "resumed on the robot", t) else None
+            changed = (
+                "running"
+                if _transition(db, robot, s, "resume", "resumed on the robot", t)
+                else None
+            )
         elif new == "idle" and prev == "running" and cur == "running":
             ok = _transition(db, robot, s, "complete", "the robot finished the exercise", t)
             changed = "completed" if ok else None
         elif new == "idle" and prev == "paused" and cur == "paused":
-            changed = "stopped" if _transition(db, robot, s, "stop", "stopped on the robot", t) else None
+            changed = (
+                "stopped" if _transition(db, robot, s, "stop", "stopped on the robot", t) else None
+            )
         db.commit()
         if changed:
-            live.append({"type": "session", "robot_id": str(robot.id), "session_id": str(s.id),
-                         "status": changed})  # fmt: skip
+            live.append(
+                {
+                    "type": "session",
+                    "robot_id": str(robot.id),
+                    "session_id": str(s.id),
+                    "status": changed,
+                }
+            )
     return live
 
 
@@ -219,8 +265,14 @@ def robot_offline(database: Database, robot: RobotRef, reason: str) -> Live:
             except ConflictError:
                 continue
             live.append(_live_event(robot, s, "alarm", "high", text))
-            live.append({"type": "session", "robot_id": str(robot.id), "session_id": str(s.id),
-                         "status": "aborted"})  # fmt: skip
+            live.append(
+                {
+                    "type": "session",
+                    "robot_id": str(robot.id),
+                    "session_id": str(s.id),
+                    "status": "aborted",
+                }
+            )
         db.commit()
     log.warning("robot %s offline (%s)", robot.serial, reason)
     return live

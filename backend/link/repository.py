@@ -11,7 +11,6 @@ from sqlalchemy.orm import Session
 
 from backend.models import Robot
 from backend.models.clinical import TherapySession
-from backend.sessions.repository import SessionRepository
 
 __all__ = ["active_sessions", "robot_by_id", "robots_of_clinic_by_serial"]
 
@@ -25,12 +24,19 @@ def robot_by_id(db: Session, robot_id: uuid.UUID, *, for_update: bool = False) -
     return db.scalars(stmt).one_or_none()
 
 
-def active_sessions(db: Session, clinic_id: uuid.UUID, robot_id: uuid.UUID) -> Sequence[TherapySession]:
+def active_sessions(
+    db: Session, clinic_id: uuid.UUID, robot_id: uuid.UUID
+) -> Sequence[TherapySession]:
     """The robot's running or paused sessions (normally at most one)."""
-    repo = SessionRepository(db, clinic_id)
-    stmt = repo.select(
-        TherapySession.robot_id == robot_id, TherapySession.status.in_(ACTIVE)
-    ).order_by(TherapySession.started_at)
+    stmt = (
+        select(TherapySession)
+        .where(
+            TherapySession.clinic_id == clinic_id,
+            TherapySession.robot_id == robot_id,
+            TherapySession.status.in_(ACTIVE),
+        )
+        .order_by(TherapySession.started_at)
+    )
     return db.scalars(stmt).all()
 
 

@@ -42,9 +42,11 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
 
 
 router = APIRouter(
-    prefix="/robots", tags=["robot link"], responses=problem_responses(401, 403, 404, 409),
+    prefix="/robots",
+    tags=["robot link"],
+    responses=problem_responses(401, 403, 404, 409),
     lifespan=lifespan,
-)  # fmt: skip
+)
 sessions_router = APIRouter(
     prefix="/sessions", tags=["sessions"], responses=problem_responses(401, 403, 404, 409)
 )

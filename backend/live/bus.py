@@ -157,10 +157,10 @@ class LiveBus(ABC):
     def __init__(self) -> None:
         self.process_id = uuid.uuid4().hex[:12]
 
-    async def start(self) -> None:
+    async def start(self) -> None:  # noqa: B027 (optional hook)
         """Connect (idempotent). The in-process bus needs nothing."""
 
-    async def close(self) -> None:
+    async def close(self) -> None:  # noqa: B027 (optional hook)
         """Disconnect and drop every lease and subscription."""
 
     @abstractmethod
@@ -432,8 +432,12 @@ class RedisBus(LiveBus):
         queue: asyncio.Queue[Body] = asyncio.Queue()
         self._pending[req_id] = queue
         try:
-            envelope = {"kind": "request", "req_id": req_id, "reply_to": self._reply_channel,
-                        "body": body}  # fmt: skip
+            envelope = {
+                "kind": "request",
+                "req_id": req_id,
+                "reply_to": self._reply_channel,
+                "body": body,
+            }
             receivers = int(await self._client.publish(self._cmd(robot_id), _pack(envelope)))
             if receivers == 0:
                 return None

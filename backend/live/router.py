@@ -64,8 +64,13 @@ def _viewer(link: LinkService, token: str | None, robot_id: str) -> Principal:
         sess, user = found
         if sess.revoked_at is not None or sess.expires_at <= utcnow() or not user.is_active:
             raise _Denied(401, "the session is unknown or has ended")
-        principal = Principal(kind="user", id=user.id, clinic_id=user.clinic_id,
-                              label=user.email, role="admin" if user.role == "admin" else "therapist")  # fmt: skip
+        principal = Principal(
+            kind="user",
+            id=user.id,
+            clinic_id=user.clinic_id,
+            label=user.email,
+            role="admin" if user.role == "admin" else "therapist",
+        )
         try:
             rid = uuid.UUID(robot_id)
         except ValueError:
@@ -85,10 +90,16 @@ def _origin_ok(ws: WebSocket) -> bool:
     return urlsplit(origin).netloc == ws.headers.get("host", "")
 
 
+_SLUGS = {401: "unauthenticated", 404: "not-found"}
+
+
 async def _deny(ws: WebSocket, status: int, detail: str) -> None:
-    body = {"type": f"urn:pneumarm:problem:{'unauthenticated' if status == 401 else 'not-found' if status == 404 else 'forbidden'}",
-            "title": {401: "Authentication Required", 404: "Not Found"}.get(status, "Forbidden"),
-            "status": status, "detail": detail}  # fmt: skip
+    body = {
+        "type": "urn:pneumarm:problem:" + _SLUGS.get(status, "forbidden"),
+        "title": {401: "Authentication Required", 404: "Not Found"}.get(status, "Forbidden"),
+        "status": status,
+        "detail": detail,
+    }
     if "websocket.http.response" in ws.scope.get("extensions", {}):
         await ws.send_denial_response(
             JSONResponse(body, status_code=status, media_type="application/problem+json")
@@ -130,11 +141,17 @@ async def live_robot(websocket: WebSocket, robot_id: str) -> None:
     try:
         status = await link.request(robot_id, {"op": "status"})
         online = status.get("status") == "acked"
-        await websocket.send_text(_json({
-            "type": "hello", "robot_id": robot_id, "online": online,
-            "state": status.get("state") if online else None,
-            "session_id": status.get("session_id") if online else None,
-        }))  # fmt: skip
+        await websocket.send_text(
+            _json(
+                {
+                    "type": "hello",
+                    "robot_id": robot_id,
+                    "online": online,
+                    "state": status.get("state") if online else None,
+                    "session_id": status.get("session_id") if online else None,
+                }
+            )
+        )
         pump = asyncio.create_task(_pump(websocket, sub))
         recv = asyncio.create_task(_drain_client(websocket))
         check = asyncio.create_task(_recheck(link, token, robot_id))

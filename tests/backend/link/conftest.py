@@ -15,7 +15,7 @@ from fastapi import FastAPI
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "clinical"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from link_helpers import LinkWorld, ServerThread, fast_link_settings  # noqa: E402
+from link_helpers import LinkWorld, ServerThread, fast_link_settings
 
 
 @pytest.fixture(params=["sqlite"])

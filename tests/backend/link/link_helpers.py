@@ -38,8 +38,14 @@ class ServerThread:
 
     def __init__(self, app: FastAPI) -> None:
         self.app = app
-        config = uvicorn.Config(app, host="127.0.0.1", port=0, log_level="warning",
-                                lifespan="on", ws_max_size=16 * 1024 * 1024)  # fmt: skip
+        config = uvicorn.Config(
+            app,
+            host="127.0.0.1",
+            port=0,
+            log_level="warning",
+            lifespan="on",
+            ws_max_size=16 * 1024 * 1024,
+        )
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.port = 0
@@ -102,7 +108,9 @@ class LinkWorld:
         cw = getattr(self.world, clinic)
         serial = f"{clinic.upper()}-LINK-{self._n}"
         with self.app.state.db.writer() as s:
-            r, token = create_robot(s, cw.id, RobotCreate(serial=serial, config_version=config_version))
+            r, token = create_robot(
+                s, cw.id, RobotCreate(serial=serial, config_version=config_version)
+            )
             rid = str(r.id)
             s.commit()
         return RobotInfo(rid, serial, token, cw.id)
@@ -117,7 +125,9 @@ class LinkWorld:
 
     def fake(self, robot: RobotInfo, connect: bool = True, **kw: Any) -> SyncFakeRobot:
         kw.setdefault("robot_id", robot.id)
-        f = SyncFakeRobot(self.server.ws_url, kw.pop("token", robot.token), kw.pop("robot_id"), **kw)
+        f = SyncFakeRobot(
+            self.server.ws_url, kw.pop("token", robot.token), kw.pop("robot_id"), **kw
+        )
         self.fakes.append(f)
         if connect:
             out = f.connect()

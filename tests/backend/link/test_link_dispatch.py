@@ -14,8 +14,11 @@ URL = "/api/v1/sessions"
 
 
 def _commands(f: Any) -> list[str]:
-    return [("job" if isinstance(m, Job) else m.type) for _, m in f.received
-            if isinstance(m, Job | Command)]  # fmt: skip
+    return [
+        ("job" if isinstance(m, Job) else m.type)
+        for _, m in f.received
+        if isinstance(m, Job | Command)
+    ]
 
 
 def test_start_sends_job_then_commands(lw: Any) -> None:
@@ -152,16 +155,41 @@ def test_robot_events_are_session_events(lw: Any) -> None:
     f = lw.fake(r)
     s = lw.session(r)
     assert lw.clients.a_therapist.post(f"{URL}/{s['id']}/start").status_code == 200
-    f.send(Event(id=f.next_id(), session_id=s["id"], kind="limit_hit", priority="medium",
-                 message="elbow at the patient's limit", t=3.5, data={"joint": "elbow"}))  # fmt: skip
+    f.send(
+        Event(
+            id=f.next_id(),
+            session_id=s["id"],
+            kind="limit_hit",
+            priority="medium",
+            message="elbow at the patient's limit",
+            t=3.5,
+            data={"joint": "elbow"},
+        )
+    )
     hit = wait_until(lambda: [e for e in lw.events(s["id"]) if e["kind"] == "limit_hit"])
     assert hit[0]["source"] == "robot" and hit[0]["t"] == 3.5
     # an event naming another robot's session is not stored there
     other = lw.robot()
     s2 = lw.session(other)
-    f.send(Event(id=f.next_id(), session_id=s2["id"], kind="note", priority="info",
-                 message="not yours", t=0.0))  # fmt: skip
-    f.send(Event(id=f.next_id(), session_id=s["id"], kind="note", priority="info",
-                 message="marker", t=4.0))  # fmt: skip
+    f.send(
+        Event(
+            id=f.next_id(),
+            session_id=s2["id"],
+            kind="note",
+            priority="info",
+            message="not yours",
+            t=0.0,
+        )
+    )
+    f.send(
+        Event(
+            id=f.next_id(),
+            session_id=s["id"],
+            kind="note",
+            priority="info",
+            message="marker",
+            t=4.0,
+        )
+    )
     wait_until(lambda: any(e["message"] == "marker" for e in lw.events(s["id"])))
     assert not [e for e in lw.events(s2["id"]) if e["message"] == "not yours"]

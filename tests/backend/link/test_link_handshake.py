@@ -70,6 +70,7 @@ def test_wrong_token_and_other_clinics_robot(lw: Any) -> None:
 
 def test_first_message_must_be_binary_hello(lw: Any) -> None:
     import asyncio
+    import contextlib
 
     from websockets.asyncio.client import connect
 
@@ -78,14 +79,13 @@ def test_first_message_must_be_binary_hello(lw: Any) -> None:
     r = lw.robot()
 
     async def go(first: bytes | str) -> tuple[Any, int | None]:
-        async with connect(lw.server.ws_url,
-                           additional_headers={"Authorization": f"Bearer {r.token}"}) as ws:  # fmt: skip
+        async with connect(
+            lw.server.ws_url, additional_headers={"Authorization": f"Bearer {r.token}"}
+        ) as ws:
             await ws.send(first)
             msg = decode(await ws.recv())
-            try:
+            with contextlib.suppress(Exception):
                 await asyncio.wait_for(ws.recv(), 3)
-            except Exception:
-                pass
             return msg, ws.close_code
 
     for first in ("hello", encode(Heartbeat(id=1, seq=0, t_sent=0.0)), b"\xc1garbage"):

@@ -36,7 +36,7 @@ def test_coverage_contiguous_prefix() -> None:
 
 
 def test_ingest_ack_replay_and_gap(lw: Any) -> None:
-    r, f, s = _running(lw)
+    _, f, s = _running(lw)
     sid = s["id"]
     b1 = telemetry_batch(f.next_id(), sid, 0, 250)
     f.send(b1)
@@ -86,7 +86,7 @@ def test_replay_after_reconnect_with_spool_status(lw: Any) -> None:
 def test_no_ack_without_commit(lw: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     import backend.link.ingest as ingest
 
-    r, f, s = _running(lw)
+    _, f, s = _running(lw)
     sid = s["id"]
     real = ingest.store_batch
 
@@ -108,7 +108,7 @@ def test_no_ack_without_commit(lw: Any, monkeypatch: pytest.MonkeyPatch) -> None
 
 
 def test_batches_for_foreign_sessions_are_rejected(lw: Any) -> None:
-    r, f, s = _running(lw)
+    _, f, s = _running(lw)
     other = lw.robot()
     s2 = lw.session(other)
     b = telemetry_batch(f.next_id(), s2["id"], 0, 10)

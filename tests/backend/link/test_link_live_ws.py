@@ -77,8 +77,13 @@ def test_live_stream(lw: Any) -> None:
         return got
 
     got = asyncio.run(watch())
-    assert got[0] == {"type": "hello", "robot_id": r.id, "online": True, "state": "running",
-                      "session_id": s["id"]}  # fmt: skip
+    assert got[0] == {
+        "type": "hello",
+        "robot_id": r.id,
+        "online": True,
+        "state": "running",
+        "session_id": s["id"],
+    }
     tel = [m for m in got if m["type"] == "telemetry"]
     n = sum(len(m["t"]) for m in tel)
     assert 20 <= n <= 40  # 1 s decimated to about 30 Hz (not 500)
