@@ -18,9 +18,13 @@ delta step, so they cost almost nothing). Infinities are refused.
 Blob layout, little endian (codec version 1)::
 
     header     "<4sBBIH"  magic b"PNTM", version, flags (0), n, channel count
-    directory  per channel "<BBBBd" id, order, width, flags, quantum; then ``order`` x "<q"
-               initial integers; then "<I" payload length; if flags & 1 "<I" mask length
+    directory  per channel, fixed 36 bytes "<BBBBdqqII": id, order, width, flags, quantum,
+               first integer, first difference (the ``order`` initial values; 0 if unused),
+               payload length, NaN-mask length (0 without NaN)
     payloads   concatenated in directory order (each channel's payload, then its NaN mask)
+
+The fixed-size directory is read in one vectorised step, so a query touching few of the
+channels of many chunks pays almost nothing for the others.
 
 Decoding reproduces every value to within half its quantum (exactly for integer channels).
 """
@@ -48,10 +52,12 @@ __all__ = [
 CODEC_VERSION = 1
 _MAGIC = b"PNTM"
 _HEADER = struct.Struct("<4sBBIH")
-_ENTRY = struct.Struct("<BBBBd")
+_ENTRY = struct.Struct("<BBBBdqqII")
+_ENTRY_DTYPE = np.dtype(
+    [("id", "u1"), ("order", "u1"), ("width", "u1"), ("flags", "u1"), ("quantum", "<f8"),
+     ("i0", "<i8"), ("i1", "<i8"), ("length", "<u4"), ("mask", "<u4")]
+)  # fmt: skip
 _HAS_NAN = 1
-_INIT = struct.Struct("<q")
-_LEN = struct.Struct("<I")
 _LIMIT = 2**61  # quantised magnitudes above this could overflow second differences
 _LEVEL = 6
 
@@ -156,16 +162,89 @@ def _pack(ints: IntArray) -> tuple[int, bytes]:
     return width, _deflate(narrow.view(np.uint8).reshape(-1, width).T.tobytes())
 
 
-def _unpack(payload: bytes, width: int, m: int) -> IntArray:
+def _inflate(payload: bytes | memoryview, expected: int) -> bytes:
     try:
         raw = zlib.decompress(payload, -15)
     except zlib.error as exc:
         raise CodecError("blob", f"corrupt payload: {exc}") from None
-    if len(raw) != width * m:
-        raise CodecError("blob", f"payload has {len(raw)} bytes, expected {width * m}")
+    if len(raw) != expected:
+        raise CodecError("blob", f"payload has {len(raw)} bytes, expected {expected}")
+    return raw
+
+
+def _unpack(payload: bytes | memoryview, width: int, m: int) -> IntArray:
+    """Inverse of :func:`_pack`: ``m`` signed integers."""
+    raw = _inflate(payload, width * m)
     planes = np.frombuffer(raw, dtype=np.uint8).reshape(width, m)
     z = np.ascontiguousarray(planes.T).view(f"<u{width}").reshape(m).astype(np.uint64)
     return ((z >> np.uint64(1)).astype(np.int64)) ^ (-(z & np.uint64(1)).astype(np.int64))
+
+
+def _restore_numpy(
+    payload: bytes | memoryview, width: int, n: int, order: int, init: list[int]
+) -> IntArray:
+    """The ``n`` quantised integers of a channel: unpack, then undo ``order`` differences."""
+    ints = _unpack(payload, width, n - order)
+    for first in reversed(init):
+        ints = np.concatenate(([first], first + np.cumsum(ints)))
+    return ints
+
+
+def _restore_loop(raw: npt.NDArray[np.uint8], width: int, n: int, order: int, i0: int,
+                  i1: int) -> IntArray:  # fmt: skip
+    """Compiled body of :func:`_restore` (byte planes -> zig-zag -> integrate), one pass."""
+    m = n - order
+    out = np.empty(n, dtype=np.int64)
+    if order >= 1:
+        out[0] = i0
+    prev = i0
+    step = i1
+    for j in range(m):
+        z = np.uint64(0)
+        for b in range(width):
+            z |= np.uint64(raw[b * m + j]) << np.uint64(8 * b)
+        d = np.int64(z >> np.uint64(1)) ^ -np.int64(z & np.uint64(1))
+        if order == 0:
+            out[j] = d
+        elif order == 1:
+            prev += d
+            out[j + 1] = prev
+        else:
+            if j == 0:
+                out[1] = i0 + i1
+                prev = i0 + i1
+            step += d
+            prev += step
+            out[j + 2] = prev
+    if order == 2 and m == 0 and n >= 2:
+        out[1] = i0 + i1
+    return out
+
+
+_RESTORE: object = None
+
+
+def _restore(payload: bytes | memoryview, width: int, n: int, order: int,
+             init: list[int]) -> IntArray:  # fmt: skip
+    """Quantised integers of one channel (numba kernel when available; numpy otherwise)."""
+    global _RESTORE
+    if _RESTORE is None:
+        try:
+            import numba
+
+            _RESTORE = (
+                False
+                if numba.config.DISABLE_JIT
+                else numba.njit(cache=True, nogil=True)(_restore_loop)
+            )
+        except ImportError:  # pragma: no cover - numba is a core dependency
+            _RESTORE = False
+    if not _RESTORE:
+        return _restore_numpy(payload, width, n, order, init)
+    raw = np.frombuffer(_inflate(payload, width * (n - order)), dtype=np.uint8)
+    i0 = init[0] if order >= 1 else 0
+    i1 = init[1] if order >= 2 else 0
+    return _RESTORE(raw, width, n, order, i0, i1)  # type: ignore[operator, no-any-return]
 
 
 def _encode_channel(ints: IntArray) -> tuple[int, int, list[int], bytes]:
@@ -228,14 +307,13 @@ def encode_chunk(block: SampleBlock) -> bytes:
     for cid, quantum, ints, mask in columns:
         order, width, init, payload = _encode_channel(ints)
         flags = _HAS_NAN if mask is not None else 0
-        directory.append(_ENTRY.pack(cid, order, width, flags, quantum))
-        directory.extend(_INIT.pack(v) for v in init)
-        directory.append(_LEN.pack(len(payload)))
+        packed = _deflate(np.packbits(mask).tobytes()) if mask is not None else b""
+        i0, i1 = [*init, 0, 0][:2]
+        directory.append(
+            _ENTRY.pack(cid, order, width, flags, quantum, i0, i1, len(payload), len(packed))
+        )
         payloads.append(payload)
-        if mask is not None:
-            packed = _deflate(np.packbits(mask).tobytes())
-            directory.append(_LEN.pack(len(packed)))
-            payloads.append(packed)
+        payloads.append(packed)
     return b"".join(directory) + b"".join(payloads)
 
 
@@ -248,53 +326,47 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
         raise CodecError("blob", "truncated header") from exc
     if magic != _MAGIC or version != CODEC_VERSION:
         raise CodecError("blob", f"not a version {CODEC_VERSION} telemetry chunk")
-    wanted = None if channels is None else set(channels)
-    pos = _HEADER.size
-    entries: list[tuple[int, int, int, float, list[int], int, int]] = []
-    try:
-        for _ in range(count):
-            cid, order, width, flags, quantum = _ENTRY.unpack_from(blob, pos)
-            pos += _ENTRY.size
-            init = [_INIT.unpack_from(blob, pos + i * _INIT.size)[0] for i in range(order)]
-            pos += order * _INIT.size
-            (length,) = _LEN.unpack_from(blob, pos)
-            pos += _LEN.size
-            mask_len = 0
-            if flags & _HAS_NAN:
-                (mask_len,) = _LEN.unpack_from(blob, pos)
-                pos += _LEN.size
-            entries.append((cid, order, width, quantum, init, length, mask_len))
-    except struct.error as exc:
-        raise CodecError("blob", "truncated directory") from exc
+    wanted = None
+    if channels is not None:
+        wanted = {CHANNEL_BY_NAME[c].id for c in channels if c in CHANNEL_BY_NAME}
+    end_dir = _HEADER.size + count * _ENTRY.size
+    if len(blob) < end_dir:
+        raise CodecError("blob", "truncated directory")
+    d = np.frombuffer(blob, dtype=_ENTRY_DTYPE, count=count, offset=_HEADER.size)
+    sizes = d["length"].astype(np.int64) + d["mask"].astype(np.int64)
+    starts = end_dir + np.concatenate(([0], np.cumsum(sizes)[:-1])) if count else sizes
+    if count and int(starts[-1] + sizes[-1]) > len(blob):
+        raise CodecError("blob", "truncated payload")
     seq: IntArray | None = None
     t: FloatArray | None = None
     values: dict[str, FloatArray] = {}
-    for cid, order, width, quantum, init, length, mask_len in entries:
-        payload = blob[pos : pos + length]
-        mask_blob = blob[pos + length : pos + length + mask_len]
-        pos += length + mask_len
-        ch = CHANNEL_BY_ID.get(cid)
-        if ch is None:
-            continue  # written by a newer codec revision: skip what we do not know
-        if cid > 1 and wanted is not None and ch.name not in wanted:
-            continue
-        ints = _unpack(payload, width, n - order)
-        for first in reversed(init):
-            ints = np.concatenate(([first], first + np.cumsum(ints)))
+    view = memoryview(blob)
+    ids = d["id"].tolist()
+    for k, cid in enumerate(ids):
+        if cid > 1 and cid not in (CHANNEL_BY_ID if wanted is None else wanted):
+            continue  # not asked for (or written by a newer codec revision)
+        order, width = int(d["order"][k]), int(d["width"][k])
+        if order > n or order > 2 or width not in (1, 2, 4, 8):
+            raise CodecError("blob", "inconsistent directory")
+        start, length = int(starts[k]), int(d["length"][k])
+        init = [int(d["i0"][k]), int(d["i1"][k])][:order]
+        ints = _restore(view[start : start + length], width, n, order, init)
+        quantum = float(d["quantum"][k])
         if cid == 0:
-            seq = ints.astype(np.int64)
+            seq = ints
         elif cid == 1:
             t = ints.astype(np.float64) * quantum
         else:
             vals = ints.astype(np.float64) * quantum
+            mask_len = int(d["mask"][k])
             if mask_len:
                 try:
-                    packed = zlib.decompress(mask_blob, -15)
+                    packed = zlib.decompress(view[start + length : start + length + mask_len], -15)
                 except zlib.error as exc:
                     raise CodecError("blob", f"corrupt NaN mask: {exc}") from None
                 bits = np.unpackbits(np.frombuffer(packed, np.uint8))
                 vals[bits[:n].astype(bool)] = np.nan
-            values[ch.name] = vals
+            values[CHANNEL_BY_ID[cid].name] = vals
     if seq is None or t is None:
         raise CodecError("blob", "chunk lacks seq or t")
     return SampleBlock(seq, t, values)

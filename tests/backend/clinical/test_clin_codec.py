@@ -133,3 +133,14 @@ def test_bytes_per_sample_on_realistic_data() -> None:
     assert _bytes_per_sample(wire) < bps
     # and the codec beats the raw float32 wire format by a wide margin
     assert bps < 0.3 * 4 * (len(full.values) + 1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=2000), st.integers(0, 3000), st.integers(0, 255))
+def test_corrupt_blobs_raise_codec_error_only(junk: bytes, cut: int, flip: int) -> None:
+    good = encode_chunk(synthetic_session(0.5, seed=1))
+    for blob in (junk, good[:cut], good[:cut] + bytes([flip]) + good[cut + 1 :]):
+        try:
+            decode_chunk(blob)
+        except CodecError:
+            pass
