@@ -476,3 +476,16 @@ def test_a_second_run_continues_after_the_last_tick() -> None:
     t = rig.rt.t
     rig.rt.run(ticks=1)
     assert rig.rt.t == pytest.approx(t + rig.rt.dt)
+
+
+def test_wall_clock_runs_ticks_in_session_time() -> None:
+    """Exercises the real clock path (no assertion on how long anything took)."""
+    from controller.runtime.clock import WallClock
+
+    rig = build_rig()
+    rig.rt.clock = WallClock()
+    rig.rt._epoch = rig.rt.clock.now()  # noqa: SLF001
+    stats = rig.rt.run(ticks=5)
+    assert stats.ticks == 5 and len(rig.arm.writes) == 5
+    times = [t for t, _ in rig.arm.writes]
+    assert times == sorted(times) and times[0] >= 0.0
