@@ -484,7 +484,7 @@ def test_wall_clock_runs_ticks_in_session_time() -> None:
 
     rig = build_rig()
     rig.rt.clock = WallClock()
-    rig.rt._epoch = rig.rt.clock.now()  # noqa: SLF001
+    rig.rt._epoch = rig.rt.clock.now()
     stats = rig.rt.run(ticks=5)
     assert stats.ticks == 5 and len(rig.arm.writes) == 5
     times = [t for t, _ in rig.arm.writes]
