@@ -4,7 +4,7 @@ One tick::
 
     tau_ff  = Feedforward(q_ref, qd_ref, qdd_ref)          robot + the PROFILED patient's arm
     tau_fb  = law(e, e_dot, ...)                            the controller proper (per joint)
-    p_des   = ApproxMuscleModel.pressures(q, tau_ff + tau_fb, stiffness)   (4,) Pa
+    p_des   = ApproxMuscleModel.pressures(q_ref, tau_ff + tau_fb, stiffness)   (4,) Pa
     p       = measured couple pressures if the hardware has them (and ``inner`` allows),
               else the PressureObserver's open-loop estimate
     u       = PressureLoop.command(p_des, p, q)             (4,) couple commands in [-1, 1]
@@ -77,9 +77,11 @@ class CascadeController(Controller):
         p_floor: float = 0.01e6,
         tau_p: float = 0.08,
         hold_band: float = 3000.0,
+        hold_band_observer: float = 0.0,
         guess: PneumaticGuess | None = None,
         muscle_gamma: float = 1.0,
         muscle_k_el: float = 1.5,
+        lead: float = 0.0,
     ) -> None:
         if inner not in ("auto", "measured", "observer"):
             raise ValueError(f"inner must be 'auto', 'measured' or 'observer', got {inner!r}")
@@ -94,7 +96,12 @@ class CascadeController(Controller):
         g = guess or PneumaticGuess(supply=model.max_pressure)
         self.observer = PressureObserver(model, g)
         self.loop = PressureLoop(model, g, tau_p=tau_p, hold_band=hold_band)
+        self.hold_band = hold_band
+        self.hold_band_observer = hold_band_observer
         self.p_floor = p_floor
+        if not (0.0 <= lead <= 2.0):
+            raise ValueError(f"lead must be in [0, 2] s, got {lead!r}")
+        self.lead = lead
         self._u = np.zeros(4)
         self._started = False
         # Last tick's internals, for telemetry and tests.
@@ -116,12 +123,17 @@ class CascadeController(Controller):
         self._started = False
 
     def _pressures(self, inp: ControlInput) -> FloatArray:
+        """Present couple pressures (4,) Pa: measured, or the observer's estimate. Sets the
+        inner loop's hold band: with noisy measurements a band keeps the valves quiet; on the
+        noise-free estimate none is needed."""
         meas = inp.pressure
+        self.loop.hold_band = self.hold_band_observer
         if self.inner == "measured" and meas is None:
             raise ValueError("inner='measured' but the hardware reports no pressures")
         if meas is not None and self.inner != "observer" and np.all(np.isfinite(meas)):
             p = np.asarray(meas, dtype=np.float64)
             self.observer.p = p.copy()  # keep the estimate synchronised
+            self.loop.hold_band = self.hold_band
             return p
         if self._started:
             return self.observer.predict(self._u, inp.q, inp.dt)
@@ -132,11 +144,20 @@ class CascadeController(Controller):
         self._started = True
         e = inp.q_ref - inp.q
         ed = inp.qd_ref - inp.qd
-        tau_ff = self.ff.torque(inp.q_ref, inp.qd_ref, inp.qdd_ref) if self.use_ff else np.zeros(2)
+        # Preview: the pressures take time to change (the valves are flow-limited), so the
+        # feed-forward and the pressure targets are those of the reference ``lead`` s ahead.
+        q_ff, qd_ff = inp.q_ref, inp.qd_ref
+        if self.lead > 0.0:
+            q_ff = inp.q_ref + self.lead * (inp.qd_ref + 0.5 * self.lead * inp.qdd_ref)
+            qd_ff = inp.qd_ref + self.lead * inp.qdd_ref
+        tau_ff = self.ff.torque(q_ff, qd_ff, inp.qdd_ref) if self.use_ff else np.zeros(2)
         tau_fb = self.law.torque(inp, e, ed)
         tau = tau_ff + tau_fb
-        p_des, _ = self.muscles.pressures(inp.q, tau, inp.stiffness, self.p_floor)
-        self.law.saturated(tau - self.muscles.torques(inp.q, p))
+        # Pressures for the REFERENCE pose: computing them at the measured pose would cancel
+        # the muscles' own spring (and more, where the model's spring is stiffer than the
+        # plant's), a positive feedback that can run the joint to its stop.
+        p_des, _ = self.muscles.pressures(q_ff, tau, inp.stiffness, self.p_floor)
+        self.law.saturated(tau - self.muscles.torques(q_ff, p))
         u = clip_commands(self.loop.command(p_des, p, inp.q))
         self._u = u
         self.last_tau_ff, self.last_tau_fb, self.last_p_des, self.last_p = tau_ff, tau_fb, p_des, p

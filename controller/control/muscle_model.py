@@ -101,8 +101,8 @@ class JointMuscles:
         common mode is b = p_floor + stiffness * (cap - p_floor) / 2 with cap = p_max - p_el(x)
         its remaining range, and the difference d follows from
         tau = A_f (b_f + d) - A_e (b_e - d). A muscle whose effective pressure would be
-        negative is unloaded (p' = 0) and kept at ``slack_fraction`` of its threshold (ready to
-        pull again); the other then carries the whole torque. Pressures are capped at p_max,
+        negative is unloaded (p' = 0) and kept between its threshold and ``slack_fraction`` of it
+        (continuously, ready to pull again); the other then carries the whole torque. Pressures are capped at p_max,
         where the torque saturates (the third return value is then smaller than tau).
         """
         af, ae = self.areas(q)
@@ -118,6 +118,7 @@ class JointMuscles:
         be = min(p_floor, cap_e) + s * 0.5 * max(cap_e - p_floor, 0.0)
         d = (tau - (af * bf - ae * be)) / (af + ae)
         pf, pe = bf + d, be - d
+        raw_f, raw_e = pf, pe
         if pe < 0.0:
             pe = 0.0
             pf = tau / af
@@ -133,8 +134,11 @@ class JointMuscles:
         pf = min(max(pf, 0.0), cap_f)
         pe = min(max(pe, 0.0), cap_e)
         ach = af * pf - ae * pe
-        p_f = ef + pf if pf > 0.0 else self.slack_fraction * ef
-        p_e = ee + pe if pe > 0.0 else self.slack_fraction * ee
+        # An unloaded muscle goes below its threshold continuously (by how far its effective
+        # pressure would have been negative), down to slack_fraction of the threshold: no jump
+        # in the target when a muscle changes between loaded and unloaded.
+        p_f = ef + pf if pf > 0.0 else max(ef + min(raw_f, 0.0), self.slack_fraction * ef)
+        p_e = ee + pe if pe > 0.0 else max(ee + min(raw_e, 0.0), self.slack_fraction * ee)
         return min(p_f, self.p_max), min(p_e, self.p_max), ach
 
     def stiffness_at(self, q: float, p_flex: float, p_ext: float) -> float:

@@ -50,7 +50,7 @@ class PneumaticGuess:
     supply: float = 0.24e6  # gauge Pa (the paper's regulated working pressure)
     conductance: float = 0.5e-8  # m^3/(s Pa) = 0.5 dm^3/(s bar)
     critical_ratio: float = 0.3
-    dead_duty: float = 0.10  # duty fraction lost per PWM pulse (about 2 ms of a 20 ms period)
+    dead_duty: float = 0.05  # duty fraction lost per PWM pulse (about 1 ms of a 20 ms period)
     polytropic: float = 1.2
     temperature: float = 293.0  # K
     dead_volume: float = 15e-6  # m^3 of tubing per couple

@@ -23,13 +23,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from controller.control.base import Controller
+from controller.control.base import ControlInput, Controller
 from controller.control.cascade import CascadeController
-from controller.control.fuzzy_pd import FuzzyPdLaw
+from controller.control.fuzzy_pd import FuzzyPdLaw, pd_evaluators
 from controller.control.gpc import GpcDesign, GpcLaw
 from controller.control.gpc_models import identified_models
 from controller.control.paper_fuzzy import PaperFuzzyController
 from controller.control.pid import PidController, PidGains, PidLaw
+from controller.control.rate_form import RateFormController
 from controller.model.params import RobotModel
 from controller.model.patient import PatientProfile
 
@@ -48,8 +49,10 @@ _CASCADE_KEYS = (
     "p_floor",
     "tau_p",
     "hold_band",
+    "hold_band_observer",
     "muscle_gamma",
     "muscle_k_el",
+    "lead",
 )
 
 #: Default options per controller (tuned on the twin, docs/controllers.md).
@@ -62,6 +65,12 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "k_i": (60.0, 15.0),
         "i_max": (15.0, 4.0),
         "rule_file": "fuzzy-pd",
+        "rate_gain": (1.0, 1.0),
+        "rate_k_e": (1.0, 1.0),
+        "rate_k_d": (1.0, 1.0),
+        "rate_lead": 0.3,
+        "t_q": 0.05,
+        "min_duty": 0.05,
     },
     "pid": {
         "mode": "direct",
@@ -99,9 +108,45 @@ def _pair(v: Any) -> tuple[float, float]:
     return (float(a), float(b))
 
 
+class AutoInner(Controller):
+    """Chooses, on the first tick, between a torque cascade (when the hardware reports couple
+    pressures and ``inner`` allows it) and the rate form (no pressure sensors), and keeps it."""
+
+    def __init__(self, name: str, inner: str, cascade: Controller, rate: Controller | None) -> None:
+        if inner not in ("auto", "measured", "observer", "rate"):
+            raise ValueError(
+                f"inner must be 'auto', 'measured', 'observer' or 'rate', got {inner!r}"
+            )
+        if inner == "rate" and rate is None:
+            raise ValueError(f"controller {name!r} has no rate form")
+        self.name = name
+        self.inner = inner
+        self.cascade = cascade
+        self.rate = rate
+        self.active: Controller | None = None
+        self._q0: Any = None
+
+    def reset(self, q: Any) -> None:
+        self.cascade.reset(q)
+        if self.rate is not None:
+            self.rate.reset(q)
+        self.active = None
+
+    def update(self, inp: ControlInput) -> Any:
+        if self.active is None:
+            has_p = inp.pressure is not None
+            use_rate = self.rate is not None and (
+                self.inner == "rate" or (self.inner == "auto" and not has_p)
+            )
+            self.active = self.rate if use_rate and self.rate is not None else self.cascade
+        return self.active.update(inp)
+
+
 def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band"), "fuzzy-pd")
+    rate_keys = ("rate_gain", "rate_k_e", "rate_k_d", "rate_lead", "t_q", "min_duty")
+    cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
+    inner = str(cas.pop("inner", "auto"))
     law = FuzzyPdLaw(
         tau_max=_pair(p["tau_max"]),
         k_e=_pair(p["k_e"]),
@@ -111,9 +156,31 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         lag_band=_pair(p.get("lag_band", (2.0, 0.5))),
         rule_file=p["rule_file"],
     )
-    c = CascadeController(model, law, profile, **cas)
+    cascade_inner = "observer" if inner in ("observer", "rate") else inner
+    c = CascadeController(model, law, profile, inner=cascade_inner, **cas)  # type: ignore[arg-type]
     c.name = "fuzzy-pd"
-    return c
+    evals = pd_evaluators(p["rule_file"])
+    ke, kd = _pair(p["rate_k_e"]), _pair(p["rate_k_d"])
+
+    def rate_law(j: int, e: float, ed: float) -> float:
+        return evals[j](ke[j] * e, kd[j] * ed)
+
+    rate_opts = {
+        k: cas[k]
+        for k in ("feedforward", "inertia_ff", "p_floor", "muscle_gamma", "muscle_k_el")
+        if k in cas
+    }
+    r = RateFormController(
+        model,
+        rate_law,
+        profile,
+        gain=_pair(p["rate_gain"]),
+        lead=float(p["rate_lead"]),
+        t_q=float(p["t_q"]),
+        min_duty=float(p["min_duty"]),
+        **rate_opts,
+    )
+    return AutoInner("fuzzy-pd", inner, c, r)
 
 
 def _pid(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:

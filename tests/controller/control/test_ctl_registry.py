@@ -7,6 +7,8 @@ negative error the opposite. Couple order: sh-flex, sh-ext, el-flex, el-ext.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -61,6 +63,7 @@ def test_positive_error_supplies_flexion_exhausts_extension(name: str, pressure:
     in which both valves stay closed.)"""
     c = make_controller(name, ROBOT, PROFILE)
     z = np.zeros(2)
+    cas = cascade_of(c)
 
     def step(err: float, k: int, p: np.ndarray | None) -> np.ndarray:
         e = np.array([err, err])
@@ -69,24 +72,24 @@ def test_positive_error_supplies_flexion_exhausts_extension(name: str, pressure:
 
     c.reset(Q0)
     p = None
-    if isinstance(c, CascadeController):
-        # settle: measured mode reads back the targets, observer mode integrates its own commands
+    if cas is not None and pressure == "measured":
+        # settle: the measured pressures read back the controller's own targets
         for k in range(600):
-            step(0.0, k, c.last_p_des.copy() if pressure == "measured" else None)
-        p = c.last_p_des.copy() if pressure == "measured" else None
-        assert np.all(p is None or p > 0)
+            step(0.0, k, cas.last_p_des.copy())
+        p = cas.last_p_des.copy()
+        assert np.all(p > 0)
     elif pressure == "measured":
         pytest.skip("controller does not use pressures")
+    else:
+        for k in range(600):  # settle (observer or rate form)
+            step(0.0, k, None)
     for sign in (1.0, -1.0):
-        if isinstance(c, CascadeController):
-            saved = (c.observer.p.copy(), c._u.copy())
+        saved = copy.deepcopy(c)
         u = step(sign * units.deg(25.0), 600, p)
         assert np.sign(u[0]) == sign and np.sign(u[1]) == -sign, u
         assert np.sign(u[2]) == sign and np.sign(u[3]) == -sign, u
         assert np.all(np.abs(u) <= 1.0)
-        if isinstance(c, CascadeController):
-            c.observer.p, c._u = saved
-            c.law.reset()
+        c = saved
 
 
 def test_paper_fuzzy_is_table3_mirrored_and_saturating() -> None:
@@ -105,9 +108,15 @@ def test_paper_fuzzy_is_table3_mirrored_and_saturating() -> None:
     assert us[-1] == pytest.approx(us[-10], abs=1e-9)
 
 
+def cascade_of(c: object) -> CascadeController | None:
+    """The torque cascade inside a controller (fuzzy-pd wraps one), or None."""
+    inner = getattr(c, "cascade", c)
+    return inner if isinstance(inner, CascadeController) else None
+
+
 def test_cocontraction_raises_both_pressure_targets() -> None:
-    c = make_controller("fuzzy-pd", ROBOT, PROFILE)
-    assert isinstance(c, CascadeController)
+    c = cascade_of(make_controller("fuzzy-pd", ROBOT, PROFILE))
+    assert c is not None
     z = np.zeros(2)
     c.reset(Q0)
     c.update(ControlInput(0.0, 0.005, Q0, z, z, Q0, z, np.zeros(4), stiffness=0.0))
@@ -127,8 +136,9 @@ def test_feedforward_uses_the_profile() -> None:
     )
     none = make_controller("fuzzy-pd", ROBOT, None)
     taus = []
-    for c in (none, light, heavy):
-        assert isinstance(c, CascadeController)
+    for cc in (none, light, heavy):
+        c = cascade_of(cc)
+        assert c is not None
         c.reset(Q0)
         tick(c, (0.0, 0.0))
         taus.append(c.last_tau_ff.copy())
