@@ -327,6 +327,14 @@ class SimHardware(HardwareInterface):
         return self._packed
 
     # ------------------------------------------------------------------ truth
+    def true_angles(self, out: FloatArray) -> bool:
+        """Copy the true joint angles (2,) rad into ``out`` without allocating (the telemetry
+        "true" channels at the control rate); False before configure()."""
+        if self._packed is None:
+            return False
+        out[:] = self._st[lay.S_Q : lay.S_Q + 2]
+        return True
+
     def truth(self) -> TwinTruth:
         """The hidden true state, for scoring and telemetry "true" channels only."""
         packed = self._need_packed()

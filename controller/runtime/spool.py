@@ -76,10 +76,21 @@ class Spool:
             )
             return cur.rowcount
 
-    def pending(self, session_id: str | None = None) -> Iterator[tuple[str, int, int, bytes]]:
-        """(session_id, seq_start, n, payload) of every unacknowledged batch, oldest first."""
+    def pending(
+        self, session_id: str | None = None, *, after: int = -1, limit: int | None = None
+    ) -> Iterator[tuple[str, int, int, bytes]]:
+        """(session_id, seq_start, n, payload) of every unacknowledged batch, oldest first.
+
+        With a ``session_id``: only batches with ``seq_start > after``, at most ``limit`` of them
+        (pages, so a long outage is replayed without loading it all in memory)."""
         with self._lock:
-            if session_id is None:
+            if session_id is not None and (after >= 0 or limit is not None):
+                rows = self._db.execute(
+                    "SELECT session_id, seq_start, n, payload FROM batch"
+                    " WHERE session_id = ? AND seq_start > ? ORDER BY seq_start LIMIT ?",
+                    (session_id, after, -1 if limit is None else limit),
+                ).fetchall()
+            elif session_id is None:
                 rows = self._db.execute(
                     "SELECT session_id, seq_start, n, payload FROM batch"
                     " ORDER BY session_id, seq_start"

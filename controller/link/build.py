@@ -1,0 +1,100 @@
+"""Assemble one controller process from its options (``pneumarm controller``).
+
+The hardware is chosen by configuration only (``make_hardware("sim" | "nidaq", ...)``); nothing
+above the hardware interface knows which one runs. The twin's true angles feed the telemetry
+``q_true_*`` channels when the hardware offers ``true_angles`` (duck-typed, never a branch on
+the kind).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from controller.control import CONTROLLERS, make_controller
+from controller.control.base import Controller
+from controller.hardware import make_hardware
+from controller.link.agent import Agent
+from controller.link.config import LinkConfig
+from controller.link.telemetry import TruthSource
+from controller.model.params import DEFAULT_ROBOT_FILE, RobotModel, load_robot
+from controller.model.patient import PatientProfile
+from controller.protocol import Capabilities
+from controller.runtime.clock import WallClock
+from controller.runtime.config import RuntimeConfig
+from controller.runtime.loop import Runtime
+from controller.runtime.spool import Spool
+
+__all__ = ["MODES", "ControllerOptions", "build_agent", "default_spool_path"]
+
+#: Therapy modes on the wire (controller.protocol.Job.mode).
+MODES = ("passive", "active-constrained", "active-assistive")
+
+
+def default_spool_path(robot_id: str) -> Path:
+    """$PNEUMARM_SPOOL_DIR, else $STATE_DIRECTORY (systemd), else ./var: <robot id>.spool.db."""
+    base = os.environ.get("PNEUMARM_SPOOL_DIR") or os.environ.get("STATE_DIRECTORY") or "var"
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in robot_id)
+    return Path(base) / f"telemetry-{safe}.spool.db"
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerOptions:
+    """Everything ``pneumarm controller`` takes (see its --help). ``hardware`` is "sim" or
+    "nidaq"; ``rig_file`` is the nidaq rig file; ``robot_file`` the robot description (default
+    the packaged pneumarm-2022.toml); ``config_version`` what Hello reports (default: the robot
+    file's name, which the console's robot record holds)."""
+
+    link: LinkConfig
+    hardware: str = "sim"
+    patient: str = "passive-80kg"
+    seed: int | None = None
+    rig_file: Path | None = None
+    rate_hz: float = 500.0
+    spool: Path | None = None
+    robot_file: Path | None = None
+
+
+def _factory(name: str, model: RobotModel, profile: PatientProfile | None) -> Controller:
+    return make_controller(name, model, profile)
+
+
+def build_agent(opts: ControllerOptions) -> Agent:
+    """The model, hardware, runtime (wall clock), spool and agent for ``opts``.
+
+    Raises ValueError / ConfigError / HardwareUnavailable naming what is wrong."""
+    model = load_robot(opts.robot_file) if opts.robot_file else load_robot(DEFAULT_ROBOT_FILE)
+    hw_config: dict[str, Any]
+    if opts.hardware == "nidaq":
+        if opts.rig_file is None:
+            raise ValueError("--hardware nidaq needs --config <rig file>")
+        hw_config = {"rig": opts.rig_file}
+    else:
+        hw_config = {"patient": opts.patient, "seed": opts.seed, "robot": model}
+    hw = make_hardware(opts.hardware, **hw_config)
+    caps = hw.capabilities
+    if opts.rate_hz > caps.max_rate_hz:
+        raise ValueError(
+            f"--rate {opts.rate_hz:g} Hz is above what the {caps.kind} hardware supports"
+            f" ({caps.max_rate_hz:g} Hz)"
+        )
+    runtime = Runtime(
+        hw,
+        model,
+        _factory,
+        config=RuntimeConfig(rate_hz=opts.rate_hz),
+        controller_names=CONTROLLERS,
+        clock=WallClock(),
+    )
+    spool = Spool(opts.spool or default_spool_path(opts.link.robot_id))
+    capabilities = Capabilities(
+        hardware="nidaq" if caps.kind == "nidaq" else "sim",
+        has_pressure_sensors=caps.has_pressure_sensors,
+        control_rate_hz=opts.rate_hz,
+        controllers=CONTROLLERS,
+        modes=MODES,
+    )
+    truth: TruthSource | None = getattr(hw, "true_angles", None)
+    return Agent(runtime, spool, opts.link, capabilities, truth=truth)
