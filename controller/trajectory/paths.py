@@ -261,12 +261,12 @@ class SplineCurve(Curve):
         uc = np.concatenate((un, crit))
         d1c = np.asarray(self._d1(uc))
         d2c = np.asarray(self._d2(uc))
-        sp = np.maximum(np.linalg.norm(d1c, axis=-1), 1e-300)
+        sp = np.maximum(np.linalg.norm(d1c, axis=-1), 1e-100)
         kappa = np.abs(d1c[:, 0] * d2c[:, 1] - d1c[:, 1] * d2c[:, 0]) / sp**3
         k = int(np.argmax(kappa))
         s_crit = np.interp(crit, un, sn) if crit.size else crit
         self.features = np.unique(np.concatenate((self.knots, s_crit)))
-        self.min_radius = float(1.0 / kappa[k]) if kappa[k] > 0 else math.inf
+        self.min_radius = float(1.0 / kappa[k]) if kappa[k] > 1e-12 else math.inf
         self.min_radius_at = float(np.interp(uc[k], un, sn))
         if self.min_radius < min_radius:
             wp = int(np.argmin(np.abs(self.knots - self.min_radius_at)))
