@@ -294,3 +294,66 @@ def robot_status(
         "state": answer.get("state") if online else None,
         "session_id": answer.get("session_id") if online else None,
     }
+
+
+def robot_estop_fast(request: Request, robot_id: uuid.UUID) -> dict[str, Any]:
+    """Robot-level e-stop that holds no database write lock while it is sent.
+
+    The usual request session of a POST takes SQLite's write lock at its first statement, so an
+    e-stop would queue behind any other writer (telemetry ingest, a state report) and SQLite's
+    busy handler sleeps in steps of up to 100 ms. Here the caller is authenticated (cookie +
+    CSRF, or API key with ``write:sessions``) and the robot looked up on a read transaction
+    that ends before the command is sent; the e-stop is recorded afterwards in a write
+    transaction of its own."""
+    from backend.auth.service import authenticate_request
+    from backend.core.db import database_of, independent_session
+    from backend.core.errors import PermissionDeniedError
+
+    database = database_of(request)
+    with database.reader() as rdb:
+        principal = authenticate_request(request, rdb)
+        if not principal.has_scope("write:sessions"):
+            raise PermissionDeniedError("the API key lacks the scope 'write:sessions'")
+        robot = RobotRepository(rdb, principal.clinic_id).get_or_404(robot_id)
+        active_ids = [s.id for s in link_repo.active_sessions(rdb, principal.clinic_id, robot.id)]
+        rdb.commit()  # a side write of the authentication (session touch), if any
+    sid = str(active_ids[0]) if active_ids else None
+    answer = _ask(request, robot.id, {"op": "action", "action": "estop", "session_id": sid})
+    delivered = answer.get("status") == "acked"
+    data = {"delivered": delivered, "robot_answer": answer.get("status")}
+    with independent_session(database) as db:
+        record(db, principal, "robot.estop", "robot", robot.id, request, data)
+        for session_id in active_ids:
+            s = SessionRepository(db, principal.clinic_id).get(session_id)
+            if s is None:
+                continue
+            try:
+                with db.begin_nested():
+                    service.apply_action(
+                        db,
+                        service.Actor.of(principal),
+                        s.id,
+                        SessionAction.ESTOP,
+                        request,
+                        data=data,
+                    )
+            except ConflictError:
+                pass
+            if not delivered:
+                _add_event(
+                    db,
+                    principal,
+                    s,
+                    "alarm",
+                    "high",
+                    f"e-stop NOT delivered to the robot ({answer.get('status')})",
+                    data,
+                )
+    return {
+        "robot_id": robot.id,
+        "session_id": sid,
+        "status": answer.get("status"),
+        "delivered": delivered,
+        "detail": answer.get("detail"),
+        "round_trip_ms": answer.get("round_trip_ms"),
+    }

@@ -68,11 +68,12 @@ def _read(out: dict[str, Any]) -> RobotCommandRead:
     "/{robot_id}/estop",
     response_model=RobotCommandRead,
     summary="Emergency-stop a robot (never refused; `delivered` says if the robot confirmed)",
+    description="Users (cookie + CSRF) and API keys with `write:sessions`. No database write"
+    " lock is held while the command travels (see `backend.link.dispatch.robot_estop_fast`).",
+    responses=problem_responses(401, 403, 404),
 )
-def estop_robot(
-    robot_id: uuid.UUID, request: Request, db: DbSession, principal: Commander
-) -> RobotCommandRead:
-    return _read(dispatch.robot_command(request, db, principal, robot_id, "estop"))
+def estop_robot(robot_id: uuid.UUID, request: Request) -> RobotCommandRead:
+    return _read(dispatch.robot_estop_fast(request, robot_id))
 
 
 @router.post(

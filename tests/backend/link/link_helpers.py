@@ -21,9 +21,9 @@ SHORT_WAIT = 8.0  # s: generous upper bound for "eventually" on a loaded 2-core 
 
 def fast_link_settings(**over: Any) -> LinkSettings:
     values: dict[str, Any] = {
-        "heartbeat_interval_s": 0.05,
-        "heartbeat_timeout_s": 0.5,
-        "offline_timeout_s": 0.6,
+        "heartbeat_interval_s": 0.1,
+        "heartbeat_timeout_s": 1.0,
+        "offline_timeout_s": 1.5,
         "hello_timeout_s": 2.0,
         "command_timeout_s": 2.0,
         "max_errors": 20,

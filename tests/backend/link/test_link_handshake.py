@@ -19,7 +19,7 @@ def test_handshake_ok_marks_online_and_then_offline(lw: Any) -> None:
     assert lw.robot_status(r) == "offline"
     f = lw.fake(r)
     assert isinstance(f.welcome, Welcome)
-    assert f.welcome.heartbeat_interval_s == pytest.approx(0.05)
+    assert f.welcome.heartbeat_interval_s == pytest.approx(0.1)
     assert lw.robot_status(r) == "idle"
     # by serial too
     f.close()
