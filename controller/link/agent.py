@@ -23,9 +23,10 @@ From the server:
   commands (arm, start, resume, rearm) are also refused when their command id was seen before,
   when they were issued more than ``command_max_age`` ago, or when they name another session
   than the loaded job's.
-- Every valid message feeds the runtime's heartbeat watchdog (:meth:`Runtime.heartbeat`); 200 ms
-  without one and the runtime performs its protective stop by itself (docs/safety.md), whatever
-  the asyncio side is doing. Only an explicit ``rearm`` leaves that stop.
+- The server's Heartbeats (every 50 ms by default) feed the runtime's watchdog
+  (:meth:`Runtime.heartbeat`); 200 ms without one and the runtime performs its protective stop
+  by itself (docs/safety.md), whatever the asyncio side is doing. Only an explicit ``rearm``
+  leaves that stop.
 
 To the server: ``StateMsg`` on every state change and every ``state_interval``; ``Event`` for
 transitions, safety alarms (priority = the rule's severity), faults, refused jobs / commands and
@@ -52,6 +53,8 @@ from controller.link.control import ControlThread
 from controller.link.jobs import JobRejected, runtime_job
 from controller.link.telemetry import TelemetryRing, TruthSource
 from controller.link.uplink import TelemetryUplink
+from controller.model.params import RobotModel
+from controller.model.patient import PatientProfile
 from controller.protocol import (
     PROTOCOL_VERSION,
     Ack,
@@ -84,7 +87,8 @@ class Agent:
 
     ``runtime`` must not have a telemetry sink or event callback of its own: the agent installs
     its ring and its event queue. ``truth``: the hardware's true-angle source for the
-    ``q_true_*`` channels (the twin's), or None.
+    ``q_true_*`` channels (the twin's), or None. ``prepare``: builds a job's controller ahead of
+    :meth:`Runtime.submit`, off the control thread (:class:`controller.link.jobs.ControllerCache`).
     """
 
     def __init__(
@@ -97,11 +101,13 @@ class Agent:
         truth: TruthSource | None = None,
         ring_capacity: int = 1 << 16,
         outbox: int = 1000,
+        prepare: Callable[[str, RobotModel, PatientProfile | None], None] | None = None,
     ) -> None:
         self.rt = runtime
         self.spool = spool
         self.config = config
         self.capabilities = capabilities
+        self.prepare = prepare
         self.ring = TelemetryRing(ring_capacity, truth)
         runtime.sink = self.ring
         runtime.on_event = self._on_runtime_event
@@ -118,6 +124,7 @@ class Agent:
         self.events_dropped = 0
         self.rejected_inbound = 0
         self.last_estop_rx_ns = 0
+        self.last_heartbeat: float | None = None  # runtime time of the last server heartbeat
         self._runtime_events: queue.SimpleQueue[tuple[RuntimeEvent, tuple[str, ...]]] = (
             queue.SimpleQueue()
         )
@@ -208,8 +215,10 @@ class Agent:
         self._conn = None
         self.uplink.link_down()
 
-    def on_alive(self) -> None:
-        self.rt.heartbeat()
+    def on_heartbeat(self) -> None:
+        t = self.rt.now()
+        self.last_heartbeat = t
+        self.rt.heartbeat(t)
 
     def on_rejected(self, code: str, message: str) -> None:
         self.rejected_inbound += 1
@@ -319,6 +328,10 @@ class Agent:
                 reasons.append(f"planning failed: {type(exc).__name__}: {exc}")
         text = f"job {msg.job_id!r} rejected: " + "; ".join(reasons)
         if prepared is not None:
+            if self.prepare is not None:
+                j = prepared.job
+                with contextlib.suppress(Exception):  # submit() reports an unusable controller
+                    await asyncio.to_thread(self.prepare, j.controller, self.rt.model, j.profile)
             ack = await asyncio.to_thread(self.rt.submit, prepared.job)
             if ack.accepted:
                 first = await asyncio.to_thread(self._first_seq, msg.session_id)

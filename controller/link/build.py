@@ -18,6 +18,7 @@ from controller.control.base import Controller
 from controller.hardware import make_hardware
 from controller.link.agent import Agent
 from controller.link.config import LinkConfig
+from controller.link.jobs import ControllerCache
 from controller.link.telemetry import TruthSource
 from controller.model.params import DEFAULT_ROBOT_FILE, RobotModel, load_robot
 from controller.model.patient import PatientProfile
@@ -80,10 +81,11 @@ def build_agent(opts: ControllerOptions) -> Agent:
             f"--rate {opts.rate_hz:g} Hz is above what the {caps.kind} hardware supports"
             f" ({caps.max_rate_hz:g} Hz)"
         )
+    controllers = ControllerCache(_factory)
     runtime = Runtime(
         hw,
         model,
-        _factory,
+        controllers,
         config=RuntimeConfig(rate_hz=opts.rate_hz),
         controller_names=CONTROLLERS,
         clock=WallClock(),
@@ -97,4 +99,4 @@ def build_agent(opts: ControllerOptions) -> Agent:
         modes=MODES,
     )
     truth: TruthSource | None = getattr(hw, "true_angles", None)
-    return Agent(runtime, spool, opts.link, capabilities, truth=truth)
+    return Agent(runtime, spool, opts.link, capabilities, truth=truth, prepare=controllers.prepare)

@@ -10,7 +10,9 @@ thread). :meth:`LinkClient.run` loops forever until stopped:
    ``Welcome`` (or the server's ``ErrorMsg`` refusal, which is logged with its reason and
    retried like any failure); a Welcome of another protocol version is refused here too;
 3. run the link: a reader, a heartbeat sender (``Welcome.heartbeat_interval_s``) and a silence
-   watchdog (no valid server message for ``link_timeout`` -> close, reconnect);
+   watchdog (no valid server message for ``link_timeout`` -> close, reconnect). The server's
+   Heartbeats (and its Welcome) are handed to ``on_heartbeat``, which feeds the runtime's
+   200 ms safety watchdog; other messages do not feed it;
 4. on any failure: wait an exponential backoff with jitter (``backoff_initial`` doubling up to
    ``backoff_max``; reset after a Welcome) and go to 1.
 
@@ -39,7 +41,12 @@ from functools import partial
 from typing import Any, Protocol
 
 from websockets.asyncio.client import ClientConnection, connect
-from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
+from websockets.exceptions import (
+    ConnectionClosed,
+    InvalidHandshake,
+    InvalidURI,
+    WebSocketException,
+)
 
 from controller.link.config import LinkConfig
 from controller.protocol import (
@@ -136,7 +143,7 @@ class LinkHandler(Protocol):
 
     async def on_message(self, conn: Connection, msg: Message, rx_ns: int) -> None: ...
 
-    def on_alive(self) -> None: ...
+    def on_heartbeat(self) -> None: ...
 
     def on_rejected(self, code: str, message: str) -> None: ...
 
@@ -174,8 +181,8 @@ class LinkClient:
             self.status = "connecting"
             welcomed = False
             try:
-                welcomed = await self._serve_once(stop)
-                reason = "link ended"
+                reason = await self._serve_once(stop)
+                welcomed = True
             except LinkRefused as exc:
                 reason = str(exc)
                 log.error("%s", reason)
@@ -183,6 +190,11 @@ class LinkClient:
                 reason = f"{type(exc).__name__}: {exc}"
             except TimeoutError:
                 reason = "timed out connecting to the server"
+            except WebSocketException as exc:
+                reason = f"{type(exc).__name__}: {exc}"
+            except Exception as exc:  # never let the link die: log it, back off, retry
+                reason = f"unexpected {type(exc).__name__}: {exc}"
+                log.exception("link failure")
             self.last_error = reason
             if welcomed:
                 attempt = 0
@@ -208,7 +220,8 @@ class LinkClient:
 
     async def _handshake(self, ws: ClientConnection) -> Welcome:
         cfg = self.config
-        await ws.send(encode(self.handler.hello(self.next_id())))
+        with contextlib.suppress(ConnectionClosed):  # a refusal may close before our hello
+            await ws.send(encode(self.handler.hello(self.next_id())))
         try:
             frame = await asyncio.wait_for(ws.recv(), cfg.open_timeout)
         except ConnectionClosed as exc:
@@ -228,7 +241,8 @@ class LinkClient:
             )
         return first
 
-    async def _serve_once(self, stop: asyncio.Event) -> bool:
+    async def _serve_once(self, stop: asyncio.Event) -> str:
+        """One connection, from connect to its end: why it ended (raises if not welcomed)."""
         cfg = self.config
         url = cfg.url
         ws = await asyncio.wait_for(
@@ -237,6 +251,7 @@ class LinkClient:
                 additional_headers={"Authorization": f"Bearer {cfg.token}"},
                 ssl=self._ssl(url),
                 max_size=2 * cfg.max_frame_bytes,
+                compression=None,  # float32 telemetry barely compresses; spare the CPU
                 ping_interval=None,
                 open_timeout=cfg.open_timeout,
                 close_timeout=1.0,
@@ -253,11 +268,11 @@ class LinkClient:
             self.connects += 1
             self.status = "connected"
             self._errors.clear()
-            self.handler.on_alive()
+            self.handler.on_heartbeat()  # the Welcome proves the server alive, too
             log.info("link up: %s (server %s)", url, welcome.server_version)
             await self.handler.on_connected(conn)
             reason = await self._run_link(conn, stop)
-            return True
+            return reason
         finally:
             self.conn = None
             if conn is not None:
@@ -360,8 +375,8 @@ class LinkClient:
                 recent.append(msg.id)
                 recent_set.add(msg.id)
                 last_rx[0] = time.monotonic()
-                self.handler.on_alive()
                 if isinstance(msg, Heartbeat):
+                    self.handler.on_heartbeat()
                     continue
                 await self.handler.on_message(conn, msg, rx_ns)
         except ConnectionClosed as exc:

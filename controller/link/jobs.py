@@ -22,9 +22,11 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from controller.control.base import Controller
 from controller.model.params import RobotModel
 from controller.model.patient import PatientEnvelope, PatientProfile
 from controller.protocol import Job as JobMsg
+from controller.runtime.config import ControllerFactory
 from controller.runtime.job import Job, JobRejected
 from controller.runtime.modes import TherapyMode
 from controller.trajectory import (
@@ -37,7 +39,7 @@ from controller.trajectory import (
     plan,
 )
 
-__all__ = ["BLOCKING", "JobRejected", "PreparedJob", "runtime_job"]
+__all__ = ["BLOCKING", "ControllerCache", "JobRejected", "PreparedJob", "runtime_job"]
 
 #: Feasibility findings that refuse a job.
 BLOCKING = frozenset(
@@ -150,3 +152,26 @@ def runtime_job(
         profile=profile,
     )
     return PreparedJob(job, msg.session_id, duration, notes)
+
+
+class ControllerCache:
+    """A controller factory that can build ahead of time.
+
+    Some controllers take a second to build (fuzzy rule compilation). The runtime calls its
+    factory inside :meth:`Runtime.submit`, under the lock the control loop ticks with; the
+    agent calls :meth:`prepare` first, in a worker thread, and the runtime's call then takes
+    the prepared instance (or builds one itself if the name or profile differ)."""
+
+    def __init__(self, factory: ControllerFactory) -> None:
+        self._factory = factory
+        self._ready: tuple[str, PatientProfile | None, Controller] | None = None
+
+    def prepare(self, name: str, model: RobotModel, profile: PatientProfile | None) -> None:
+        """Build ``name`` now (exceptions propagate: an unknown name is the caller's reason)."""
+        self._ready = (name, profile, self._factory(name, model, profile))
+
+    def __call__(self, name: str, model: RobotModel, profile: PatientProfile | None) -> Controller:
+        ready, self._ready = self._ready, None
+        if ready is not None and ready[0] == name and ready[1] is profile:
+            return ready[2]
+        return self._factory(name, model, profile)
