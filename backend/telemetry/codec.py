@@ -1,4 +1,4 @@
-"""Compact, chunked telemetry codec (pure numpy + zlib; no database).
+"""Compact, chunked telemetry codec (numpy + zstd, or zlib; no database).
 
 A chunk holds ``n`` consecutive samples (control ticks) of a set of channels
 (:mod:`backend.telemetry.channels`). Each channel is stored independently, so a query decodes
@@ -9,7 +9,8 @@ only the channels it needs:
    ``order`` integers are kept verbatim in the directory);
 3. zig-zag map to unsigned, narrow to the smallest width (1, 2, 4 or 8 bytes) that holds it,
    byte-shuffle (all low bytes, then all next bytes, ...);
-4. raw DEFLATE (zlib, no wrapper).
+4. compress: zstd level 3 (header flag bit 0 set), or raw DEFLATE (zlib, no wrapper) when the
+   ``zstandard`` package is missing; the decoder reads both.
 
 NaN means "not measured": a channel that is NaN throughout is not stored at all; otherwise the
 NaN positions are kept as a deflated bit mask (values there are carried forward before the
@@ -17,7 +18,7 @@ delta step, so they cost almost nothing). Infinities are refused.
 
 Blob layout, little endian (codec version 1)::
 
-    header     "<4sBBIH"  magic b"PNTM", version, flags (0), n, channel count
+    header     "<4sBBIH"  magic b"PNTM", version, flags (bit 0: zstd), n, channel count
     directory  per channel, fixed 36 bytes "<BBBBdqqII": id, order, width, flags, quantum,
                first integer, first difference (the ``order`` initial values; 0 if unused),
                payload length, NaN-mask length (0 without NaN)
@@ -32,9 +33,11 @@ Decoding reproduces every value to within half its quantum (exactly for integer 
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -59,7 +62,31 @@ _ENTRY_DTYPE = np.dtype(
 )  # fmt: skip
 _HAS_NAN = 1
 _LIMIT = 2**61  # quantised magnitudes above this could overflow second differences
-_LEVEL = 6
+_LEVEL = 6  # zlib
+_ZSTD_LEVEL = 3
+_ZSTD = 1  # header flag: payloads are zstd frames
+
+try:
+    import zstandard as _zstd
+except ImportError:  # pragma: no cover - a declared dependency
+    _zstd = None  # type: ignore[assignment]
+
+_local = threading.local()  # zstd (de)compressor objects are not thread-safe
+
+
+def _zc() -> Any:
+    c = getattr(_local, "zc", None)
+    if c is None:
+        c = _local.zc = _zstd.ZstdCompressor(level=_ZSTD_LEVEL)
+    return c
+
+
+def _zd() -> Any:
+    d = getattr(_local, "zd", None)
+    if d is None:
+        d = _local.zd = _zstd.ZstdDecompressor()
+    return d
+
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -159,32 +186,39 @@ def _pack(ints: IntArray) -> tuple[int, bytes]:
     top = int(z.max()) if z.size else 0
     width = 1 if top < 2**8 else 2 if top < 2**16 else 4 if top < 2**32 else 8
     narrow = z.astype(f"<u{width}")
-    return width, _deflate(narrow.view(np.uint8).reshape(-1, width).T.tobytes())
+    return width, _compress(narrow.view(np.uint8).reshape(-1, width).T.tobytes())
 
 
-def _inflate(payload: bytes | memoryview, expected: int) -> bytes:
+def _inflate(payload: bytes | memoryview, expected: int, zstd: bool) -> bytes:
     try:
-        raw = zlib.decompress(payload, -15)
-    except zlib.error as exc:
+        if zstd:
+            if _zstd is None:  # pragma: no cover
+                raise CodecError("blob", "zstd chunk but the zstandard package is missing")
+            raw: bytes = _zd().decompress(payload, max_output_size=expected)
+        else:
+            raw = zlib.decompress(payload, -15)
+    except CodecError:
+        raise
+    except Exception as exc:  # zlib.error, zstandard.ZstdError
         raise CodecError("blob", f"corrupt payload: {exc}") from None
     if len(raw) != expected:
         raise CodecError("blob", f"payload has {len(raw)} bytes, expected {expected}")
     return raw
 
 
-def _unpack(payload: bytes | memoryview, width: int, m: int) -> IntArray:
+def _unpack(payload: bytes | memoryview, width: int, m: int, zstd: bool) -> IntArray:
     """Inverse of :func:`_pack`: ``m`` signed integers."""
-    raw = _inflate(payload, width * m)
+    raw = _inflate(payload, width * m, zstd)
     planes = np.frombuffer(raw, dtype=np.uint8).reshape(width, m)
     z = np.ascontiguousarray(planes.T).view(f"<u{width}").reshape(m).astype(np.uint64)
     return ((z >> np.uint64(1)).astype(np.int64)) ^ (-(z & np.uint64(1)).astype(np.int64))
 
 
 def _restore_numpy(
-    payload: bytes | memoryview, width: int, n: int, order: int, init: list[int]
+    payload: bytes | memoryview, width: int, n: int, order: int, init: list[int], zstd: bool
 ) -> IntArray:
     """The ``n`` quantised integers of a channel: unpack, then undo ``order`` differences."""
-    ints = _unpack(payload, width, n - order)
+    ints = _unpack(payload, width, n - order, zstd)
     for first in reversed(init):
         ints = np.concatenate(([first], first + np.cumsum(ints)))
     return ints
@@ -225,7 +259,7 @@ _RESTORE: object = None
 
 
 def _restore(payload: bytes | memoryview, width: int, n: int, order: int,
-             init: list[int]) -> IntArray:  # fmt: skip
+             init: list[int], zstd: bool) -> IntArray:  # fmt: skip
     """Quantised integers of one channel (numba kernel when available; numpy otherwise)."""
     global _RESTORE
     if _RESTORE is None:
@@ -240,8 +274,8 @@ def _restore(payload: bytes | memoryview, width: int, n: int, order: int,
         except ImportError:  # pragma: no cover - numba is a core dependency
             _RESTORE = False
     if not _RESTORE:
-        return _restore_numpy(payload, width, n, order, init)
-    raw = np.frombuffer(_inflate(payload, width * (n - order)), dtype=np.uint8)
+        return _restore_numpy(payload, width, n, order, init, zstd)
+    raw = np.frombuffer(_inflate(payload, width * (n - order), zstd), dtype=np.uint8)
     i0 = init[0] if order >= 1 else 0
     i1 = init[1] if order >= 2 else 0
     return _RESTORE(raw, width, n, order, i0, i1)  # type: ignore[operator, no-any-return]
@@ -279,7 +313,10 @@ def _fill_nan(values: FloatArray) -> tuple[FloatArray, npt.NDArray[np.bool_] | N
     return filled, mask
 
 
-def _deflate(data: bytes) -> bytes:
+def _compress(data: bytes) -> bytes:
+    if _zstd is not None:
+        out: bytes = _zc().compress(data)
+        return out
     comp = zlib.compressobj(_LEVEL, zlib.DEFLATED, -15)
     return comp.compress(data) + comp.flush()
 
@@ -302,12 +339,13 @@ def encode_chunk(block: SampleBlock) -> bytes:
             continue  # not measured at all: not stored
         filled, mask = _fill_nan(raw)
         columns.append((ch.id, ch.quantum, _quantise(name, filled, ch.quantum), mask))
-    directory = [_HEADER.pack(_MAGIC, CODEC_VERSION, 0, n, len(columns))]
+    flags = _ZSTD if _zstd is not None else 0
+    directory = [_HEADER.pack(_MAGIC, CODEC_VERSION, flags, n, len(columns))]
     payloads: list[bytes] = []
     for cid, quantum, ints, mask in columns:
         order, width, init, payload = _encode_channel(ints)
         flags = _HAS_NAN if mask is not None else 0
-        packed = _deflate(np.packbits(mask).tobytes()) if mask is not None else b""
+        packed = _compress(np.packbits(mask).tobytes()) if mask is not None else b""
         i0, i1 = [*init, 0, 0][:2]
         directory.append(
             _ENTRY.pack(cid, order, width, flags, quantum, i0, i1, len(payload), len(packed))
@@ -321,7 +359,7 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
     """Decode ``blob``; ``channels`` limits the decoded data channels (``seq`` and ``t`` are
     always decoded). Channels absent from the chunk are absent from the result."""
     try:
-        magic, version, _flags, n, count = _HEADER.unpack_from(blob, 0)
+        magic, version, hflags, n, count = _HEADER.unpack_from(blob, 0)
     except struct.error as exc:
         raise CodecError("blob", "truncated header") from exc
     if magic != _MAGIC or version != CODEC_VERSION:
@@ -337,6 +375,7 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
     starts = end_dir + np.concatenate(([0], np.cumsum(sizes)[:-1])) if count else sizes
     if count and int(starts[-1] + sizes[-1]) > len(blob):
         raise CodecError("blob", "truncated payload")
+    zstd = bool(hflags & _ZSTD)
     seq: IntArray | None = None
     t: FloatArray | None = None
     values: dict[str, FloatArray] = {}
@@ -350,7 +389,7 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
             raise CodecError("blob", "inconsistent directory")
         start, length = int(starts[k]), int(d["length"][k])
         init = [int(d["i0"][k]), int(d["i1"][k])][:order]
-        ints = _restore(view[start : start + length], width, n, order, init)
+        ints = _restore(view[start : start + length], width, n, order, init, zstd)
         quantum = float(d["quantum"][k])
         if cid == 0:
             seq = ints
@@ -360,10 +399,10 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
             vals = ints.astype(np.float64) * quantum
             mask_len = int(d["mask"][k])
             if mask_len:
-                try:
-                    packed = zlib.decompress(view[start + length : start + length + mask_len], -15)
-                except zlib.error as exc:
-                    raise CodecError("blob", f"corrupt NaN mask: {exc}") from None
+                mask_bytes = (n + 7) // 8
+                packed = _inflate(
+                    view[start + length : start + length + mask_len], mask_bytes, zstd
+                )
                 bits = np.unpackbits(np.frombuffer(packed, np.uint8))
                 vals[bits[:n].astype(bool)] = np.nan
             values[CHANNEL_BY_ID[cid].name] = vals

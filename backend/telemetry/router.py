@@ -6,10 +6,13 @@ The live robot link (issue 5) calls :func:`backend.telemetry.service.store_batch
 
 from __future__ import annotations
 
+import threading
 import uuid
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request
+from fastapi import APIRouter, Depends, FastAPI, Query, Request
 
 from backend.audit import record
 from backend.core.deps import DbSession, get_principal, require_scope
@@ -35,7 +38,17 @@ from backend.telemetry.schemas import (
     channel_list,
 )
 
-router = APIRouter(tags=["telemetry"], responses=problem_responses(401, 403, 422))
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    # numba kernels: compile / load in the background, not on the first query
+    threading.Thread(target=service.warm_up, name="telemetry-warm-up", daemon=True).start()
+    yield
+
+
+router = APIRouter(
+    tags=["telemetry"], responses=problem_responses(401, 403, 422), lifespan=_lifespan
+)
 
 Reader = Annotated[Principal, Depends(require_scope("read:sessions"))]
 MAX_BODY = 4 * 1024 * 1024

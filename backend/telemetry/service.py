@@ -31,7 +31,7 @@ from backend.sessions.repository import SessionRepository
 from backend.sessions.state import TERMINAL, SessionStatus
 from backend.telemetry.channels import CHANNEL_BY_NAME
 from backend.telemetry.codec import CODEC_VERSION, SampleBlock, decode_chunk, encode_chunk
-from backend.telemetry.lttb import lttb_indices, lttb_indices_multi
+from backend.telemetry.lttb import lttb_indices
 from backend.telemetry.metrics import session_summary
 from backend.telemetry.repository import ChunkRepository
 
@@ -44,6 +44,7 @@ __all__ = [
     "query_window",
     "store_batch",
     "summarise_session",
+    "warm_up",
 ]
 
 CHUNK_MAX = 2048  # samples per chunk (about 4 s at 500 Hz)
@@ -271,28 +272,24 @@ def query_window(
     block = load_block(db, clinic_id, session_id, channels, t_from, t_to)
     out: list[ChannelSeries] = []
     t = block.t
-    dense = [
-        k for k in channels if k in block.values and bool(np.all(np.isfinite(block.values[k])))
-    ]
-    if dense and block.n > max_points:
-        idx = lttb_indices_multi(t, np.vstack([block.values[k] for k in dense]), max_points)
-        picked = dict(zip(dense, idx, strict=True))
-    else:
-        picked = {}
     for name in channels:
         if name not in block.values:
             continue
         v = block.values[name]
-        if name in picked:
-            out.append(_series(name, t, v, picked[name]))
-            continue
         ok = np.isfinite(v)
-        tt, vv = t[ok], v[ok]
-        if tt.shape[0] > max_points:
-            out.append(_series(name, tt, vv, lttb_indices(tt, vv, max_points)))
-        else:
-            out.append(_series(name, tt, vv, None))
+        tt, vv = (t, v) if bool(ok.all()) else (t[ok], v[ok])
+        idx = lttb_indices(tt, vv, max_points) if tt.shape[0] > max_points else None
+        out.append(_series(name, tt, vv, idx))
     return Window(t_from, t_to, block.n, max_points, out)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the decode and LTTB kernels, so that the first
+    telemetry query of a server does not pay for it."""
+    n = 16
+    block = SampleBlock(np.arange(n), np.arange(n) / 500.0, {"q_shoulder": np.zeros(n)})
+    decode_chunk(encode_chunk(block))
+    lttb_indices(block.t, block.values["q_shoulder"], 4)
 
 
 def summarise_session(

@@ -3,6 +3,8 @@ on realistic synthetic data (a size, not a time)."""
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -140,7 +142,5 @@ def test_bytes_per_sample_on_realistic_data() -> None:
 def test_corrupt_blobs_raise_codec_error_only(junk: bytes, cut: int, flip: int) -> None:
     good = encode_chunk(synthetic_session(0.5, seed=1))
     for blob in (junk, good[:cut], good[:cut] + bytes([flip]) + good[cut + 1 :]):
-        try:
+        with contextlib.suppress(CodecError):  # anything else fails the test
             decode_chunk(blob)
-        except CodecError:
-            pass
