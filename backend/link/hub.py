@@ -211,26 +211,31 @@ class RobotConnection:
         return out
 
     def _plan(self, action: str, sid: str | None, has_job: bool) -> list[str] | str:
-        """The messages an action takes from the robot's last reported state, or a refusal."""
+        """The messages an action takes from the robot's last reported state, or a refusal.
+
+        A job enters the controller only in idle; after a stop, ``rearm`` leads to armed and
+        ``stop`` back to idle, so a NEW session after an e-stop is armed with rearm, stop,
+        job, arm (the protocol has no reset command)."""
         st = self.state or IDLE
+        new_job = has_job and sid is not None and sid not in self.jobs
         if action == "estop":
             return ["estop"]
         if action == "rearm":
             return ["rearm"] if st in (HOLDING, ESTOPPED) else []
         if action == "arm":
             if st in (HOLDING, ESTOPPED):
-                return ["rearm"]
+                return ["rearm", "stop", "job", "arm"] if new_job else ["rearm"]
             if st == IDLE:
                 return (["job"] if has_job else []) + ["arm"]
             if st == ARMED:
-                return []
+                return ["stop", "job", "arm"] if new_job else []
             return f"the robot is {st}; arm applies to an idle or stopped robot"
         if action == "start":
             if st == IDLE:
                 return (["job"] if has_job else []) + ["arm", "start"]
             if st == ARMED:
-                return ["start"]
-            if st == RUNNING:
+                return ["stop", "job", "arm", "start"] if new_job else ["start"]
+            if st == RUNNING and not new_job:
                 return []
             return f"the robot is {st}: arm it again first (POST .../arm)"
         if action == "pause":

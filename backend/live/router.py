@@ -53,12 +53,12 @@ class _Denied(Exception):
 
 def _viewer(link: LinkService, token: str | None, robot_id: str) -> Principal:
     """The logged-in user allowed to view ``robot_id`` (blocking)."""
-    from backend.auth import repository as auth_repo
+    from backend.link.repository import login_of
 
     if not token:
         raise _Denied(401, "log in first (no session cookie)")
     with link.database.reader() as db:
-        found = auth_repo.session_with_user(db, hash_token(token))
+        found = login_of(db, hash_token(token))
         if found is None:
             raise _Denied(401, "the session is unknown or has ended")
         sess, user = found
