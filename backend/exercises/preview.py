@@ -26,7 +26,7 @@ from backend.core.security import Principal
 from backend.patients.repository import PatientRepository
 from backend.patients.service import patient_profile
 from controller.model import units
-from controller.model.params import default_robot
+from controller.model.params import RobotModel, default_robot
 from controller.model.patient import PatientEnvelope, PatientProfile
 from controller.trajectory import (
     ExerciseSpec,
@@ -119,19 +119,27 @@ class PreviewResult(BaseModel):
     machine_range: RangeDeg
     patient_range: RangeDeg | None
     max_ee_speed_mm_s: float = Field(description="The hand speed cap that was applied")
-    t: list[float] = Field(description="Drawing sample times, s")
-    path_mm: list[tuple[float, float]] = Field(description="Hand path [x, y], mm (shoulder frame)")
-    q_deg: list[tuple[float, float]] = Field(description="Joint angles [shoulder, elbow], deg")
-    ee_speed_mm_s: list[float] = Field(description="Hand speed along the path, mm/s")
+    t: list[float | None] = Field(description="Drawing sample times, s")
+    path_mm: list[tuple[float | None, float | None]] = Field(
+        description="Hand path [x, y], mm (shoulder frame); null where undefined"
+    )
+    q_deg: list[tuple[float | None, float | None]] = Field(
+        description="Joint angles [shoulder, elbow], deg; null where no IK solution exists"
+    )
+    ee_speed_mm_s: list[float | None] = Field(description="Hand speed along the path, mm/s")
 
 
-def _round(a: np.ndarray, nd: int) -> list[float]:
-    return [float(x) for x in np.round(a, nd)]
+def _num(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
 
 
-def _pairs(a: np.ndarray, nd: int) -> list[tuple[float, float]]:
+def _round(a: np.ndarray, nd: int) -> list[float | None]:
+    return [_num(x) for x in np.round(a, nd)]
+
+
+def _pairs(a: np.ndarray, nd: int) -> list[tuple[float | None, float | None]]:
     r = np.round(a, nd)
-    return [(float(x), float(y)) for x, y in r]
+    return [(_num(x), _num(y)) for x, y in r]
 
 
 def preview(
@@ -164,6 +172,11 @@ def preview(
         else:
             planned_check = planned
             reps_checked = reps
+        if not math.isfinite(planned_check.duration) or not math.isfinite(planned.duration):
+            raise ValidationProblem(
+                "the exercise cannot be timed with these caps (its duration is not finite)",
+                field="body.spec.timing",
+            )
         if planned_check.duration > MAX_CHECK_DURATION_S:
             hours = planned_check.duration / 3600.0
             raise ValidationProblem(
@@ -173,33 +186,22 @@ def preview(
                 field="body.spec.timing",
             )
     except TrajectoryError as exc:
-        report: FeasibilityReport = check_feasibility(spec, model, envelope, profile)
-        notes.append(str(exc))
-        return PreviewResult(
-            feasible=False,
-            violations=[ViolationRead.of(v) for v in report.violations],
-            duration_s=0.0,
-            samples_checked=0,
-            check_rate_hz=0.0,
-            repetitions_checked=0,
-            notes=notes,
-            space=None,
-            machine_range=RangeDeg.of(PatientEnvelope.machine(model)),
-            patient_range=RangeDeg.of(envelope) if envelope else None,
-            max_ee_speed_mm_s=units.to_mm(
-                min(envelope.max_ee_speed, model.max_ee_speed) if envelope else model.max_ee_speed
-            ),
-            t=[],
-            path_mm=[],
-            q_deg=[],
-            ee_speed_mm_s=[],
-        )
+        return _unplannable(spec, model, envelope, profile, notes, exc)
+    except (ValueError, ArithmeticError) as exc:  # degenerate caps the planner cannot time
+        raise ValidationProblem(
+            f"the exercise cannot be timed with these caps: {exc}", field="body.spec.timing"
+        ) from None
     duration = max(planned_check.duration, 1e-9)
     rate = float(np.clip(MAX_CHECK_SAMPLES / duration, MIN_CHECK_RATE_HZ, CHECK_RATE_HZ))
-    report = check_feasibility(planned_check, model, envelope, profile, rate_hz=rate)
+    try:
+        report = check_feasibility(planned_check, model, envelope, profile, rate_hz=rate)
+        t = np.linspace(0.0, planned.duration, req.max_points)
+        x = planned.evaluate(t)
+    except (ValueError, ArithmeticError) as exc:
+        raise ValidationProblem(
+            f"the exercise cannot be sampled: {exc}", field="body.spec"
+        ) from None
     notes.extend(planned.notes)
-    t = np.linspace(0.0, planned.duration, req.max_points)
-    x = planned.evaluate(t)
     speed = np.hypot(x.pd[:, 0], x.pd[:, 1])
     return PreviewResult(
         feasible=report.feasible,
@@ -217,4 +219,39 @@ def preview(
         path_mm=_pairs(units.to_mm(x.p), 3),
         q_deg=_pairs(units.to_deg(x.q), 4),
         ee_speed_mm_s=_round(units.to_mm(speed), 3),
+    )
+
+
+def _unplannable(
+    spec: ExerciseSpec,
+    model: RobotModel,
+    envelope: PatientEnvelope | None,
+    profile: PatientProfile | None,
+    notes: list[str],
+    exc: TrajectoryError,
+) -> PreviewResult:
+    """The geometry cannot be built: the feasibility report says why; nothing to draw."""
+    try:
+        report: FeasibilityReport = check_feasibility(spec, model, envelope, profile)
+    except (ValueError, ArithmeticError) as err:
+        raise ValidationProblem(f"the exercise cannot be built: {err}", field="body.spec") from None
+    notes.append(str(exc))
+    return PreviewResult(
+        feasible=False,
+        violations=[ViolationRead.of(v) for v in report.violations],
+        duration_s=0.0,
+        samples_checked=0,
+        check_rate_hz=0.0,
+        repetitions_checked=0,
+        notes=notes,
+        space=None,
+        machine_range=RangeDeg.of(PatientEnvelope.machine(model)),
+        patient_range=RangeDeg.of(envelope) if envelope else None,
+        max_ee_speed_mm_s=units.to_mm(
+            min(envelope.max_ee_speed, model.max_ee_speed) if envelope else model.max_ee_speed
+        ),
+        t=[],
+        path_mm=[],
+        q_deg=[],
+        ee_speed_mm_s=[],
     )

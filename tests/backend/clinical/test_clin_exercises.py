@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import uuid
 from typing import Any
 
+import pytest
 from clinical_factories import (
     LINE_SPEC,
     exercise_body,
@@ -149,7 +151,13 @@ def test_preview_errors(clients: Any) -> None:
     assert (
         problem(c.post(f"{URL}/preview", json={"spec": crawl}), 422)["field"] == "body.spec.timing"
     )
+    for caps in ({"max_ee_jerk": 5e-324}, {"max_ee_acceleration": 5e-324},
+                 {"max_joint_speed": 5e-324}):  # fmt: skip
+        degenerate = {"path": LINE_SPEC["path"], "timing": caps}
+        p = problem(c.post(f"{URL}/preview", json={"spec": degenerate}), 422)
+        assert p["field"] == "body.spec.timing", (caps, p)
     unreachable = {"path": {"kind": "line", "start": [0.5, 0.0], "end": [1.2, 0.0]}}
-    r = ok(c.post(f"{URL}/preview", json={"spec": unreachable}))
+    resp = c.post(f"{URL}/preview", json={"spec": unreachable})
+    r = json.loads(resp.text, parse_constant=lambda k: pytest.fail(f"{k} in JSON"))
     assert r["feasible"] is False
     assert any(v["kind"] == "unreachable" for v in r["violations"])
