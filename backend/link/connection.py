@@ -355,15 +355,17 @@ async def serve_robot(link: LinkService, ws: WebSocket) -> None:
     s = link.settings
     lk = _Link(link, ws, robot, hello)
     conn = lk.conn
-    await conn.send(
-        Welcome(
-            id=conn.next_id(),
-            protocol_version=PROTOCOL_VERSION,
-            server_version=SERVER_VERSION,
-            heartbeat_interval_s=s.heartbeat_interval_s,
-            heartbeat_timeout_s=s.heartbeat_timeout_s,
-        )
+    welcome = Welcome(
+        id=conn.next_id(),
+        protocol_version=PROTOCOL_VERSION,
+        server_version=SERVER_VERSION,
+        heartbeat_interval_s=s.heartbeat_interval_s,
+        heartbeat_timeout_s=s.heartbeat_timeout_s,
     )
+    try:
+        await conn.send(welcome)
+    except ConnectionError:  # gone right after its hello
+        return
     old = link.hub.attach(conn)
     if old is not None:
         old.replaced = True
