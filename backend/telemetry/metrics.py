@@ -20,10 +20,20 @@ _JOINTS = ("shoulder", "elbow")
 
 
 def _joint_angles(block: SampleBlock, prefix: str) -> np.ndarray | None:
+    """(n, 2) angles of ``prefix`` (NaN where not measured), or None if a joint is absent."""
     cols = [block.values.get(f"{prefix}_{joint}") for joint in _JOINTS]
     if any(c is None for c in cols):
         return None
     return np.column_stack(cols)  # type: ignore[arg-type]
+
+
+def _clean(x: Any) -> Any:
+    """Non-finite floats -> None, recursively (summaries are stored and served as JSON)."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
 
 
 def measured_rom(block: SampleBlock) -> dict[str, float] | None:
@@ -33,7 +43,10 @@ def measured_rom(block: SampleBlock) -> dict[str, float] | None:
     The 0.5th and 99.5th percentiles are used instead of the raw extremes so that isolated
     sensor spikes do not widen the range."""
     q = _joint_angles(block, "q")
-    if q is None or q.shape[0] < 2:
+    if q is None:
+        return None
+    q = q[np.all(np.isfinite(q), axis=1)]
+    if q.shape[0] < 2:
         return None
     lo = np.percentile(q, 0.5, axis=0)
     hi = np.percentile(q, 99.5, axis=0)
@@ -63,6 +76,8 @@ def session_summary(block: SampleBlock, model: RobotModel | None = None) -> dict
     q_ref = _joint_angles(block, "q_ref")
     if q is not None and q_ref is not None:
         err = q_ref - q
+        err = err[np.all(np.isfinite(err), axis=1)]
+    if q is not None and q_ref is not None and err.shape[0]:
         out["rms_error_rad"] = {
             name: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, name in enumerate(_JOINTS)
         }
@@ -71,17 +86,23 @@ def session_summary(block: SampleBlock, model: RobotModel | None = None) -> dict
         }
     if q is not None:
         out["rom_rad"] = measured_rom(block)
-        p = fk_batch(q, model.l1, model.l2)
-        dt = np.diff(block.t)
-        if n >= 2 and bool(np.all(dt > 0)):
+        ok = np.all(np.isfinite(q), axis=1)
+        p = fk_batch(q[ok], model.l1, model.l2)
+        t = block.t[ok]
+        n = int(ok.sum())
+        dt = np.diff(t)
+        if n >= 2 and bool(np.all(dt >= 0)) and float(np.median(dt)) > 0:
             # 20 ms moving average, then one point per window: sensor noise (about 0.6 mm per
             # sample at the handle) would otherwise dominate the path length.
             width = max(1, round(0.02 / float(np.median(dt))))
             m = (n // width) * width
             if m >= 2 * width:
                 ps = p[:m].reshape(-1, width, 2).mean(axis=1)
-                ts = block.t[:m].reshape(-1, width).mean(axis=1)
+                ts = t[:m].reshape(-1, width).mean(axis=1)
                 step = np.linalg.norm(np.diff(ps, axis=0), axis=1)
                 out["path_length_m"] = float(np.sum(step))
-                out["peak_ee_speed_m_s"] = float(np.max(step / np.diff(ts)))
-    return out
+                dts = np.diff(ts)
+                good = dts > 0
+                if bool(good.any()):
+                    out["peak_ee_speed_m_s"] = float(np.max(step[good] / dts[good]))
+    return dict(_clean(out))

@@ -40,3 +40,22 @@ def test_empty_and_partial() -> None:
     s = session_summary(b)
     assert "rms_error_rad" not in s and "rom_rad" not in s
     assert measured_rom(b) is None
+
+
+def test_not_measured_samples_never_make_nan() -> None:
+    import json
+
+    b = synthetic_session(5.0, seed=9)
+    b.values["q_elbow"][100:400] = np.nan  # sensor dropout
+    b.values["q_ref_shoulder"][:] = np.nan
+    s = session_summary(b)
+    json.dumps(s, allow_nan=False)  # raises on NaN/inf
+    assert s["rom_rad"]["elbow_max"] > s["rom_rad"]["elbow_min"]
+    assert "rms_error_rad" not in s
+    nan_only = SampleBlock(
+        np.arange(3),
+        np.arange(3) / 10.0,
+        {"q_shoulder": np.full(3, np.nan), "q_elbow": np.full(3, np.nan)},
+    )
+    assert measured_rom(nan_only) is None
+    json.dumps(session_summary(nan_only), allow_nan=False)
