@@ -174,8 +174,11 @@ def query(
     summary="How much telemetry a session has (chunks, samples, time span, stored bytes)",
     responses=problem_responses(404),
 )
-def stats(db: DbSession, principal: Reader, session_id: uuid.UUID) -> TelemetryStatsRead:
+def stats(
+    request: Request, db: DbSession, principal: Reader, session_id: uuid.UUID
+) -> TelemetryStatsRead:
     SessionRepository(db, principal.clinic_id).get_or_404(session_id)
+    record(db, principal, "session.telemetry.stats", "session", session_id, request)
     from backend.telemetry.repository import ChunkRepository
 
     chunks, samples, t0, t1, size = ChunkRepository(db, principal.clinic_id).stats(session_id)
