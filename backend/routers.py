@@ -48,3 +48,8 @@ from backend.live.router import router as live_router  # noqa: E402
 ROUTERS.append(link_router)
 ROUTERS.append(link_sessions_router)
 ROUTERS.append(live_router)
+
+# --- issue 6: the robots' 3D view (viser page + WebSocket proxy, preview / replay controls) -----
+from backend.viz.router import router as viz_router  # noqa: E402
+
+ROUTERS.append(viz_router)

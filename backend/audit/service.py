@@ -12,9 +12,10 @@ import uuid
 from typing import Any
 
 from fastapi import Request
+from sqlalchemy import insert
 from sqlalchemy.orm import Session
 
-from backend.core.db import SAFE_METHODS, independent_session
+from backend.core.db import SAFE_METHODS, database_of
 from backend.core.errors import request_id_of
 from backend.core.security import Principal
 from backend.models import AuditLog
@@ -63,7 +64,14 @@ def record(
         detail=detail,
     )
     if request is not None and request.method in SAFE_METHODS:
-        with independent_session(request) as s:
-            s.add(entry)
+        # a read: written at once, in its own short transaction (Core insert: cheap)
+        values = {
+            c.key: getattr(entry, c.key)
+            for c in AuditLog.__table__.columns
+            if getattr(entry, c.key) is not None  # missing keys take the column defaults
+        }
+        database = database_of(request)
+        with database.write_turn(), database.write_engine.begin() as conn:
+            conn.execute(insert(AuditLog.__table__), [values])
     else:
         db.add(entry)

@@ -8,8 +8,9 @@ from __future__ import annotations
 import datetime as dt
 import uuid
 from collections.abc import Sequence
+from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import Row, select, update
 from sqlalchemy.orm import Session
 
 from backend.models import ApiKey, LoginAttempt, LoginSession, Robot, User
@@ -19,13 +20,25 @@ def user_by_email(db: Session, email: str) -> User | None:
     return db.scalars(select(User).where(User.email == email)).one_or_none()
 
 
-def session_with_user(db: Session, token_hash: str) -> tuple[LoginSession, User] | None:
-    row = db.execute(
-        select(LoginSession, User)
+def session_with_user(db: Session, token_hash: str) -> Row[Any] | None:
+    """The session and its user's columns needed to authenticate (one Core query, no ORM
+    objects: this runs on every request). Columns: ``session_id, revoked_at, expires_at,
+    last_seen_at, user_id, clinic_id, email, role, is_active``."""
+    return db.execute(
+        select(
+            LoginSession.id.label("session_id"),
+            LoginSession.revoked_at,
+            LoginSession.expires_at,
+            LoginSession.last_seen_at,
+            User.id.label("user_id"),
+            User.clinic_id,
+            User.email,
+            User.role,
+            User.is_active,
+        )
         .join(User, User.id == LoginSession.user_id)
         .where(LoginSession.token_hash == token_hash)
     ).one_or_none()
-    return (row[0], row[1]) if row else None
 
 
 def add_session(db: Session, s: LoginSession) -> None:

@@ -71,23 +71,21 @@ def _www() -> dict[str, str]:
 
 
 def _authenticate_session(request: Request, db: Session, token: str) -> Principal:
-    found = repo.session_with_user(db, hash_token(token))
+    row = repo.session_with_user(db, hash_token(token))
     now = utcnow()
-    if found is None:
-        raise AuthenticationError("the session is unknown or has ended", headers=_www())
-    sess, user = found
-    if sess.revoked_at is not None or sess.expires_at <= now or not user.is_active:
+    if row is None or row.revoked_at is not None or row.expires_at <= now or not row.is_active:
         raise AuthenticationError("the session is unknown or has ended", headers=_www())
     if request.method not in SAFE_METHODS:
         _check_csrf(request, token)
-    if now - sess.last_seen_at > TOUCH_EVERY:
-        _side_write(request, db, lambda s: repo.touch_session(s, sess.id, now))
+    if now - row.last_seen_at > TOUCH_EVERY:
+        sid = row.session_id
+        _side_write(request, db, lambda s: repo.touch_session(s, sid, now))
     return Principal(
         kind="user",
-        id=user.id,
-        clinic_id=user.clinic_id,
-        label=user.email,
-        role=_role(user.role),
+        id=row.user_id,
+        clinic_id=row.clinic_id,
+        label=row.email,
+        role=_role(row.role),
     )
 
 

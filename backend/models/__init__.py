@@ -1,8 +1,10 @@
 """All tables. Importing this package registers every table on ``Base.metadata`` (Alembic's
 ``env.py`` and the tests rely on it)."""
 
-from backend.models import clinical  # noqa: F401  (part B's tables register themselves)
-from backend.models import reports  # noqa: F401  (issue 8: analyses, webhooks)
+from backend.models import (
+    clinical,  # noqa: F401  (part B's tables register themselves)
+    reports,  # noqa: F401  (issue 8: analyses, webhooks)
+)
 from backend.models.base import Base, TenantMixin, utcnow
 from backend.models.core import (
     ApiKey,

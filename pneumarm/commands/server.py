@@ -86,7 +86,7 @@ def register(app: typer.Typer) -> None:
 
         from backend.main import create_app
 
-        settings = load_settings(data_dir, database_url)
+        settings = load_settings(data_dir, database_url, log_level=log_level.upper())
         application = create_app(settings)
         uvicorn.run(
             application,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from conftest import make_client
+from backend_testkit import make_client
 from fastapi import FastAPI
 
 from backend.core.db import make_engine

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from conftest import PASSWORD, make_clinic, test_settings
+from backend_testkit import PASSWORD, make_clinic, test_settings
 from typer.testing import CliRunner
 
 from backend.core.db import Database
@@ -112,6 +112,7 @@ def test_kill_9_keeps_every_acknowledged_write(tmp_path: Path) -> None:
     seed_app.state.db.dispose()
 
     port = _free_port()
+    errlog = (tmp_path / "server.log").open("wb")  # a file, never a pipe nobody drains
     env = {
         **os.environ,
         "PNEUMARM_DATA_DIR": str(data),
@@ -121,7 +122,7 @@ def test_kill_9_keeps_every_acknowledged_write(tmp_path: Path) -> None:
     server = subprocess.Popen(
         [sys.executable, "-m", "pneumarm.cli", "serve", "--host", "127.0.0.1",
          "--port", str(port), "--log-level", "warning"],
-        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=errlog,
     )  # fmt: skip
     acked: list[str] = []
     lock = threading.Lock()
@@ -135,7 +136,7 @@ def test_kill_9_keeps_every_acknowledged_write(tmp_path: Path) -> None:
             except httpx.TransportError:
                 time.sleep(0.1)
         else:
-            pytest.fail("server did not start: " + server.stderr.read().decode()[-2000:])
+            pytest.fail("server did not start: " + (tmp_path / "server.log").read_text()[-2000:])
         with httpx.Client(base_url=base, timeout=5) as login:
             r = login.post(
                 "/api/v1/auth/login", json={"email": clinic.admin.email, "password": PASSWORD}
@@ -171,6 +172,7 @@ def test_kill_9_keeps_every_acknowledged_write(tmp_path: Path) -> None:
         if server.poll() is None:
             server.kill()
             server.wait()
+        errlog.close()
     assert len(acked) >= 150
     db_path = data / "pneumarm.db"
     assert _integrity(db_path) == "ok"

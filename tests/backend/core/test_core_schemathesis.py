@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 import schemathesis
-from conftest import make_client, make_clinic, test_settings
+from backend_testkit import make_client, make_clinic, test_settings
 from hypothesis import HealthCheck, given, settings
 from hypothesis.errors import Unsatisfiable
 from schemathesis import GenerationMode
@@ -46,7 +46,7 @@ def fuzz_app(
         shutil.copyfile(sqlite_template, d / "fuzz.db")
         url = f"sqlite:///{d / 'fuzz.db'}"
     else:
-        from conftest import _truncate_all
+        from backend_testkit import _truncate_all
 
         url = request.getfixturevalue("postgres_url")
         _truncate_all(url)

@@ -6,7 +6,7 @@ import datetime as dt
 from pathlib import Path
 from typing import Any
 
-from conftest import PASSWORD, make_client, test_settings
+from backend_testkit import PASSWORD, make_client, test_settings
 from fastapi import FastAPI
 from sqlalchemy import select
 

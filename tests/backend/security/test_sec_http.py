@@ -7,7 +7,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from conftest import make_client
+from backend_testkit import make_client
 from fastapi import APIRouter, FastAPI, Request
 
 PROBLEM_KEYS = {"type", "title", "status", "detail", "instance", "field", "errors", "request_id"}

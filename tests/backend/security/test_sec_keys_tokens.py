@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from conftest import make_client
+from backend_testkit import make_client
 from fastapi import FastAPI
 from sqlalchemy import select
 

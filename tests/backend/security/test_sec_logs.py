@@ -7,8 +7,8 @@ import logging
 from typing import Any
 
 import pytest
+from backend_testkit import PASSWORD
 from backend_walker import SampleContext, fill, load_registry, operations
-from conftest import PASSWORD
 from fastapi import FastAPI
 
 from backend.core.logging import RedactingFilter, redact
