@@ -37,8 +37,18 @@ import numpy.typing as npt
 
 from controller.control.base import ControlInput
 from controller.control.cascade import TorqueLaw
+from controller.control.rate_form import RateLaw
 
-__all__ = ["Carima", "GpcDesign", "GpcJoint", "GpcLaw", "Rls", "fit_arx", "step_response"]
+__all__ = [
+    "Carima",
+    "GpcDesign",
+    "GpcJoint",
+    "GpcLaw",
+    "GpcRateLaw",
+    "Rls",
+    "fit_arx",
+    "step_response",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -242,9 +252,11 @@ class GpcJoint:
             self.model = new
             self._gain_cache = None
 
-    def step(self, y: float, w: FloatArray) -> float:
+    def step(self, y: float, w: FloatArray, lag: float = 0.0) -> float:
         """New control output u (N m) for the measured y (rad) and the reference trajectory
-        w (N2,) rad at t + 1 .. t + N2."""
+        w (N2,) rad at t + 1 .. t + N2. ``lag`` (N m): how far the actuator lags behind the
+        previous output; a move that would push further in that direction is not made
+        (the predictor is told the move was zero, so it does not wind up)."""
         if not self._primed:
             self.reset(y)
         self._rls_update(y)
@@ -253,6 +265,8 @@ class GpcJoint:
         f = self.free_response()
         k = self._gains()
         du = float(k @ (w[d.n1 - 1 : d.n2] - f[d.n1 - 1 : d.n2]))
+        if du * lag > 0.0:
+            du = 0.0
         u_new = min(max(self.u + du, -d.u_max), d.u_max)
         self.dus.appendleft(u_new - self.u)
         self.u = u_new
@@ -271,10 +285,13 @@ class GpcLaw(TorqueLaw):
         design_elbow: GpcDesign,
         ts: float = 0.04,
         adapt: bool = False,
+        lag_band: tuple[float, float] = (2.0, 0.5),
     ) -> None:
         if not ts > 0.0:
             raise ValueError(f"GPC sample time ts must be > 0 s, got {ts!r}")
         self.ts = ts
+        self.lag_band = lag_band
+        self._lag = np.zeros(2)
         self.joints = (
             GpcJoint(shoulder, design_shoulder, adapt),
             GpcJoint(elbow, design_elbow, adapt),
@@ -295,5 +312,34 @@ class GpcLaw(TorqueLaw):
         for j, g in enumerate(self.joints):
             k = np.arange(1, g.design.n2 + 1) * self.ts
             w = inp.q_ref[j] + inp.qd_ref[j] * k + 0.5 * inp.qdd_ref[j] * k * k
-            self._out[j] = g.step(float(inp.q[j]), w)
+            lag = float(self._lag[j]) if abs(self._lag[j]) > self.lag_band[j] else 0.0
+            self._out[j] = g.step(float(inp.q[j]), w, lag)
         return self._out.copy()
+
+    def saturated(self, excess: FloatArray) -> None:
+        self._lag = np.asarray(excess, dtype=np.float64).copy()
+
+
+class GpcRateLaw(RateLaw):
+    """GPC on the valve command of the rate form (plant input: the joint command v in [-1, 1],
+    flexion couple +v, extension -v; the plant then contains the pressure's integrator).
+    Decimated to ``ts`` like :class:`GpcLaw`; satisfies
+    :class:`controller.control.rate_form.RateLaw`."""
+
+    def __init__(
+        self,
+        shoulder: Carima,
+        elbow: Carima,
+        design_shoulder: GpcDesign,
+        design_elbow: GpcDesign,
+        ts: float = 0.04,
+        adapt: bool = False,
+    ) -> None:
+        self.inner = GpcLaw(shoulder, elbow, design_shoulder, design_elbow, ts, adapt)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def __call__(self, inp: ControlInput) -> FloatArray:
+        z = np.zeros(2)
+        return self.inner.torque(inp, z, z)

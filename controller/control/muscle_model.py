@@ -101,9 +101,10 @@ class JointMuscles:
         common mode is b = p_floor + stiffness * (cap - p_floor) / 2 with cap = p_max - p_el(x)
         its remaining range, and the difference d follows from
         tau = A_f (b_f + d) - A_e (b_e - d). A muscle whose effective pressure would be
-        negative is unloaded (p' = 0) and kept between its threshold and ``slack_fraction`` of it
-        (continuously, ready to pull again); the other then carries the whole torque. Pressures are capped at p_max,
-        where the torque saturates (the third return value is then smaller than tau).
+        negative is unloaded (p' = 0) and kept between its threshold and ``slack_fraction`` of
+        it (continuously, ready to pull again); the other then carries the whole torque.
+        Pressures are capped at p_max, where the torque saturates (the third return value is
+        then smaller than tau).
         """
         af, ae = self.areas(q)
         af = max(af, 1e-9)

@@ -33,17 +33,28 @@ from controller.control.pressure import PneumaticGuess, PressureObserver, _Pneum
 from controller.model.params import RobotModel
 from controller.model.patient import PatientProfile
 
-__all__ = ["RateFormController"]
+__all__ = ["RateFormController", "RateLaw"]
 
 FloatArray = npt.NDArray[np.float64]
 JointLaw = Callable[[int, float, float], float]
+
+
+class RateLaw:
+    """A whole-tick feedback law for the rate form: ``__call__(inp) -> (2,)`` joint commands
+    in [-1, 1] (flexion couple +v, extension couple -v); ``reset()`` forgets its state."""
+
+    def reset(self) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def __call__(self, inp: ControlInput) -> FloatArray:  # pragma: no cover - interface
+        raise NotImplementedError
 
 
 class RateFormController(Controller):
     """Position feedback on the valve duty + pressure-increment feed-forward.
 
     ``law(j, e, e_dot) -> v`` in [-1, 1] is the per-joint feedback (the flexion couple gets
-    +v, the extension couple -v). ``gain`` (per joint) scales it; ``min_duty`` is the duty at
+    +v, the extension couple -v), or a :class:`RateLaw` that sees the whole tick. ``gain`` (per joint) scales it; ``min_duty`` is the duty at
     which a valve starts to pass air (dead-zone compensation of the feedback, applied only
     when |e| > ``e_deadband`` rad so the valves rest at the target).
     """
@@ -53,7 +64,7 @@ class RateFormController(Controller):
     def __init__(
         self,
         model: RobotModel,
-        law: JointLaw,
+        law: JointLaw | RateLaw,
         profile: PatientProfile | None = None,
         *,
         gain: tuple[float, float] = (1.0, 1.0),
@@ -102,6 +113,8 @@ class RateFormController(Controller):
         tau0 = self.ff.gravity(qa) if self.use_ff else np.zeros(2)
         p0, _ = self.muscles.pressures(qa, tau0, 0.0, self.p_floor)
         self.observer.reset(qa, p0)
+        if isinstance(self.law, RateLaw):
+            self.law.reset()
         self.queue = np.zeros(4)
         self._p_ff_prev = None
         self._u = np.zeros(4)
@@ -135,9 +148,14 @@ class RateFormController(Controller):
             self.last_p_ff = p_ff
             u_ff = self._deliver(p, inp.q, inp.dt)
         u_fb = np.zeros(4)
+        whole = self.law(inp) if isinstance(self.law, RateLaw) else None
         for j in (0, 1):
             e = float(inp.q_ref[j] - inp.q[j])
-            v = self.gain[j] * self.law(j, e, float(inp.qd_ref[j] - inp.qd[j]))
+            if whole is not None:
+                v = self.gain[j] * float(whole[j])
+            else:
+                assert not isinstance(self.law, RateLaw)
+                v = self.gain[j] * self.law(j, e, float(inp.qd_ref[j] - inp.qd[j]))
             if v != 0.0 and abs(e) > self.e_deadband:
                 v = math.copysign(self.min_duty + (1.0 - self.min_duty) * min(abs(v), 1.0), v)
             u_fb[2 * j] = v

@@ -59,32 +59,34 @@ _CASCADE_KEYS = (
 DEFAULTS: dict[str, dict[str, Any]] = {
     "paper-fuzzy": {"rule_file": "paper"},
     "fuzzy-pd": {
-        "tau_max": (12.0, 3.0),
-        "k_e": (1.0, 1.0),
-        "k_d": (1.0, 1.0),
-        "k_i": (60.0, 15.0),
-        "i_max": (15.0, 4.0),
+        # torque cascade (used when the hardware has pressure sensors)
+        "tau_max": (12.0, 10.0),
+        "k_e": (2.0, 1.0),
+        "k_d": (1.5, 0.3),
+        "k_i": (250.0, 40.0),
+        "i_max": (15.0, 8.0),
         "rule_file": "fuzzy-pd",
-        "rate_gain": (1.0, 1.0),
-        "rate_k_e": (1.0, 1.0),
-        "rate_k_d": (1.0, 1.0),
+        # rate form (used without pressure sensors)
+        "rate_gain": (1.0, 1.3),
+        "rate_k_e": (4.0, 6.0),
+        "rate_k_d": (0.2, 0.2),
         "rate_lead": 0.3,
         "t_q": 0.05,
-        "min_duty": 0.05,
+        "min_duty": 0.0,
     },
     "pid": {
         "mode": "direct",
-        "kp": (6.0, 6.0),
-        "ki": (1.0, 1.0),
+        "kp": (12.0, 12.0),
+        "ki": (6.0, 6.0),
         "kd": (0.5, 0.3),
         "t_f": 0.03,
-        "i_max": (0.5, 0.5),
+        "i_max": (0.4, 0.4),
     },
     "gpc": {
         "ts": 0.04,
         "n2": 25,
-        "nu": 3,
-        "lam": (1e-4, 1e-3),
+        "nu": 1,
+        "lam": (1e-2, 1e-1),
         "u_max": (30.0, 8.0),
         "adapt": False,
     },
@@ -157,7 +159,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         rule_file=p["rule_file"],
     )
     cascade_inner = "observer" if inner in ("observer", "rate") else inner
-    c = CascadeController(model, law, profile, inner=cascade_inner, **cas)  # type: ignore[arg-type]
+    cas_opts = {"lead": 0.5, "tau_p": 0.04, "hold_band": 1500.0, **cas}
+    c = CascadeController(model, law, profile, inner=cascade_inner, **cas_opts)  # type: ignore[arg-type]
     c.name = "fuzzy-pd"
     evals = pd_evaluators(p["rule_file"])
     ke, kd = _pair(p["rate_k_e"]), _pair(p["rate_k_d"])

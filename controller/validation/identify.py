@@ -28,13 +28,21 @@ import numpy.typing as npt
 from controller.control.base import ControlInput
 from controller.control.cascade import CascadeController, TorqueLaw
 from controller.control.gpc import Carima, step_response
+from controller.control.rate_form import RateLaw
 from controller.model import units
 from controller.model.params import RobotModel, default_robot
 from controller.validation.loop import run_reference
 from controller.validation.references import Reference, step_reference
 from controller.validation.run import profile_for
 
-__all__ = ["IDENTIFICATION_SEED", "fit_step_response", "identify", "module_text"]
+__all__ = [
+    "IDENTIFICATION_SEED",
+    "fit_integrating",
+    "fit_step_response",
+    "identify",
+    "identify_rate",
+    "module_text",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -154,6 +162,108 @@ def identify(
     return out
 
 
+class _RateStepLaw(RateLaw):
+    """Rate form: firm P on the error until SETTLE s, then +-amp joint commands on one joint,
+    alternating every ``period`` s, the other joint held by the P."""
+
+    def __init__(self, joint: int, amp: float, period: float) -> None:
+        self.joint = joint
+        self.amp = amp
+        self.period = period
+        self.log: list[float] = []
+
+    def reset(self) -> None:
+        self.log = []
+
+    def level(self, t: float) -> float:
+        if t < SETTLE:
+            return 0.0
+        k = int((t - SETTLE) // self.period)
+        return self.amp if k % 2 == 0 else -self.amp
+
+    def __call__(self, inp: ControlInput) -> FloatArray:
+        v = np.clip(8.0 * (inp.q_ref - inp.q), -1.0, 1.0)
+        if inp.t >= SETTLE:
+            v[self.joint] = self.level(inp.t)
+        self.log.append(float(v[self.joint]))
+        return np.asarray(v, dtype=np.float64)
+
+
+def fit_integrating(u: FloatArray, y: FloatArray) -> Carima:
+    """y(t) = B/A u(t-1) with A = (1 - z^-1)(1 - p z^-1) (the pressure integrates the valve
+    command), B = g ((1 - z) + z z^-1): fitted on the simulation error with a constant offset
+    (scipy least squares)."""
+    from scipy.optimize import least_squares
+
+    def model_of(th: FloatArray) -> Carima:
+        p = 1.0 / (1.0 + np.exp(-th[0]))
+        g, z = float(th[1]), float(th[2])
+        return Carima(a=(float(-(1.0 + p)), float(p)), b=(g * (1.0 - z), g * z))
+
+    def sim(m: Carima) -> FloatArray:
+        out = np.zeros(u.size)
+        for t in range(2, u.size):
+            out[t] = (
+                -m.a[0] * out[t - 1] - m.a[1] * out[t - 2] + m.b[0] * u[t - 1] + m.b[1] * u[t - 2]
+            )
+        return out
+
+    def resid(th: FloatArray) -> FloatArray:
+        r: FloatArray = sim(model_of(th)) + th[3] - (y - y[0])
+        return r
+
+    best = None
+    for p0 in (0.3, 0.6, 0.85):
+        r = least_squares(resid, np.array([np.log(p0 / (1 - p0)), 0.005, 0.3, 0.0]), max_nfev=3000)
+        if best is None or r.cost < best.cost:
+            best = r
+    assert best is not None
+    return model_of(best.x)
+
+
+def identify_rate(
+    model: RobotModel | None = None,
+    seed: int = IDENTIFICATION_SEED,
+    period: float = 0.6,
+    cycles: int = 12,
+    ts: float = 0.04,
+    rate_hz: float = 200.0,
+) -> dict[str, Any]:
+    """Identify the rate-form plant (joint command -> angle, with its integrator) per joint."""
+    from controller.control.rate_form import RateFormController
+    from controller.validation.twin import twin_factory
+
+    model = model or default_robot()
+    factory = twin_factory(model, seed, "passive", 80.0)
+    q0 = np.array([units.deg(-45.0), units.deg(60.0)])
+    out: dict[str, Any] = {"seed": seed, "ts_s": ts, "input": "joint valve command"}
+    duration = SETTLE + period * 2 * cycles
+    for joint, name, amp in ((0, "shoulder", 0.25), (1, "elbow", 0.2)):
+        ref0 = step_reference(q0, joint, 0.0, rate_hz, settle=duration, hold=0.0, back=False)
+        ref = Reference("identify", ref0.t, ref0.q, ref0.qd, ref0.qdd)
+        law = _RateStepLaw(joint, amp, period)
+        ctrl = RateFormController(
+            model, law, profile_for(model, 80.0), feedforward=False, e_deadband=0.0
+        )
+        plant = factory(q0)
+        try:
+            rec = run_reference(plant.hardware, ctrl, ref, rate_hz, plant.true_angles)
+        finally:
+            plant.close()
+        k = max(1, round(ts * rate_hz))
+        i0 = round(SETTLE * rate_hz)
+        y = rec.q_true[i0::k, joint]
+        u = np.asarray(law.log)[i0::k]
+        m = min(y.size, u.size)
+        fit = fit_integrating(u[:m], y[:m])
+        out[name] = {
+            "a": list(fit.a),
+            "b": list(fit.b),
+            "rate_deg_s_per_unit": units.to_deg(sum(fit.b) / (1.0 + fit.a[1]) / ts),
+        }
+    return out
+
+
 def module_text(res: dict[str, Any]) -> str:
     """The coefficient lines for controller/control/gpc_models.py."""
 
@@ -169,8 +279,9 @@ def main() -> None:  # pragma: no cover - CLI
     ap = argparse.ArgumentParser(description="Identify the GPC models on a twin step test.")
     ap.add_argument("--seed", type=int, default=IDENTIFICATION_SEED)
     ap.add_argument("--write", action="store_true", help="also print the module lines")
+    ap.add_argument("--rate", action="store_true", help="identify the rate-form plant")
     args = ap.parse_args()
-    res = identify(seed=args.seed)
+    res = identify_rate(seed=args.seed) if args.rate else identify(seed=args.seed)
     print(json.dumps(res, indent=2))
     if args.write:
         print(module_text(res))
