@@ -54,9 +54,10 @@ class RateFormController(Controller):
     """Position feedback on the valve duty + pressure-increment feed-forward.
 
     ``law(j, e, e_dot) -> v`` in [-1, 1] is the per-joint feedback (the flexion couple gets
-    +v, the extension couple -v), or a :class:`RateLaw` that sees the whole tick. ``gain`` (per joint) scales it; ``min_duty`` is the duty at
-    which a valve starts to pass air (dead-zone compensation of the feedback, applied only
-    when |e| > ``e_deadband`` rad so the valves rest at the target).
+    +v, the extension couple -v), or a :class:`RateLaw` that sees the whole tick. ``gain``
+    (per joint) scales it; ``min_duty`` is the duty at which a valve starts to pass air
+    (dead-zone compensation of the feedback, applied only when |e| > ``e_deadband`` rad so the
+    valves rest at the target).
     """
 
     name = "rate-form"
