@@ -1,0 +1,332 @@
+"""Live poses from the bus (:class:`backend.live.bus.LiveBus`) into a robot's scene.
+
+The link publishes telemetry decimated to ``PNEUMARM_LINK_LIVE_RATE_HZ`` (30 Hz) in bursts:
+one bus message per controller ``TelemetryBatch`` (every 0.1 s by default, so 3 samples per
+message). Showing only the newest sample of each burst would move the arm at 10 Hz.
+:class:`Playout` paces each burst out at the samples' own spacing, starting at once: the first
+sample of a burst is shown when it arrives, the k-th ``t_k - t_0`` later, and a new burst
+supersedes whatever of the previous one is still queued (so lag never accumulates; superseded
+samples still go into the trail). The cost is a bounded extra delay for the later samples of a
+burst (at most the burst's span, 67 ms at the defaults), measured by ``pneumarm bench viz``.
+
+Coalescing: at most one pose per ``1 / max_pose_hz`` (the latest due sample wins) and viser's
+own 60 Hz windowing coalesces per node; the trail and the error text are re-sent at most
+``trail_hz``. Each tick's updates go in one ``server.atomic()`` block and are flushed at once.
+
+Other bus messages: ``state`` (badge, alarms; moves the arm from ``q`` only when no telemetry
+came for ``state_pose_after_s``: an idle robot), ``link`` (offline badge), ``session`` (a
+finished session hides the target), ``event`` (the last alarm or stop shown in the badge).
+A new ``session_id`` calls ``on_session`` (the server loads the patient and the reference path).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from backend.viz.config import VizSettings
+from backend.viz.scene import ArmScene
+from backend.viz.style import state_name
+from controller.kinematics.planar import fk
+from controller.model import units
+
+__all__ = ["LiveFeed", "Playout", "Sample", "samples_of"]
+
+log = logging.getLogger("pneumarm.viz.feed")
+RESTART_GAP_S = 1.0  # a sample this much before the last one starts a new clock (new session)
+
+
+@dataclass(frozen=True, slots=True)
+class Sample:
+    """One live telemetry sample: ``t`` s since session start; ``q`` measured and ``q_ref``
+    reference joint angles (rad, None when not measured); runtime ``state`` name; ``arrived``
+    monotonic time its bus message was handled (s)."""
+
+    t: float
+    q: tuple[float, float] | None
+    q_ref: tuple[float, float] | None
+    state: str | None
+    arrived: float
+
+
+def _pair(a: Sequence[Any] | None, b: Sequence[Any] | None, i: int) -> tuple[float, float] | None:
+    if a is None or b is None or i >= len(a) or i >= len(b):
+        return None
+    x, y = a[i], b[i]
+    if x is None or y is None:
+        return None
+    x, y = float(x), float(y)
+    return (x, y) if math.isfinite(x) and math.isfinite(y) else None
+
+
+def samples_of(msg: dict[str, Any], arrived: float) -> list[Sample]:
+    """The samples of a bus ``telemetry`` message (``t`` list + ``channels`` dict, SI)."""
+    t = msg.get("t") or []
+    ch = msg.get("channels") or {}
+    states = ch.get("state")
+    out = []
+    for i, ti in enumerate(t):
+        if ti is None or not math.isfinite(float(ti)):
+            continue
+        st = states[i] if states is not None and i < len(states) else None
+        out.append(
+            Sample(
+                t=float(ti),
+                q=_pair(ch.get("q_shoulder"), ch.get("q_elbow"), i),
+                q_ref=_pair(ch.get("q_ref_shoulder"), ch.get("q_ref_elbow"), i),
+                state=state_name(st),
+                arrived=arrived,
+            )
+        )
+    return out
+
+
+def _notable(event: dict[str, Any]) -> bool:
+    """Events shown in the badge: high priority, alarms, stops, faults, limit hits."""
+    kinds = ("alarm", "stop", "estop", "fault", "limit_hit")
+    return event.get("priority") == "high" or event.get("kind") in kinds
+
+
+class Playout:
+    """Paces bursts of samples (pure: the caller passes the clock). See the module doc."""
+
+    def __init__(self, max_span: float = 0.3) -> None:
+        self.max_span = max_span
+        self._queue: deque[tuple[float, Sample]] = deque()  # (due, sample), due ascending
+        self._last_t: float | None = None
+
+    def push(self, now: float, samples: Sequence[Sample]) -> list[Sample]:
+        """Queue a burst (samples in time order). Returns the samples superseded: still queued
+        from the previous burst (not to be shown, but to go into the trail). Samples not newer
+        than the last one pushed are ignored, unless the clock went back by more than
+        :data:`RESTART_GAP_S` (a new session)."""
+        fresh = []
+        for s in samples:
+            last = self._last_t
+            if last is not None and s.t <= last and last - s.t < RESTART_GAP_S:
+                continue
+            self._last_t = s.t
+            fresh.append(s)
+        if not fresh:
+            return []
+        superseded = [s for _, s in self._queue]
+        self._queue.clear()
+        t0 = fresh[0].t
+        span = fresh[-1].t - t0
+        k = self.max_span / span if span > self.max_span else 1.0
+        for s in fresh:
+            self._queue.append((now + max(0.0, (s.t - t0) * k), s))
+        return superseded
+
+    def due(self, now: float) -> list[Sample]:
+        """Pop every sample due at ``now`` (oldest first)."""
+        out = []
+        while self._queue and self._queue[0][0] <= now:
+            out.append(self._queue.popleft()[1])
+        return out
+
+    def next_due(self) -> float | None:
+        return self._queue[0][0] if self._queue else None
+
+    def __len__(self) -> int:
+        return len(self._queue)
+
+
+class LiveFeed:
+    """Turns one robot's bus messages into scene updates (see the module doc).
+
+    :meth:`handle` and :meth:`tick` are synchronous and take the clock value, so tests drive
+    them with a fake clock; :meth:`run` is the asyncio loop over a bus subscription."""
+
+    def __init__(
+        self,
+        scene: ArmScene,
+        settings: VizSettings | None = None,
+        *,
+        on_session: Callable[[str | None], None] | None = None,
+        flush: Callable[[], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.scene = scene
+        self.s = settings or VizSettings()
+        self.on_session = on_session
+        self.clock = clock
+        self._flush = flush or scene.server.flush
+        self._atomic = scene.server.atomic
+        self.playout = Playout(self.s.max_pace_span_s)
+        self.trail: deque[tuple[float, float, float]] = deque()  # (t, x, y)
+        self.session_id: str | None = None
+        self.state: str | None = None
+        self.online = False
+        self.alarms: list[str] = []
+        self.last_event = ""
+        self.last_telemetry = -math.inf
+        self.last_pose = -math.inf
+        self.last_trail = -math.inf
+        self.pending: Sample | None = None  # due but held back by max_pose_hz
+        self.poses_applied = 0
+        self._error_text: str | None = None
+        self._trail_dirty = False
+        self._badge: tuple[str | None, bool, str] | None = None
+
+    # --- messages ---------------------------------------------------------------------------
+
+    def handle(self, msg: dict[str, Any], now: float) -> None:
+        kind = msg.get("type")
+        if kind == "telemetry":
+            self.online = True
+            self._session(msg.get("session_id"))
+            samples = samples_of(msg, now)
+            if samples:
+                self.last_telemetry = now
+                for s in self.playout.push(now, samples):
+                    self._to_trail(s)
+        elif kind == "state":
+            self.online = True
+            self.state = msg.get("state") or self.state
+            self.alarms = [str(a) for a in msg.get("alarms") or []]
+            self._session(msg.get("session_id"))
+            q = msg.get("q")
+            if q and now - self.last_telemetry > self.s.state_pose_after_s:
+                with self._atomic():
+                    self.scene.set_pose(float(q[0]), float(q[1]))
+                self.poses_applied += 1
+            self._update_badge()
+        elif kind == "link":
+            self.online = bool(msg.get("online"))
+            if not self.online:
+                self.alarms = []
+            self._update_badge()
+        elif kind == "session":
+            status = str(msg.get("status") or "")
+            if status in ("completed", "stopped", "aborted"):
+                self.scene.set_target(None)
+            self.last_event = f"session {status}" if status else self.last_event
+            self._update_badge()
+        elif kind == "event" and _notable(msg):
+            self.last_event = str(msg.get("message") or msg.get("kind") or "")[:80]
+            self._update_badge()
+
+    def _session(self, session_id: Any) -> None:
+        sid = str(session_id) if session_id else None
+        if sid is None or sid == self.session_id:
+            return
+        self.session_id = sid
+        self.trail.clear()
+        self._trail_dirty = True
+        self.last_event = ""
+        if self.on_session is not None:
+            self.on_session(sid)
+
+    def _update_badge(self) -> None:
+        detail = ", ".join(self.alarms[:3]) or self.last_event
+        badge = (self.state, self.online, detail)
+        if badge != self._badge:
+            self._badge = badge
+            self.scene.set_status(self.state, online=self.online, detail=detail)
+            self._flush()
+
+    def _to_trail(self, s: Sample) -> None:
+        if s.q is None:
+            return
+        m = self.scene.model
+        x, y = fk(s.q[0], s.q[1], m.l1, m.l2)
+        self.trail.append((s.t, x, y))
+        self._trail_dirty = True
+
+    # --- ticks ------------------------------------------------------------------------------
+
+    def next_wake(self) -> float | None:
+        """When :meth:`tick` has something to do next (monotonic s), None if nothing queued."""
+        nd = self.playout.next_due()
+        if self.pending is not None:
+            held = self.last_pose + 1.0 / self.s.max_pose_hz
+            nd = held if nd is None else min(nd, held)
+        if self._trail_dirty:
+            t = self.last_trail + 1.0 / self.s.trail_hz
+            nd = t if nd is None else min(nd, t)
+        return nd
+
+    def tick(self, now: float) -> bool:
+        """Apply what is due at ``now``; True if a pose was sent."""
+        for s in self.playout.due(now):
+            self._to_trail(s)
+            self.pending = s
+        sent = False
+        with self._atomic():
+            due = self.pending
+            if due is not None and now - self.last_pose >= 1.0 / self.s.max_pose_hz - 1e-9:
+                self.pending = None
+                self._apply(due)
+                self.last_pose = now
+                sent = True
+            if self._trail_dirty and now - self.last_trail >= 1.0 / self.s.trail_hz - 1e-9:
+                self._send_trail()
+                self.last_trail = now
+        if sent:
+            self._flush()
+        return sent
+
+    def _apply(self, s: Sample) -> None:
+        scene, m = self.scene, self.scene.model
+        if s.q is not None:
+            scene.set_pose(*s.q)
+            self.poses_applied += 1
+        target = fk(s.q_ref[0], s.q_ref[1], m.l1, m.l2) if s.q_ref is not None else None
+        scene.set_target(target)
+        if s.state is not None and s.state != self.state:
+            self.state = s.state
+            self._update_badge()
+        self._error_text = self._error(s, target)
+
+    def _error(self, s: Sample, target: tuple[float, float] | None) -> str | None:
+        if s.q is None or s.q_ref is None or target is None:
+            return None
+        m = self.scene.model
+        x, y = fk(s.q[0], s.q[1], m.l1, m.l2)
+        err = math.hypot(target[0] - x, target[1] - y)
+        e1, e2 = (units.to_deg(abs(s.q_ref[i] - s.q[i])) for i in (0, 1))
+        return f"tracking error {units.to_mm(err):.1f} mm  (shoulder {e1:.1f}°, elbow {e2:.1f}°)"
+
+    def _send_trail(self) -> None:
+        self._trail_dirty = False
+        if self.trail:
+            horizon = self.trail[-1][0] - self.s.trail_s
+            while self.trail and self.trail[0][0] < horizon:
+                self.trail.popleft()
+        pts = np.asarray([(x, y) for _, x, y in self.trail]) if self.trail else None
+        self.scene.set_trail(pts)
+        self.scene.set_error(self._error_text)
+
+    # --- asyncio ----------------------------------------------------------------------------
+
+    async def run(self, subscription: Any) -> None:
+        """Consume ``subscription`` (:class:`backend.live.bus.Subscription`) until cancelled."""
+        while True:
+            wake = self.next_wake()
+            now = self.clock()
+            timeout = None if wake is None else max(0.0, wake - now)
+            msg = None
+            if timeout is None or timeout > 0:
+                with contextlib.suppress(TimeoutError):
+                    msg = await subscription.get(timeout)
+            now = self.clock()
+            if msg is not None:
+                try:
+                    self.handle(msg, now)
+                except Exception:  # a malformed message must not end the view
+                    log.exception("viz feed: message dropped")
+            try:
+                self.tick(now)
+            except Exception:
+                log.exception("viz feed: tick failed")
+                await asyncio.sleep(0.05)
