@@ -102,12 +102,14 @@ class Agent:
         ring_capacity: int = 1 << 16,
         outbox: int = 1000,
         prepare: Callable[[str, RobotModel, PatientProfile | None], None] | None = None,
+        stop_grace: float = 3.0,
     ) -> None:
         self.rt = runtime
         self.spool = spool
         self.config = config
         self.capabilities = capabilities
         self.prepare = prepare
+        self.stop_grace = stop_grace
         self.ring = TelemetryRing(ring_capacity, truth)
         runtime.sink = self.ring
         runtime.on_event = self._on_runtime_event
@@ -156,23 +158,50 @@ class Agent:
         if not ack.accepted:
             log.error("hardware did not activate: %s", ack.message)
         self.control.start()
+        link_stop = asyncio.Event()
         tasks = [
             asyncio.create_task(self._pump(), name="pump"),
             asyncio.create_task(self._dispatcher(), name="dispatch"),
-            asyncio.create_task(self.client.run(self._stop), name="link"),
+            asyncio.create_task(self.client.run(link_stop), name="link"),
         ]
         try:
             await self._stop.wait()
         finally:
-            self.control.stop()
+            self.control.stop()  # the valves close first
             with contextlib.suppress(Exception):
                 await self.uplink.spool_new()  # the last samples reach the spool
+                await self._deliver(self.stop_grace)
+            link_stop.set()
+            for t in tasks[:2]:
+                t.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await asyncio.wait_for(tasks[2], 5.0)
             for t in tasks:
                 t.cancel()
-            for t in tasks:
                 with contextlib.suppress(asyncio.CancelledError, Exception):
                     await t
+            self._log_totals()
         return 3 if self.control.crashed else 0
+
+    async def _deliver(self, grace: float) -> None:
+        """At exit: give a live link up to ``grace`` s to take the spool (the rest is replayed
+        by the next run)."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + grace
+        while self.client.status == "connected" and loop.time() < deadline:
+            await self.uplink.apply_acks()
+            if (await asyncio.to_thread(self.spool.stats)).batches == 0:
+                return
+            await asyncio.sleep(0.05)
+
+    def _log_totals(self) -> None:
+        for sid, n in sorted(self.ring.recorded().items()):
+            log.info("telemetry of session %s: %d samples recorded", sid, n)
+        st = self.spool.stats()
+        log.info(
+            "telemetry spool: %d samples in %d batches not yet acknowledged; ring overruns %d",
+            st.samples, st.batches, self.ring.overruns,
+        )  # fmt: skip
 
     def request_stop(self) -> None:
         """Stop the agent (thread-safe): the loop ends after its tick, valves closed."""

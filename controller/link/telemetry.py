@@ -112,6 +112,14 @@ class TelemetryRing:
         a = self._active
         return self._sessions[a] if a >= 0 else None
 
+    def recorded(self) -> dict[str, int]:
+        """Samples recorded so far per session (the next sequence number of each)."""
+        out = dict(self.next_seq)
+        a = self._active
+        if a >= 0:
+            out[self._sessions[a]] = self._next
+        return out
+
     def session_time(self, t: float) -> float:
         """Runtime time ``t`` (s) as seconds since the recorded session's start (``t`` itself
         when no session is recorded)."""

@@ -68,8 +68,9 @@ def test_server_only_messages_and_a_second_welcome_are_rejected(srv: Any, make_r
     srv.run(srv.server.connected.wait(), WAIT)
     srv.send(lambda i: Welcome(id=i, protocol_version=1, server_version="x",
                                heartbeat_interval_s=0.05, heartbeat_timeout_s=0.2))  # fmt: skip
-    from controller.link.telemetry import Segment, make_batches
     import numpy as np
+
+    from controller.link.telemetry import Segment, make_batches
 
     seg = Segment("s", 0, np.zeros((3, 19), dtype=np.float32))
     b = make_batches([seg], lambda: 1)[0]
@@ -126,9 +127,8 @@ def test_nothing_but_welcome_is_accepted_before_the_handshake_ends(tmp_path: Any
     """A server whose first frame is a Job (not a Welcome): refused, nothing executed."""
     import asyncio
 
-    from websockets.asyncio.server import serve
-
     from ctl_link_helpers import Robot
+    from websockets.asyncio.server import serve
 
     async def rogue(ws: Any) -> None:
         await ws.recv()

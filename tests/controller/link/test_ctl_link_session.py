@@ -56,8 +56,9 @@ def test_commands_before_arm_are_refused_and_the_arm_stays_safe(srv: Any, make_r
     assert robot.state == "idle"
     assert not robot.last_duty().any()  # valves closed
     wait_until(
-        lambda: sum(isinstance(m, Event) and "refused" in m.message for m in srv.server.received)
-        >= 5,
+        lambda: (
+            sum(isinstance(m, Event) and "refused" in m.message for m in srv.server.received) >= 5
+        ),
         what="an event per refused command",
     )
 
