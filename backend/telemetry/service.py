@@ -90,6 +90,15 @@ def _normalise(block: SampleBlock) -> SampleBlock:
     return SampleBlock(block.seq[idx], block.t[idx], {k: v[idx] for k, v in block.values.items()})
 
 
+def _aligned(blocks: list[SampleBlock]) -> list[SampleBlock]:
+    """The blocks with the union of their channels (NaN = not measured where one lacks it)."""
+    names = set().union(*(b.values for b in blocks))
+    for b in blocks:
+        for k in names - set(b.values):
+            b.values[k] = np.full(b.n, np.nan)
+    return blocks
+
+
 def _write_chunk(repo: ChunkRepository, session_id: uuid.UUID, block: SampleBlock) -> None:
     repo.add(
         TelemetryChunk(
@@ -150,7 +159,7 @@ def store_batch(
             ):
                 room = CHUNK_MAX - prev.n
                 head = part.select(np.arange(part.n) < room)
-                merged = SampleBlock.concat([decode_chunk(prev.blob), head])
+                merged = SampleBlock.concat(_aligned([decode_chunk(prev.blob), head]))
                 prev.seq_end = int(merged.seq[-1])
                 prev.t_start = float(merged.t.min())
                 prev.t_end = float(merged.t.max())

@@ -234,3 +234,32 @@ def test_channels_catalogue(clients: Any) -> None:
     names = [c["name"] for c in chans]
     assert "q_shoulder" in names and "seq" not in names and "t" not in names
     assert all(c["quantum"] > 0 and c["unit"] for c in chans)
+
+
+def test_merge_with_a_channel_not_measured_in_the_previous_chunk(app: Any, clients: Any) -> None:
+    """A batch longer than a chunk whose last piece never measured a channel, then a batch
+    that continues it and does measure it: appended, nothing lost."""
+    s = _running(clients.a_admin)
+    sid = uuid.UUID(s["id"])
+    from backend.models.clinical import TherapySession
+
+    n1, n2 = CHUNK_MAX + 10, 10
+    p1 = np.full(n1, np.nan)
+    p1[3] = 1000.0  # measured once, in the first piece only
+    first = SampleBlock(np.arange(n1), np.arange(n1) / 500.0,
+                        {"q_shoulder": np.zeros(n1), "p_sh_flex": p1})  # fmt: skip
+    p2 = np.full(n2, np.nan)
+    p2[5] = 2000.0
+    second = SampleBlock(np.arange(n1, n1 + n2), np.arange(n1, n1 + n2) / 500.0,
+                         {"q_shoulder": np.ones(n2), "p_sh_flex": p2})  # fmt: skip
+    with app.state.db.writer() as db:
+        cid = db.get(TherapySession, sid).clinic_id
+        assert store_batch(db, sid, first, clinic_id=cid).chunks_created == 2
+        r = store_batch(db, sid, second, clinic_id=cid)
+        assert r.chunks_extended == 1 and r.stored == n2
+        db.commit()
+        back = load_block(db, cid, sid)
+    assert back.n == n1 + n2
+    p = back.values["p_sh_flex"]
+    assert p[3] == pytest.approx(1000.0) and p[n1 + 5] == pytest.approx(2000.0)
+    assert int(np.isnan(p).sum()) == n1 + n2 - 2
