@@ -12,7 +12,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -23,7 +23,7 @@ from backend.core.security import SCOPES, Principal
 from backend.core.settings import Settings
 
 
-def get_settings_dep(request: Request) -> Settings:
+async def get_settings_dep(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
@@ -42,7 +42,7 @@ def get_principal(request: Request, db: DbSession) -> Principal:
 CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
 
 
-def get_current_user(principal: CurrentPrincipal) -> Principal:
+async def get_current_user(principal: CurrentPrincipal) -> Principal:
     if principal.kind != "user":
         raise PermissionDeniedError("this endpoint is for logged-in users, not API keys")
     return principal
@@ -51,7 +51,7 @@ def get_current_user(principal: CurrentPrincipal) -> Principal:
 CurrentUser = Annotated[Principal, Depends(get_current_user)]
 
 
-def get_admin_user(principal: CurrentUser) -> Principal:
+async def get_admin_user(principal: CurrentUser) -> Principal:
     if not principal.is_admin:
         raise PermissionDeniedError("this endpoint needs the admin role")
     return principal
@@ -60,13 +60,13 @@ def get_admin_user(principal: CurrentUser) -> Principal:
 AdminUser = Annotated[Principal, Depends(get_admin_user)]
 
 
-def require_scope(scope: str) -> Callable[[Principal], Principal]:
+def require_scope(scope: str) -> Callable[[Principal], Awaitable[Principal]]:
     """A dependency passing users and API keys holding ``scope`` (a key of
     :data:`backend.core.security.SCOPES`; unknown scopes fail at import time)."""
     if scope not in SCOPES:
         raise ValueError(f"unknown scope {scope!r}; known: {sorted(SCOPES)}")
 
-    def _check(principal: CurrentPrincipal) -> Principal:
+    async def _check(principal: CurrentPrincipal) -> Principal:  # no I/O: no thread hop
         if not principal.has_scope(scope):
             raise PermissionDeniedError(f"the API key lacks the scope {scope!r}")
         return principal

@@ -59,7 +59,7 @@ class PageParams:
     offset: int = 0
 
 
-def _page_params(
+async def _page_params(
     limit: Annotated[
         int, Query(ge=1, le=MAX_LIMIT, description=f"Page size (max {MAX_LIMIT})")
     ] = DEFAULT_LIMIT,
@@ -86,7 +86,7 @@ def sort_param(allowed: Sequence[str], default: str) -> Any:
     pattern = "^-?(" + "|".join(re.escape(a) for a in allowed) + ")$"
     desc = "Sort field, '-' prefix for descending; one of: " + ", ".join(allowed)
 
-    def _sort(
+    async def _sort(
         sort: Annotated[str, Query(pattern=pattern, description=desc)] = default,
     ) -> SortSpec:
         return SortSpec(field=sort.lstrip("-"), descending=sort.startswith("-"))
