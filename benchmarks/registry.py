@@ -20,6 +20,7 @@ BENCHMARKS: tuple[str, ...] = (
     "api",
     "ingest",
     "estop",
+    "estop_controller",
     "viz",
     "report",
 )

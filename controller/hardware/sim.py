@@ -290,8 +290,10 @@ class SimHardware(HardwareInterface):
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
         now = self._st[lay.S_T]
-        if t < now - 1e-6:
+        if t < now - 1e-6 and now - t >= dt:
             raise ValueError(f"write at t = {t!r} s is before the twin's time {now!r} s")
+        # (a window that began less than dt before the twin's time: a wall-clock loop's tick
+        # after a late one; the command applies from the twin's time to t + dt)
         if t > now + _TIME_TOL:
             self._advance(t, self._duty)
         self._duty = duty

@@ -222,3 +222,23 @@ def test_uplink_spools_before_sending_and_caps_acks_at_what_was_sent(tmp_path: P
         spool.close()
 
     asyncio.run(scenario())
+
+
+def test_the_twin_takes_a_wall_clock_tick_that_follows_a_late_one() -> None:
+    """A late tick integrates the twin to its start + dt; the next tick, on its deadline,
+    begins before that: the twin applies it from its own time (less than dt of overlap), and
+    still refuses a window entirely in the past."""
+    from controller.hardware import make_hardware
+    from controller.hardware.interface import ValveCommand
+
+    hw = make_hardware("sim", seed=1)
+    hw.configure()
+    hw.activate()
+    closed = ValveCommand(np.zeros(8))
+    hw.read(0.0, 0.002)
+    hw.write(0.0, 0.002, closed)
+    hw.write(0.0031, 0.002, closed)  # late by 1.1 ms: twin now at 5.1 ms
+    hw.write(0.004, 0.002, closed)  # on its deadline: overlaps 1.1 ms
+    assert hw.t == pytest.approx(0.006)  # type: ignore[attr-defined]
+    with pytest.raises(ValueError, match="before the twin's time"):
+        hw.write(0.001, 0.002, closed)
