@@ -12,9 +12,9 @@ import logging
 import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from pathlib import Path
 from typing import Any
 
+import anyio.to_thread
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.utils import get_openapi
@@ -42,6 +42,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # fewer threads than anyio's 40: less GIL thrash, shorter latency tail under load
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.worker_threads
         if settings.auto_migrate:
             from backend.core.migrate import upgrade
 
@@ -98,7 +100,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics=app.state.metrics,
         route_limits=route_limits,
     )
-    _mount_spa(app, settings.static_dir)
+    from backend.spa import mount_spa
+
+    mount_spa(app, settings.static_dir)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     route_limits.extend(_route_body_limits(ROUTERS, API_PREFIX))
     return app
@@ -118,15 +122,6 @@ def _route_body_limits(routers: list[Any], prefix: str) -> list[tuple[re.Pattern
                 regex, _, _ = compile_path(prefix + route.path)
                 out.append((regex, int(limit)))
     return out
-
-
-def _mount_spa(app: FastAPI, static_dir: Path | None) -> None:
-    """Serve the built SPA (``static_dir``, default ``frontend/dist``) at ``/`` when it exists."""
-    dist = static_dir or Path(__file__).resolve().parents[1] / "frontend" / "dist"
-    if (dist / "index.html").is_file():
-        from fastapi.staticfiles import StaticFiles
-
-        app.mount("/", StaticFiles(directory=dist, html=True), name="spa")
 
 
 def _openapi(app: FastAPI) -> dict[str, Any]:

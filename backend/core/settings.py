@@ -65,6 +65,9 @@ class Settings(BaseSettings):
     argon2_memory_kib: int = Field(default=65536, ge=8)
     argon2_parallelism: int = Field(default=1, ge=1)
     redis_url: str | None = None
+    worker_threads: int = Field(
+        default=16, ge=1, le=200, description="Threads running sync endpoints (anyio limiter)"
+    )
     static_dir: Path | None = Field(
         default=None, description="Built SPA to serve at / (default: frontend/dist if built)"
     )
