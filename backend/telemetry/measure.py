@@ -13,13 +13,15 @@ empty PostgreSQL database), one clinic, patient, exercise and running session, t
    through the real app and an API key, default 4 channels and all 26, ``max_points`` 1000),
    median of 5 runs after one warm-up, and the service call alone.
 
-Timings depend on the machine and its load; they are reported, never asserted.
+Timings depend on the machine and its load (reported as ``load_average_1min``); wall-clock and
+process-CPU times are both given; they are reported, never asserted.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import tempfile
 import time
@@ -31,14 +33,17 @@ import numpy as np
 __all__ = ["measure"]
 
 
-def _median_ms(fn: Any, runs: int = 5) -> float:
+def _median_ms(fn: Any, runs: int = 5) -> tuple[float, float]:
+    """Median wall-clock and process-CPU milliseconds of ``fn()`` (after one warm-up). The CPU
+    figure counts every thread of this process, so it is less sensitive to other load."""
     fn()
-    out = []
+    wall, cpu = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        out.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(out)
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def measure(
@@ -89,6 +94,7 @@ def measure(
     piece_s = 60.0
     n_total = 0
     ingest_s = 0.0
+    ingest_cpu = 0.0
     batches = 0
     pieces = max(1, round(minutes * 60.0 / piece_s))
     for k in range(pieces):
@@ -97,11 +103,12 @@ def measure(
             m = np.zeros(block.n, dtype=bool)
             m[a : a + batch] = True
             part = block.select(m)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             with db.writer() as s:
                 store_batch(s, sid, part, clinic_id=cid)
                 s.commit()
             ingest_s += time.perf_counter() - t0
+            ingest_cpu += time.process_time() - c0
             batches += 1
         n_total += block.n
     with db.reader() as s:
@@ -117,6 +124,7 @@ def measure(
         "batches": batches,
         "batch_samples": batch,
         "ingest_ms_per_batch": ingest_s / batches * 1e3,
+        "ingest_cpu_ms_per_batch": ingest_cpu / batches * 1e3,
         "ingest_samples_per_s": samples / ingest_s,
     }
     client = TestClient(app)
@@ -131,9 +139,11 @@ def measure(
     four = {"max_points": 1000}
     every = {"max_points": 1000, "channels": ",".join(DATA_CHANNELS)}
     window = {"max_points": 1000, "t_from": 600.0, "t_to": 660.0}
-    out["http_query_ms_4_channels"] = _median_ms(lambda: http(four))
-    out["http_query_ms_all_channels"] = _median_ms(lambda: http(every))
-    out["http_query_ms_60s_window_4_channels"] = _median_ms(lambda: http(window))
+    for name, params in (("4_channels", four), ("all_channels", every),
+                         ("60s_window_4_channels", window)):  # fmt: skip
+        wall, cpu = _median_ms(lambda p=params: http(p))
+        out[f"http_query_ms_{name}"] = wall
+        out[f"http_query_cpu_ms_{name}"] = cpu
     res = http(four)
     out["points_per_channel"] = max(len(c["t"]) for c in res["channels"])
     names = [c["name"] for c in res["channels"]]
@@ -142,7 +152,8 @@ def measure(
         with db.reader() as s:
             query_window(s, cid, sid, channels=names, max_points=1000)
 
-    out["service_query_ms_4_channels"] = _median_ms(service)
+    out["service_query_ms_4_channels"], out["service_query_cpu_ms_4_channels"] = _median_ms(service)
+    out["load_average_1min"] = os.getloadavg()[0]
     client.close()
     db.dispose()
     if url.startswith("sqlite"):
