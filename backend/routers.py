@@ -53,3 +53,15 @@ ROUTERS.append(live_router)
 from backend.viz.router import router as viz_router  # noqa: E402
 
 ROUTERS.append(viz_router)
+
+# --- issue 8: reports, exports, FHIR, ROM assessment, clinic webhooks ---------------------------
+from backend.reports.router import router as reports_router  # noqa: E402
+from backend.reports.router import webhooks_router  # noqa: E402
+
+ROUTERS.append(reports_router)
+ROUTERS.append(webhooks_router)
+
+# --- issue 7: the therapist console's exercise designer (read-only workspace drawing) ----------
+from backend.designer import router as designer_router  # noqa: E402
+
+ROUTERS.append(designer_router)

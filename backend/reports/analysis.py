@@ -58,7 +58,7 @@ ACTIVE_MODES = frozenset({"active-constrained", "active-assistive"})
 #: checks that both agree).
 RUNTIME_STATE_CODES: dict[str, int] = {
     "idle": 0, "armed": 1, "running": 2, "paused": 3, "holding": 4, "estopped": 5, "fault": 6,
-}  # fmt: skip
+}
 _JOINTS = ("shoulder", "elbow")
 
 
@@ -109,10 +109,10 @@ def stop_intervals_from_events(
             if open_at is not None:
                 out.append((open_at[0], t, open_at[1]))
             open_at = (t, "estopped" if e.kind == "estop" else "holding")
-        elif e.kind == "state_change" and open_at is not None:
-            if (e.data or {}).get("to") == "running":
-                out.append((open_at[0], t, open_at[1]))
-                open_at = None
+        elif (e.kind == "state_change" and open_at is not None
+              and (e.data or {}).get("to") == "running"):
+            out.append((open_at[0], t, open_at[1]))
+            open_at = None
     if open_at is not None:
         out.append((open_at[0], max(t_end, open_at[0]), open_at[1]))
     return out
@@ -175,7 +175,7 @@ def _segments(
             cp = checkpoints_from_spec(ctx.spec, model, ctx.envelope)
         except (ValueError, TypeError) as exc:
             notes.append(f"the exercise could not be planned again ({exc!s:.200}); "
-                         "movements found from the speed instead")  # fmt: skip
+                         "movements found from the speed instead")
         else:
             if float(np.hypot(*(cp.far - cp.start))) > 2 * checkpoint_tolerance(cp):
                 return segment_by_checkpoints(p_ref, running, cp), "spec", cp.repetitions
@@ -243,12 +243,12 @@ def analyse_block(block: SampleBlock, ctx: SessionContext | None = None) -> dict
     notes: list[str] = []
     info: dict[str, Any] = {"samples": block.n, "mode": ctx.mode, "notes": notes}
     out: dict[str, Any] = {"analysis_version": ANALYSIS_VERSION, "info": info, "session": {},
-                           "repetitions": []}  # fmt: skip
+                           "repetitions": []}
     q_all = _cols(block, "q")
     if block.n < 10 or q_all is None:
         notes.append("no joint-angle telemetry to analyse")
         info.update(rate_hz=None, duration_s=None, segmentation="none", stop_source="none",
-                    twin_only_present=False)  # fmt: skip
+                    twin_only_present=False)
         return out
     finite = np.isfinite(q_all).all(axis=1)
     if not bool(finite.all()):
@@ -281,11 +281,11 @@ def analyse_block(block: SampleBlock, ctx: SessionContext | None = None) -> dict
     active_mode = ctx.mode in ACTIVE_MODES
     run: slice | np.ndarray = slice(None) if bool(running.all()) else np.flatnonzero(running)
     whole = _window_metrics(run, t, fs, q, qf, qd, p, speed, q_ref, p_ref, active_mode,  # type: ignore[arg-type]
-                            per_rep=False)  # fmt: skip
+                            per_rep=False)
     for k in ("rms_error_shoulder", "rms_error_elbow", "max_error_shoulder", "max_error_elbow",
               "rms_error_cartesian", "max_error_cartesian", "rom_shoulder_min", "rom_shoulder_max",
               "rom_shoulder", "rom_elbow_min", "rom_elbow_max", "rom_elbow", "mean_speed",
-              "peak_speed", "path_length", "drive_share"):  # fmt: skip
+              "peak_speed", "path_length", "drive_share"):
         sess[k] = whole.get(k)
     segs, how, prescribed = _segments(ctx, model, p_ref, speed, fs, running, notes)
     info["segmentation"] = how
@@ -294,14 +294,14 @@ def analyse_block(block: SampleBlock, ctx: SessionContext | None = None) -> dict
         if s.end - s.start < 3:
             continue
         rm = _window_metrics(slice(s.start, s.end), t, fs, q, qf, qd, p, speed, q_ref, p_ref,
-                             active_mode)  # fmt: skip
+                             active_mode)
         reps.append({"index": idx, "t_start": float(t[s.start]), "t_end": float(t[s.end - 1]),
-                     "complete": s.complete, "metrics": rm})  # fmt: skip
+                     "complete": s.complete, "metrics": rm})
     done = [r for r in reps if r["complete"]]
     sess["repetitions_completed"] = len(done)
     sess["repetitions_prescribed"] = prescribed
     for k in ("movement_time", "path_length_ratio", "initial_direction_error", "velocity_peaks",
-              "sparc", "ldlj"):  # fmt: skip
+              "sparc", "ldlj"):
         sess[k] = _median([r["metrics"].get(k) for r in done])
     q_true = _cols(block, "q_true")
     info["twin_only_present"] = q_true is not None and bool(np.isfinite(q_true).all())

@@ -98,7 +98,7 @@ def _joint_defs() -> list[MetricDef]:
             MetricDef(f"max_error_{j}", f"Maximum tracking error, {j}",
                       f"Largest absolute commanded minus measured {what} joint angle in the "
                       "running state.", "angle", better="lower"),
-        ]  # fmt: skip
+        ]
     for j in _J:
         out += [
             MetricDef(f"rom_{j}_min", f"Lowest {j} angle reached",
@@ -109,7 +109,7 @@ def _joint_defs() -> list[MetricDef]:
                       "state.", "angle"),
             MetricDef(f"rom_{j}", f"Range of motion reached, {j}",
                       f"Highest minus lowest {j} angle reached.", "angle", better="higher"),
-        ]  # fmt: skip
+        ]
     return out
 
 
@@ -188,5 +188,5 @@ METRICS: tuple[MetricDef, ...] = (
     MetricDef("true_rms_error_elbow", "True tracking error RMS, elbow (twin only)",
               "RMS of commanded minus TRUE elbow angle (digital twin only).", "angle",
               per_rep=False, twin_only=True),
-)  # fmt: skip
+)
 METRIC_BY_KEY: dict[str, MetricDef] = {m.key: m for m in METRICS}

@@ -157,7 +157,7 @@ def _left_start(
     away = np.flatnonzero((d > 2 * tol) & active[i:])
     if away.shape[0] == 0:
         return None
-    near = np.flatnonzero((d[: away[0]] <= tol))
+    near = np.flatnonzero(d[: away[0]] <= tol)
     return i + (int(near[-1]) if near.shape[0] else int(away[0]))
 
 
