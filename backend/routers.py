@@ -65,8 +65,3 @@ ROUTERS.append(webhooks_router)
 from backend.designer import router as designer_router  # noqa: E402
 
 ROUTERS.append(designer_router)
-
-# --- issue 7: the therapist console's exercise designer (read-only workspace drawing) ----------
-from backend.designer import router as designer_router  # noqa: E402
-
-ROUTERS.append(designer_router)
