@@ -26,6 +26,7 @@ import contextlib
 import itertools
 import json
 import sqlite3
+import ssl
 import threading
 import time
 import uuid
@@ -145,17 +146,20 @@ class FakeServer:
         self.robot: ServerConnection | None = None
         self.port = 0
         self._server: Server | None = None
+        self._tls: ssl.SSLContext | None = None
         self._pending: dict[int, asyncio.Future[Message]] = {}
         self._send_lock: asyncio.Lock | None = None
         self.connected = asyncio.Event()
 
     # ------------------------------------------------------------------ lifecycle
 
-    async def start(self, port: int = 0) -> None:
+    async def start(self, port: int = 0, tls: ssl.SSLContext | None = None) -> None:
+        """Listen on 127.0.0.1 (``tls``: wss:// with that server context)."""
         self._send_lock = asyncio.Lock()
+        self._tls = tls
         self._server = await serve(
             self._handler, "127.0.0.1", port, max_size=None, ping_interval=None,
-            compression=None,
+            compression=None, ssl=tls,
         )  # fmt: skip
         self.port = port or self._server.sockets[0].getsockname()[1]
 
@@ -177,6 +181,8 @@ class FakeServer:
 
     @property
     def url(self) -> str:
+        if self._tls is not None:
+            return f"wss://localhost:{self.port}/api/v1/robots/link"
         return f"ws://127.0.0.1:{self.port}/api/v1/robots/link"
 
     # ------------------------------------------------------------------ the robot's link
@@ -326,8 +332,8 @@ class ServerThread:
     def run(self, coro: Coroutine[Any, Any, T], timeout: float = 30.0) -> T:
         return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
 
-    def start(self, port: int = 0) -> int:
-        self.run(self.server.start(port))
+    def start(self, port: int = 0, tls: ssl.SSLContext | None = None) -> int:
+        self.run(self.server.start(port, tls))
         return self.server.port
 
     def call(self, build: Callable[[int], Message], timeout: float = 10.0) -> Message:
