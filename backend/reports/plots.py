@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.dates import AutoDateLocator, ConciseDateFormatter
 from matplotlib.figure import Figure
 
 from backend.reports.analysis import FILTER_FC
@@ -104,6 +105,15 @@ def session_figures(block: SampleBlock, result: dict[str, Any], model: RobotMode
     return out
 
 
+def _date_axis(ax: Any) -> None:
+    lo, hi = ax.get_xlim()
+    if hi - lo < 1e-3:  # one date (or several within a minute): matplotlib's default axis
+        return
+    loc = AutoDateLocator(maxticks=5)
+    ax.xaxis.set_major_locator(loc)
+    ax.xaxis.set_major_formatter(ConciseDateFormatter(loc))
+
+
 def _dates(points: list[dict[str, Any]]) -> list[dt.datetime]:
     return [dt.datetime.fromisoformat(p["date"].replace("Z", "+00:00")) for p in points]
 
@@ -127,8 +137,7 @@ def progress_figures(report: dict[str, Any]) -> list[Plot]:
         if tr and tr["points"]:
             ax.plot(_dates(tr["points"]), [p["value"] for p in tr["points"]], "o-",
                     color=_MEAS, ms=2.5, lw=0.8)
-        for lab in ax.get_xticklabels():
-            lab.set_rotation(30)
+            _date_axis(ax)
     fig.suptitle("Robot metrics per session")
     fig.tight_layout()
     out.append(("Robot metrics per session", _png(fig)))
@@ -159,8 +168,8 @@ def progress_figures(report: dict[str, Any]) -> list[Plot]:
     for ax in (a_fma, a_mas, a_pain):
         ax.tick_params(labelsize=6)
         ax.grid(alpha=0.3)
-        for lab in ax.get_xticklabels():
-            lab.set_rotation(30)
+        if ax.lines:
+            _date_axis(ax)
     fig.tight_layout()
     out.append(("Clinical scales", _png(fig)))
 

@@ -92,7 +92,7 @@ def _trend(key: str, points: list[tuple[dt.datetime, float]]) -> dict[str, Any]:
     slope = None
     if len(points) >= 2:
         days = np.array([(d - points[0][0]).total_seconds() / 86400.0 for d, _ in points])
-        if float(np.ptp(days)) > 0:
+        if float(np.ptp(days)) >= 1.0:  # a slope over less than a day is noise
             slope = float(np.polyfit(days, vals, 1)[0] * 7.0)
     out["slope_per_week"] = slope
     if slope is None or m.better is None or slope == 0:

@@ -110,9 +110,10 @@ def segment_by_checkpoints(
         return cache[key]
 
     def closest(d: FloatArray, a: int, b: int, last: bool) -> int:
-        """In run [a, b): the last (or first) sample within 1 mm of the run's closest one."""
+        """In run [a, b): the last (or first) sample within 0.1 mm of the run's closest one
+        (a rest at the point is a plateau: its last sample starts, its first ends)."""
         seg = d[a:b]
-        idx = np.flatnonzero(seg <= float(seg.min()) + 1e-3)
+        idx = np.flatnonzero(seg <= float(seg.min()) + 1e-4)
         return a + int(idx[-1] if last else idx[0])
 
     out: list[Segment] = []
