@@ -166,7 +166,7 @@ def _transition_route(action: SessionAction) -> None:
         methods=["POST"],
         response_model=SessionRead,
         summary=f"{action.value.capitalize()} a session ({_DESCRIPTIONS[action]})",
-        responses=problem_responses(404, 409),
+        responses=problem_responses(404, 409, 503),  # 503: the robot did not answer in time
     )
 
 
