@@ -42,6 +42,11 @@ class TimeLaw(ABC):
     def scaled(self, k: float) -> TimeLaw:
         """The same profile ``k`` times slower (k > 0)."""
 
+    @property
+    @abstractmethod
+    def breakpoints(self) -> FloatArray:
+        """Times (s) where the profile's speed or acceleration peaks or its pieces meet."""
+
 
 class MinJerk(TimeLaw):
     """Minimum-jerk profile over ``length`` in ``duration`` s. Peak speed 1.875 L/T, peak
@@ -73,6 +78,11 @@ class MinJerk(TimeLaw):
 
     def scaled(self, k: float) -> MinJerk:
         return MinJerk(self.length, self.duration * k)
+
+    @property
+    def breakpoints(self) -> FloatArray:
+        r = math.sqrt(3.0) / 6.0  # acceleration peaks at u = 1/2 -+ sqrt(3)/6
+        return self.duration * np.array([0.0, 0.5 - r, 0.5, 0.5 + r, 1.0])
 
 
 class DoubleS(TimeLaw):
@@ -133,3 +143,8 @@ class DoubleS(TimeLaw):
 
     def scaled(self, k: float) -> DoubleS:
         return DoubleS(self.length, self.v / k, self.a / k**2, self.j / k**3)
+
+    @property
+    def breakpoints(self) -> FloatArray:
+        out: FloatArray = self._t0.copy()
+        return out

@@ -58,8 +58,10 @@ PLAN_SINGULAR_MARGIN = math.radians(5.0)
 _FIT_SINGULAR_MARGIN = math.radians(4.5)
 _MARGIN = 1e-3  # relative head-room the fit leaves when it stretches a law
 _GRID_MIN, _GRID_MAX = 1001, 40001
+_GRID_DT = 0.01  # s: the fit's grid is at least this fine in time (up to _GRID_MAX points)
+_CURVE_SHARE = 0.8  # of the acceleration limit the cruise speed may use on curves
 _TIGHT_RADIUS = 0.01  # m or rad: a plan note says the path turns tightly
-_REFINE_PEAKS, _REFINE_POINTS = 16, 33  # local maxima refined per ratio, points across each
+_REFINE_PEAKS, _REFINE_POINTS = 64, 65  # local maxima refined per ratio, points across each
 _RES = {"cartesian": 2e-4, "joint": 5e-4}  # grid step along the curve, m or rad
 
 PHASE_OUT, PHASE_BACK, PHASE_REST = 0, 1, 2
@@ -172,9 +174,10 @@ def _ratio_arrays(
     model: RobotModel,
     lim: Limits,
     t: FloatArray,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Per-sample (speed, acceleration, jerk) ratios of value to limit at times ``t`` (N,),
-    each the max over the end effector and both joints."""
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Per-sample (speed, acceleration, jerk, velocity-product acceleration) ratios of value to
+    limit at times ``t`` (N,), each the max over the end effector and both joints. The last is
+    the acceleration the path's curvature alone demands at that speed (p'' sd^2, q'' sd^2)."""
     s, sd, sdd, sddd = law.eval(t)
     pp = _points(curve, space, branch, model, s)
     sdc, sddc = sd[:, None], sdd[:, None]
@@ -182,38 +185,48 @@ def _ratio_arrays(
     ra = np.linalg.norm(pp.p2 * sdc**2 + pp.p1 * sddc, axis=1) / lim.ee_acceleration
     v_j = np.max(np.abs(pp.q1) * np.abs(sdc), axis=1) / lim.joint_speed
     a_j = np.max(np.abs(pp.q2 * sdc**2 + pp.q1 * sddc), axis=1) / lim.joint_acceleration
+    rn = np.linalg.norm(pp.p2, axis=1) * sd**2 / lim.ee_acceleration
+    n_j = np.max(np.abs(pp.q2), axis=1) * sd**2 / lim.joint_acceleration
     if space == "cartesian":
         ok = pp.reachable & (singularity_distance(pp.q) >= _FIT_SINGULAR_MARGIN)
         rv = np.where(ok, np.maximum(rv, v_j), rv)
         ra = np.where(ok, np.maximum(ra, a_j), ra)
+        rn = np.where(ok, np.maximum(rn, n_j), rn)
         rj = np.abs(sddd) * np.linalg.norm(pp.p1, axis=1) / lim.ee_jerk
     else:
-        rv, ra = np.maximum(rv, v_j), np.maximum(ra, a_j)
+        rv, ra, rn = np.maximum(rv, v_j), np.maximum(ra, a_j), np.maximum(rn, n_j)
         rj = np.abs(sddd) * np.max(np.abs(pp.q1), axis=1) / lim.joint_jerk
-    return rv, ra, rj
+    return rv, ra, rj, rn
 
 
 def _ratios(
     law: TimeLaw, curve: Curve, space: Space, branch: int, model: RobotModel, lim: Limits
-) -> tuple[float, float, float]:
-    """(speed, acceleration, jerk) ratios of peak value to limit along the law.
+) -> tuple[float, float, float, float]:
+    """(speed, acceleration, jerk, velocity-product acceleration) ratios of peak value to
+    limit along the law (see :func:`_ratio_arrays`).
 
     Evaluated on a fine time grid plus the times of the curve's features (knots and curvature
     peaks), then refined around them and the largest local maxima so that narrow peaks
     (tight turns of a spline) are not missed between grid points."""
     res = _RES[space]
-    n = int(min(max(curve.length / res, _GRID_MIN), _GRID_MAX))
+    n = int(min(max(curve.length / res, law.duration / _GRID_DT, _GRID_MIN), _GRID_MAX))
     t = np.linspace(0.0, law.duration, n)
     s, sd, _, _ = law.eval(t)
     tk = _times_of(law, curve.features[1:-1], t, s, sd)
-    if tk.size:
-        t = np.unique(np.concatenate((t, tk)))
+    tb = law.breakpoints
+    t = np.unique(np.concatenate((t, tk, tb)))
     arrays = _ratio_arrays(law, curve, space, branch, model, lim, t)
-    # Refine around the largest local maxima of the speed and acceleration ratios, and around
-    # every knot (tight turns of splines peak next to their waypoints).
-    centres: list[npt.NDArray[np.intp]] = [np.searchsorted(t, tk)]
+    # Refine around: the law's breakpoints (its acceleration peaks), the curve's features
+    # (tight turns of splines peak next to their waypoints) where either ratio is at least
+    # half its maximum, and the largest local maxima of the speed and acceleration ratios.
+    fi = np.searchsorted(t, tk)
+    big = np.zeros(fi.shape, dtype=bool)
+    for r in arrays[:2]:
+        big |= r[fi] >= 0.5 * float(np.max(r))
+    centres: list[npt.NDArray[np.intp]] = [fi[big], np.searchsorted(t, tb)]
     for r in arrays[:2]:
         interior = np.flatnonzero((r[1:-1] >= r[:-2]) & (r[1:-1] >= r[2:])) + 1
+        interior = interior[r[interior] >= 0.5 * float(np.max(r))]
         centres.append(interior[np.argsort(r[interior])[-_REFINE_PEAKS:]])
         centres.append(np.array([int(np.argmax(r))]))
     idx = np.unique(np.concatenate(centres).astype(np.int64))
@@ -222,10 +235,10 @@ def _ratios(
     frac = np.linspace(0.0, 1.0, _REFINE_POINTS)
     tf = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
     fine = _ratio_arrays(law, curve, space, branch, model, lim, tf)
-    rv, ra, rj = (
+    rv, ra, rj, rn = (
         max(float(np.max(c)), float(np.max(f))) for c, f in zip(arrays, fine, strict=True)
     )
-    return rv, ra, rj
+    return rv, ra, rj, rn
 
 
 def _fit(
@@ -243,7 +256,7 @@ def _fit(
     big_l = curve.length
     law: TimeLaw
     if profile == "min_jerk":
-        rv, ra, rj = _ratios(MinJerk(big_l, 1.0), curve, space, branch, model, lim)
+        rv, ra, rj, _ = _ratios(MinJerk(big_l, 1.0), curve, space, branch, model, lim)
         dur = max(rv, math.sqrt(ra), rj ** (1.0 / 3.0)) * (1.0 + _MARGIN)
         law = MinJerk(big_l, dur)
     else:
@@ -252,15 +265,21 @@ def _fit(
         else:
             v, a, j = lim.joint_speed, lim.joint_acceleration, lim.joint_jerk
         law = DoubleS(big_l, v, a, j)
-        for _ in range(4):
-            rv, ra, rj = _ratios(law, curve, space, branch, model, lim)
+        # Re-shape: the cruise speed answers the speed limits and the curvature's share of the
+        # acceleration (kept to _CURVE_SHARE of the limit so that speeding up and slowing
+        # down keep some); the acceleration and jerk of the S-curve answer the rest.
+        for _ in range(5):
+            rv, ra, rj, rn = _ratios(law, curve, space, branch, model, lim)
             if rv <= 1.0 and ra <= 1.0 and rj <= 1.0:
                 break
-            v = v / rv if rv > 1.0 else v
-            a = a / ra if ra > 1.0 else a
-            j = j / rj if rj > 1.0 else j
+            kv = max(rv, math.sqrt(rn / _CURVE_SHARE) if ra > 1.0 else 0.0)
+            if kv > 1.0:
+                v = v / (kv * (1.0 + _MARGIN)) if kv > rv else v / kv
+            elif ra > 1.0:
+                a = a / (ra * (1.0 + _MARGIN))
+            j = j / (rj * (1.0 + _MARGIN)) if rj > 1.0 else j
             law = DoubleS(big_l, v, a, j)
-        rv, ra, rj = _ratios(law, curve, space, branch, model, lim)
+        rv, ra, rj, _ = _ratios(law, curve, space, branch, model, lim)
         k = max(rv, math.sqrt(ra), rj ** (1.0 / 3.0))
         if k > 1.0:
             law = law.scaled(k * (1.0 + _MARGIN))

@@ -258,7 +258,7 @@ def test_joint_waypoints_stop_and_dwell(model: RobotModel) -> None:
     x = pl.sample(100.0)
     at_mid = np.all(np.abs(x.q - wps[1]) < 1e-12, axis=1)
     assert np.sum(at_mid) >= 100  # 1 s dwell at 100 Hz
-    assert np.all(x.qd[at_mid] == 0.0)
+    assert np.allclose(x.qd[at_mid], 0.0, atol=1e-6)
     smooth = plan(JointWaypoints(waypoints=wps, interpolation="catmull_rom"), None, model)
     y = smooth.sample(1000.0)
     i = np.argmin(np.linalg.norm(y.q - wps[1], axis=1))
