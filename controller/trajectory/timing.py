@@ -15,6 +15,10 @@ acceleration, jerk) so that only the binding limit slows it. Joint limits are no
 within :data:`PLAN_SINGULAR_MARGIN` of a singularity or outside the workspace (the feasibility
 check reports those regions instead of the planner stretching the whole exercise).
 
+The fit is numerical (a fine grid refined around curvature peaks, knots and the law's
+breakpoints); the property tests find sampled values within 0.2 % of the limits. The speed
+profile has one shape per curve, so a single tight turn slows the whole curve.
+
 The limits are the smallest of the timing caps, the robot's and the patient's envelope.
 Cartesian paths follow the elbow branch of their start point and never switch. Everything
 is evaluated in closed form, so sampling at any rate gives the same values at the same times.
