@@ -19,6 +19,7 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.utils import get_openapi
 from starlette.middleware.trustedhost import TrustedHostMiddleware
+from starlette.routing import Match, Mount
 
 from backend.core.db import Database
 from backend.core.errors import PROBLEM_MEDIA_TYPE, FieldError, Problem, install_error_handlers
@@ -102,7 +103,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     from backend.spa import mount_spa
 
-    mount_spa(app, settings.static_dir)
+    if mount_spa(app, settings.static_dir):
+        _keep_api_paths_out_of_the_spa(app)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     route_limits.extend(_route_body_limits(ROUTERS, API_PREFIX))
     return app
@@ -122,6 +124,25 @@ def _route_body_limits(routers: list[Any], prefix: str) -> list[tuple[re.Pattern
                 regex, _, _ = compile_path(prefix + route.path)
                 out.append((regex, int(limit)))
     return out
+
+
+class _FallbackMount(Mount):
+    """A mount at ``/`` that never claims the API's paths: otherwise its full match would win
+    over a route's partial match and a wrong method on an API path would answer 404, not 405."""
+
+    def matches(self, scope: Any) -> tuple[Match, Any]:
+        from backend.spa import RESERVED_PREFIXES
+
+        if str(scope.get("path", "")).startswith(RESERVED_PREFIXES):
+            return Match.NONE, {}
+        return super().matches(scope)
+
+
+def _keep_api_paths_out_of_the_spa(app: FastAPI) -> None:
+    routes = app.router.routes
+    for i, route in enumerate(routes):
+        if isinstance(route, Mount) and route.name == "spa" and route.path == "":
+            routes[i] = _FallbackMount("", app=route.app, name="spa")
 
 
 def _openapi(app: FastAPI) -> dict[str, Any]:
