@@ -62,7 +62,8 @@ def make_robot(app: FastAPI, clinic_id: uuid.UUID, serial: str | None = None) ->
     from backend.robots.service import create_robot
 
     with app.state.db.writer() as s:
-        robot, _ = create_robot(s, clinic_id, RobotCreate(serial=serial or f"PA-{uuid.uuid4().hex[:8]}"))
+        serial = serial or f"PA-{uuid.uuid4().hex[:8]}"
+        robot, _ = create_robot(s, clinic_id, RobotCreate(serial=serial))
         s.commit()
         return str(robot.id)
 

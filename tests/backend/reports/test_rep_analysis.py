@@ -4,6 +4,8 @@ the active-mode drive share, the fallbacks."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -47,7 +49,7 @@ def test_repetitions_follow_the_exercise_geometry(block: SampleBlock) -> None:
         assert rep["metrics"]["path_length_ratio"] == pytest.approx(1.0, abs=0.02)
         assert rep["metrics"]["mean_speed"] == pytest.approx(0.06, rel=0.1)
     # consecutive repetitions share their boundary sample
-    for a, b in zip(done, done[1:], strict=False):
+    for a, b in itertools.pairwise(done):
         assert b["t_start"] == pytest.approx(a["t_end"], abs=0.01)
     assert s["drive_share"] is None  # passive: the robot drives
     for key, value in s.items():

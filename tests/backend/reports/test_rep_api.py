@@ -174,8 +174,9 @@ def test_progress_report_trends_scales_adherence_and_pdf(
     sc = scenario(app, c, world.a.id, family_name="Progressfamily")
     today = dt.datetime.now(dt.UTC).date()
     ok(c.post("/api/v1/plans", json={
-        "patient_id": sc.patient["id"], "name": "Four weeks", "start_date":
-        (today - dt.timedelta(days=13)).isoformat(), "end_date": (today + dt.timedelta(days=14)).isoformat(),
+        "patient_id": sc.patient["id"], "name": "Four weeks",
+        "start_date": (today - dt.timedelta(days=13)).isoformat(),
+        "end_date": (today + dt.timedelta(days=14)).isoformat(),
         "items": [{"exercise_id": sc.exercise["id"], "sessions_per_week": 3}]}), 201)
     for k in range(3):
         run_session(app, c, sc, world.a.id, seconds=12.0, seed=10 + k, pain=(4 - k, 3 - k))
@@ -206,7 +207,7 @@ def test_progress_report_trends_scales_adherence_and_pdf(
     assert bad.status_code == 422 and bad.json()["field"] == "query.date_to"
     pdf = c.get(f"/api/v1/patients/{pid}/report.pdf")
     assert pdf.status_code == 200
-    text, pages, images = _pdf_text(pdf.content)
+    text, _, images = _pdf_text(pdf.content)
     assert "Progressfamily" in text and "Progress report" in text
     assert "3 of 6 sessions" in text and today.isoformat() in text
     assert images >= 3  # metric trends, clinical scales, adherence
