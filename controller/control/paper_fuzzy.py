@@ -9,6 +9,10 @@ command (NL -> NL ... PL -> PL) and the extension-couple command, the mirrored o
 exhaust valve (negative) at that duty. No feed-forward, no integrator, no rate term: nothing
 the paper does not describe.
 
+``error_scale`` (per joint, default 1) multiplies the error before fuzzification, i.e. shrinks
+the input universe and every set of Figure 8 by that factor: the figure is not in the paper's
+text, so its scale is a free design choice (docs/controllers.md shows its effect).
+
 When the rule file defines only the flexion output, the extension command is its mirror,
 -u_flex (identical to Table 3's mirrored sets on a symmetric output universe).
 """
@@ -85,8 +89,14 @@ class PaperFuzzyController(Controller):
 
     name = "paper-fuzzy"
 
-    def __init__(self, rule_file: str | Path = "paper") -> None:
+    def __init__(
+        self, rule_file: str | Path = "paper", error_scale: tuple[float, float] = (1.0, 1.0)
+    ) -> None:
+        for v in error_scale:
+            if not (np.isfinite(v) and v > 0.0):
+                raise ValueError(f"error_scale must be two positive numbers, got {error_scale}")
         self._eval = joint_evaluators(rule_file)
+        self.error_scale = error_scale
         self._u = np.zeros(4)
 
     def reset(self, q: FloatArray) -> None:
@@ -95,7 +105,7 @@ class PaperFuzzyController(Controller):
     def update(self, inp: ControlInput) -> FloatArray:
         u = self._u
         for j in (0, 1):
-            uf, ue = self._eval[j](float(inp.q_ref[j] - inp.q[j]))
+            uf, ue = self._eval[j](self.error_scale[j] * float(inp.q_ref[j] - inp.q[j]))
             u[2 * j] = uf
             u[2 * j + 1] = ue
         return clip_commands(u.copy())

@@ -219,13 +219,13 @@ def _gpc(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -
 
 
 def _paper(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    unknown = sorted(set(o) - {"rule_file"})
+    unknown = sorted(set(o) - {"rule_file", "error_scale"})
     if unknown:
         raise ValueError(
             f"unknown option(s) {', '.join(unknown)} for controller 'paper-fuzzy' (it is exactly "
-            "the paper's: only rule_file can be chosen)"
+            "the paper's: only rule_file and error_scale, the membership scale, can be chosen)"
         )
-    return PaperFuzzyController(o.get("rule_file", "paper"))
+    return PaperFuzzyController(o.get("rule_file", "paper"), _pair(o.get("error_scale", 1.0)))
 
 
 _FACTORIES: dict[str, Callable[[RobotModel, PatientProfile | None, dict[str, Any]], Controller]] = {

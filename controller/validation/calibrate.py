@@ -1,9 +1,9 @@
 """The potentiometer calibration procedure (see :mod:`controller.validation.calibration`).
 
-Both joints are driven together through a grid of poses (13 poses: shoulder every ~16 deg
-from -105 to 85 deg, elbow every 12.5 deg from 5 to 155 deg; quick: 6 poses) with smooth
-minimum-jerk moves under the paper-fuzzy controller (any controller would do: only where the
-arm ends up matters, not how well it got there). At each pose, after 2 s of settling, the mean
+Both joints are driven together, from (-60, 30) deg, through a grid of poses (13 poses:
+shoulder every ~15 deg from -100 to 85 deg, elbow every 12 deg from 5 to 150 deg; quick: 6)
+with smooth minimum-jerk moves under the paper-fuzzy controller (any controller would do:
+only where the arm ends up matters, not how well it got there). At each pose, after 2 s of settling, the mean
 sensor reading over the last second is paired with one reading of the external reference.
 """
 
@@ -21,7 +21,13 @@ from controller.validation.calibration import SensorCalibration, TwinInclinomete
 from controller.validation.loop import run_reference
 from controller.validation.references import hold_reference
 
-__all__ = ["measure_calibration"]
+__all__ = ["ELBOW_RANGE_DEG", "SHOULDER_RANGE_DEG", "measure_calibration"]
+
+#: Calibrated span (deg). The ends of the machine range are left out: near -110 deg the
+#: extension muscles are at their free contraction and cannot hold the arm (the twin cannot
+#: even start there), and the experiments stay inside this span.
+SHOULDER_RANGE_DEG = (-100.0, 85.0)
+ELBOW_RANGE_DEG = (5.0, 150.0)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -32,19 +38,17 @@ def measure_calibration(
     """Run the procedure on a fresh plant from ``factory`` (a PlantFactory); returns the table
     and a summary (number of points, the largest correction applied, deg)."""
     n = 5 if quick else 12
-    margin = units.deg(5.0)
-    sh = np.linspace(model.shoulder.lower + margin, model.shoulder.upper - margin, n + 1)
-    el = np.linspace(model.elbow.lower + margin, model.elbow.upper - margin, n + 1)
+    sh = np.linspace(units.deg(SHOULDER_RANGE_DEG[0]), units.deg(SHOULDER_RANGE_DEG[1]), n + 1)
+    el = np.linspace(units.deg(ELBOW_RANGE_DEG[0]), units.deg(ELBOW_RANGE_DEG[1]), n + 1)
     poses = [np.array([a, b]) for a, b in zip(sh, el, strict=True)]
     hold = 3.0
-    ref = hold_reference(
-        poses[0], poses[1:], rate_hz, move=2.5, hold=hold, settle=hold, name="calibration"
-    )
-    plant = factory(poses[0])
+    start = np.array([units.deg(-60.0), units.deg(30.0)])
+    ref = hold_reference(start, poses, rate_hz, move=2.5, hold=hold, settle=hold, name="cal")
+    plant = factory(start)
     inclinometer = TwinInclinometer(plant.true_angles, seed=seed)
     pairs: tuple[list[tuple[float, float]], list[tuple[float, float]]] = ([], [])
-    # hold windows: the settle period (first pose) and one per later pose
-    ends = [hold] + [w.t1 for w in ref.windows]
+    # one hold window per pose
+    ends = [w.t1 for w in ref.windows]
     dt = 1.0 / rate_hz
     marks = {round(te * rate_hz) for te in ends}
     readings: list[FloatArray] = []

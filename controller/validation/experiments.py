@@ -6,10 +6,12 @@ The paper's figures are not in its text, so poses, amplitudes and paths are our 
 - steps per joint, raw steps of 15, 30 and 45 deg up and back down, 8 s holds. Shoulder steps
   from theta1 = -60 deg with the elbow at 30 deg; elbow steps from theta2 = 30 deg with the
   shoulder at -60 deg (the forearm then rises towards the horizontal: growing gravity load);
-- position accuracy: holds at four angles per joint;
+- position accuracy: holds at four angles per joint (shoulder -90 .. -10 deg: above about
+  -5 deg the flexion muscles, then past mid-stroke, cannot hold an 80 kg patient's arm);
 - joint trajectories per joint: a raised-cosine excursion of 40 deg, period 10 s, two cycles,
   once from the rest position (upper arm hanging, theta1 = -90 deg / elbow 10 deg) and once
-  far from it;
+  far from it (theta1 = -65 deg, elbow 60 deg); plus the far one at half the speed
+  (``track_*_slow``, period 20 s);
 - Cartesian: a 300 mm horizontal line at shoulder height (y = 0, x 0.35..0.65 m), a 300 mm
   vertical line at x = 0.5 m (y -0.15..0.15 m), each there and back, and the 300 mm circle
   centred at (0.5, 0.0) m, all at a peak hand speed of 80 mm/s (the machine's cap is 100).
@@ -93,11 +95,11 @@ def experiments(model: RobotModel, rate_hz: float, quick: bool = False) -> list[
                 "hold",
                 hold_reference(
                     _q(-60, 30),
-                    [_q(-90, 30), _q(-40, 30), _q(0, 30), _q(30, 30)],
+                    [_q(-90, 30), _q(-60, 30), _q(-30, 30), _q(-10, 30)],
                     rate_hz,
                     name="acc_sh",
                 ),
-                "shoulder held at -90, -40, 0, 30 deg (elbow 30 deg)",
+                "shoulder held at -90, -60, -30, -10 deg (elbow 30 deg)",
             )
         )
         out.append(
@@ -115,7 +117,7 @@ def experiments(model: RobotModel, rate_hz: float, quick: bool = False) -> list[
         )
     period = 8.0 if quick else 10.0
     cycles = 1 if quick else 2
-    starts = [("rest", _q(-90, 10))] + ([] if quick else [("far", _q(-40, 60))])
+    starts = [("rest", _q(-90, 10))] + ([] if quick else [("far", _q(-65, 60))])
     for joint, key in ((0, "track_shoulder"), (1, "track_elbow")):
         for tag, q0 in starts:
             out.append(
@@ -127,6 +129,22 @@ def experiments(model: RobotModel, rate_hz: float, quick: bool = False) -> list[
                     ),
                     f"{'shoulder' if joint == 0 else 'elbow'} 40 deg raised cosine, "
                     f"T = {period:g} s x {cycles}, from the {tag} pose",
+                    40.0,
+                )
+            )
+    if not quick:
+        # the same excursion at half the speed (period 20 s), from the far pose: how much of
+        # the error above is the valves' flow limit
+        for joint, key in ((0, "track_shoulder_slow"), (1, "track_elbow_slow")):
+            out.append(
+                Experiment(
+                    key,
+                    "track",
+                    joint_track_reference(
+                        _q(-65, 60), joint, D(40.0), 20.0, 1, rate_hz, settle, f"{key}_far"
+                    ),
+                    f"{'shoulder' if joint == 0 else 'elbow'} 40 deg raised cosine, "
+                    "T = 20 s x 1, from the far pose",
                     40.0,
                 )
             )

@@ -85,7 +85,7 @@ def step_reference(
     t = _time(t_end, rate_hz)
     q = np.tile(np.asarray(q0, dtype=np.float64), (t.size, 1))
     q1 = float(q0[joint] + amplitude)
-    up = (t >= settle) & (t < settle + hold)
+    up = (t >= settle) & ((t < settle + hold) if back else True)
     q[up, joint] = q1
     wins = [Window(f"{name}_up", settle, settle + hold, joint, float(q0[joint]), q1)]
     if back:

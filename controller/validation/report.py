@@ -25,6 +25,8 @@ ROWS: tuple[tuple[str, str, str], ...] = (
     ("accuracy_elbow", "max_abs_error_deg", "deg"),
     ("track_shoulder", "max_abs_error_deg", "deg"),
     ("track_elbow", "max_abs_error_deg", "deg"),
+    ("track_shoulder_slow", "max_abs_error_deg", "deg"),
+    ("track_elbow_slow", "max_abs_error_deg", "deg"),
     ("line_horizontal", "max_abs_error_mm", "mm"),
     ("line_vertical", "max_abs_error_mm", "mm"),
     ("circle_300mm", "max_abs_error_mm", "mm"),

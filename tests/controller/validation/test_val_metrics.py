@@ -76,6 +76,8 @@ def test_references_are_consistent() -> None:
     assert r.q[int(2.5 * 200), 0] == pytest.approx(D(-30.0))
     assert r.q[-1, 0] == pytest.approx(D(-60.0))
     assert [w.label for w in r.windows] == ["step_up", "step_down"]
+    one = step_reference(np.array([D(-60.0), D(30.0)]), 1, D(15.0), 200.0, 1.0, 2.0, back=False)
+    assert one.q[-1, 1] == pytest.approx(D(45.0))  # held to the very end
     tr = joint_track_reference(np.array([D(-90.0), D(10.0)]), 1, D(40.0), 10.0, 1, 200.0, 1.0)
     np.testing.assert_allclose(np.gradient(tr.q[:, 1], 1 / 200.0), tr.qd[:, 1], atol=1e-3)
     assert units.to_deg(tr.q[:, 1].max()) == pytest.approx(50.0, abs=1e-6)
