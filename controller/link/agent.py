@@ -40,17 +40,16 @@ import asyncio
 import contextlib
 import logging
 import math
-import queue
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Any
 
 from controller.link.client import Connection, LinkClient
 from controller.link.config import LinkConfig
 from controller.link.control import ControlThread
 from controller.link.jobs import JobRejected, runtime_job
+from controller.link.report import Reporter
 from controller.link.telemetry import TelemetryRing, TruthSource
 from controller.link.uplink import TelemetryUplink
 from controller.model.params import RobotModel
@@ -61,24 +60,20 @@ from controller.protocol import (
     Capabilities,
     Command,
     ErrorMsg,
-    Event,
     Hello,
     Job,
     Message,
     SpoolStatus,
-    StateMsg,
 )
-from controller.runtime.config import RuntimeEvent
 from controller.runtime.loop import Runtime
 from controller.runtime.spool import Spool
-from controller.runtime.states import STOP_STATES, State
+from controller.runtime.states import State
 
 __all__ = ["Agent"]
 
 log = logging.getLogger("pneumarm.controller.link")
 
 _MOTION_COMMANDS = frozenset({"arm", "start", "resume", "rearm"})
-_LIMIT_RULES = frozenset({"machine_limit", "patient_rom"})
 _PUMP_PERIOD = 0.01
 
 
@@ -111,8 +106,9 @@ class Agent:
         self.prepare = prepare
         self.stop_grace = stop_grace
         self.ring = TelemetryRing(ring_capacity, truth)
+        self.report = Reporter(runtime, self.ring, outbox)
         runtime.sink = self.ring
-        runtime.on_event = self._on_runtime_event
+        runtime.on_event = self.report.on_runtime_event
         self.client = LinkClient(config, self)
         self.control = ControlThread(runtime, on_exit=self._control_exited)
         self.uplink = TelemetryUplink(
@@ -121,23 +117,16 @@ class Agent:
             self.client.next_id,
             max_batch_samples=config.max_batch_samples,
             resend_after=config.resend_after,
-            alarm=lambda m: self._event("alarm", "medium", m),
+            alarm=lambda m: self.report.event("alarm", "medium", m),
         )
-        self.events_dropped = 0
         self.rejected_inbound = 0
         self.last_estop_rx_ns = 0
         self.last_heartbeat: float | None = None  # runtime time of the last server heartbeat
-        self._runtime_events: queue.SimpleQueue[tuple[RuntimeEvent, tuple[str, ...]]] = (
-            queue.SimpleQueue()
-        )
-        self._outbox: deque[Callable[[int], Message]] = deque(maxlen=outbox)
         self._conn: Connection | None = None
-        self._job_sessions: dict[str, str] = {}
         self._seen_jobs: deque[str] = deque(maxlen=10000)
         self._seen_jobs_set: set[str] = set()
         self._seen_cmds: deque[str] = deque(maxlen=10000)
         self._seen_cmds_set: set[str] = set()
-        self._stop_cause: tuple[str, ...] = ()
         self._reported: State | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stop: asyncio.Event | None = None
@@ -212,7 +201,7 @@ class Agent:
 
     def _control_exited(self, why: str) -> None:
         if self.control.crashed:
-            self._event("fault", "high", why)
+            self.report.event("fault", "high", why)
         self.request_stop()
 
     # ------------------------------------------------------------------ LinkHandler
@@ -235,7 +224,7 @@ class Agent:
 
     async def on_connected(self, conn: Connection) -> None:
         self._conn = conn
-        await self._send(conn, self._state_msg)
+        await self._send(conn, self.report.state_msg)
         self._reported = self.rt.state
         await self._flush()
         conn.spawn(self.uplink.run(conn))
@@ -252,7 +241,7 @@ class Agent:
     def on_rejected(self, code: str, message: str) -> None:
         self.rejected_inbound += 1
         log.warning("rejected a message from the server (%s): %s", code, message)
-        self._event("alarm", "low", f"rejected a message from the server ({code}): {message}")
+        self.report.event("alarm", "low", f"rejected a message from the server ({code}): {message}")
 
     async def on_message(self, conn: Connection, msg: Message, rx_ns: int) -> None:
         if isinstance(msg, Command) and msg.type == "estop":
@@ -295,10 +284,6 @@ class Agent:
                 log.exception("handling %s failed", msg.type)
                 await self._refuse(conn, msg.id, f"internal error: {type(exc).__name__}", None)
 
-    def _loaded_session(self) -> str | None:
-        vj = self.rt.job
-        return None if vj is None else self._job_sessions.get(vj.job_id)
-
     def _command_refusal(self, msg: Command) -> str | None:
         name = msg.type
         if name not in _MOTION_COMMANDS:
@@ -311,7 +296,7 @@ class Agent:
                 f"stale {name}: issued {age:.1f} s ago (limit {self.config.command_max_age:g} s;"
                 " check the clocks of the robot PC and the server)"
             )
-        loaded = self._loaded_session()
+        loaded = self.report.loaded_session()
         if msg.session_id is not None and loaded is not None and msg.session_id != loaded:
             return f"{name} names session {msg.session_id}, but the loaded job is of {loaded}"
         return None
@@ -319,7 +304,7 @@ class Agent:
     async def _command(self, conn: Connection, msg: Command) -> None:
         why = self._command_refusal(msg)
         self._remember(self._seen_cmds, self._seen_cmds_set, msg.command_id)
-        sid = msg.session_id or self._loaded_session()
+        sid = msg.session_id or self.report.loaded_session()
         if why is None:
             name: str = msg.type
             if name == "stop" and self.rt.state in (State.HOLDING, State.ESTOPPED):
@@ -364,11 +349,11 @@ class Agent:
             ack = await asyncio.to_thread(self.rt.submit, prepared.job)
             if ack.accepted:
                 first = await asyncio.to_thread(self._first_seq, msg.session_id)
-                self._job_sessions[msg.job_id] = msg.session_id
+                self.report.job_sessions[msg.job_id] = msg.session_id
                 self.ring.expect(msg.job_id, msg.session_id, first)
                 await self._ack(conn, msg)
                 for note in prepared.notes[:5]:
-                    self._event("note", "info", f"job {msg.job_id!r}: {note}", msg.session_id)
+                    self.report.event("note", "info", f"job {msg.job_id!r}: {note}", msg.session_id)
                 return
             text = ack.message
         await self._refuse(conn, msg.id, text, msg.session_id)
@@ -383,7 +368,7 @@ class Agent:
 
     async def _refuse(self, conn: Connection, ref: int, why: str, sid: str | None) -> None:
         log.warning("%s", why)
-        self._event("note", "medium", why, sid)
+        self.report.event("note", "medium", why, sid)
         await self._send(
             conn,
             lambda i: ErrorMsg(id=i, code="rejected", message=why[:2000], ref_id=ref),
@@ -398,76 +383,6 @@ class Agent:
         order.append(key)
         seen.add(key)
 
-    # ------------------------------------------------------------------ reporting
-
-    def _on_runtime_event(self, ev: RuntimeEvent) -> None:
-        """Runtime callback (control thread or a command's thread): hand off, never block."""
-        rules: tuple[str, ...] = ()
-        if ev.kind == "transition" and ev.state is State.HOLDING:
-            rules = tuple(b.rule for b in self.rt.supervisor.stopping())
-        self._runtime_events.put((ev, rules))
-
-    def _drain_runtime_events(self) -> None:
-        while True:
-            try:
-                ev, rules = self._runtime_events.get_nowait()
-            except queue.Empty:
-                return
-            sid = self._loaded_session() or self.ring.recording
-            if ev.kind == "alarm":
-                kind = "limit_hit" if ev.rule in _LIMIT_RULES else "alarm"
-                prio = ev.severity if ev.severity in ("high", "medium", "low") else "medium"
-                self._event(kind, prio, ev.message, sid, {"rule": ev.rule, "state": ev.state.value})
-            elif ev.kind == "transition":
-                st = ev.state
-                if st is State.HOLDING:
-                    self._stop_cause = rules or ("protective_stop",)
-                elif st is State.ESTOPPED:
-                    self._stop_cause = ("estop",)
-                elif st is State.FAULT:
-                    self._stop_cause = ("fault",)
-                    self._event("fault", "high", ev.message, sid)
-                elif st not in STOP_STATES:
-                    self._stop_cause = ()
-                prio = "high" if st in STOP_STATES else "info"
-                self._event("state_change", prio, ev.message, sid, {"state": st.value})
-
-    def _event(
-        self,
-        kind: str,
-        priority: str,
-        message: str,
-        session_id: str | None = None,
-        data: dict[str, Any] | None = None,
-    ) -> None:
-        """Queue an Event (thread-safe enough: deque appends are atomic)."""
-        if len(self._outbox) == self._outbox.maxlen:
-            self.events_dropped += 1
-        t = self.rt.t
-        body = {"session_id": session_id, "kind": kind, "priority": priority,
-                "message": message[:1000], "t": t, "data": data or {}}  # fmt: skip
-        self._outbox.append(lambda i: Event.model_validate({"id": i, **body}))
-
-    def _state_msg(self, msg_id: int) -> StateMsg:
-        rt = self.rt
-        vj = rt.job
-        job_id = None if vj is None else vj.job_id
-        sid = None if job_id is None else self._job_sessions.get(job_id)
-        alarms = {b.rule for b in rt.supervisor.breaches}
-        if rt.state in STOP_STATES:
-            alarms.update(self._stop_cause)
-        q0, q1 = (float(x) for x in rt.estimator.q)
-        q = (q0, q1) if math.isfinite(q0) and math.isfinite(q1) else None
-        return StateMsg(
-            id=msg_id,
-            state=rt.state.value,
-            session_id=sid,
-            job_id=job_id,
-            t=self.ring.session_time(rt.t),
-            alarms=tuple(sorted(alarms))[:64],
-            q=q,
-        )
-
     async def _send(self, conn: Connection | None, build: Callable[[int], Message]) -> bool:
         if conn is None or conn.closed:
             return False
@@ -479,10 +394,10 @@ class Agent:
 
     async def _flush(self) -> None:
         conn = self._conn
-        while self._outbox and conn is not None and not conn.closed:
-            build = self._outbox.popleft()
+        while self.report.outbox and conn is not None and not conn.closed:
+            build = self.report.outbox.popleft()
             if not await self._send(conn, build):
-                self._outbox.appendleft(build)
+                self.report.outbox.appendleft(build)
                 return
 
     async def _pump(self) -> None:
@@ -492,11 +407,11 @@ class Agent:
         next_batch = next_state = loop.time()
         while True:
             await asyncio.sleep(_PUMP_PERIOD)
-            self._drain_runtime_events()
+            self.report.drain_runtime_events()
             now = loop.time()
             st = self.rt.state
             if st is not self._reported or now >= next_state:
-                if await self._send(self._conn, self._state_msg):
+                if await self._send(self._conn, self.report.state_msg):
                     self._reported = st
                 next_state = now + cfg.state_interval
             await self._flush()
