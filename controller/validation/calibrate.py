@@ -3,8 +3,9 @@
 Both joints are driven together, from (-60, 30) deg, through a grid of poses (13 poses:
 shoulder every ~15 deg from -100 to 85 deg, elbow every 12 deg from 5 to 150 deg; quick: 6)
 with smooth minimum-jerk moves under the paper-fuzzy controller (any controller would do:
-only where the arm ends up matters, not how well it got there). At each pose, after 2 s of settling, the mean
-sensor reading over the last second is paired with one reading of the external reference.
+only where the arm ends up matters, not how well it got there). At each pose, after 2 s of
+settling, the mean sensor reading over the last second is paired with one reading of the
+external reference.
 """
 
 from __future__ import annotations
