@@ -12,6 +12,10 @@ from fastapi import APIRouter, FastAPI, Request
 
 PROBLEM_KEYS = {"type", "title", "status", "detail", "instance", "field", "errors", "request_id"}
 
+# SQLite only: HTTP behaviour does not depend on the database (the walker and the API tests
+# cover PostgreSQL)
+pytestmark = pytest.mark.parametrize("db_url", ["sqlite"], indirect=True)
+
 
 def _assert_problem(r: Any, status: int) -> dict[str, Any]:
     assert r.status_code == status, r.text

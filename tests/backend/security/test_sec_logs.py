@@ -15,6 +15,7 @@ from backend.core.logging import RedactingFilter, redact
 from backend.core.security import SESSION_COOKIE
 
 
+@pytest.mark.parametrize("db_url", ["sqlite"], indirect=True)  # logging is DB-independent
 def test_full_crud_run_logs_no_patient_data_or_secrets(
     app: FastAPI, world: Any, clients: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
