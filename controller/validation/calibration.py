@@ -77,27 +77,59 @@ class SensorCalibration:
 
     @classmethod
     def from_pairs(
-        cls, pairs: tuple[list[tuple[float, float]], list[tuple[float, float]]]
+        cls,
+        pairs: tuple[list[tuple[float, float]], list[tuple[float, float]]],
+        min_spacing: float = units.deg(1.0),
     ) -> SensorCalibration:
-        """From per-joint lists of (sensor rad, reference rad), in any order."""
+        """From per-joint lists of (sensor rad, reference rad), in any order.
+
+        Points closer than ``min_spacing`` (sensor) to a kept neighbour are merged (averaged):
+        two poses the arm could not tell apart (e.g. both against a limit it cannot leave)
+        would otherwise make a steep, noise-driven segment. A potentiometer is monotonic, so a
+        point whose reference does not increase with the sensor reading is dropped."""
         sens: list[FloatArray] = []
         refs: list[FloatArray] = []
         for j in (0, 1):
             pts = sorted(pairs[j])
-            s = np.array([p[0] for p in pts])
-            r = np.array([p[1] for p in pts])
-            keep = np.concatenate(([True], np.diff(s) > 1e-6))
-            sens.append(s[keep])
-            refs.append(r[keep])
+            merged: list[list[float]] = []
+            for sv, rv in pts:
+                if merged and sv - merged[-1][0] / merged[-1][2] < min_spacing:
+                    merged[-1][0] += sv
+                    merged[-1][1] += rv
+                    merged[-1][2] += 1.0
+                else:
+                    merged.append([sv, rv, 1.0])
+            s_list: list[float] = []
+            r_list: list[float] = []
+            for sv, rv, n in merged:
+                sm, rm = sv / n, rv / n
+                if r_list and rm <= r_list[-1]:
+                    continue
+                s_list.append(sm)
+                r_list.append(rm)
+            if len(s_list) < 2:
+                raise ValueError(
+                    f"calibration of joint {j}: fewer than 2 distinct poses were reached"
+                )
+            sens.append(np.array(s_list))
+            refs.append(np.array(r_list))
         return cls((sens[0], sens[1]), (refs[0], refs[1]))
 
 
+#: Slope bounds used beyond the table's ends: a potentiometer's local gain is close to 1 (the
+#: 2 % linearity allows a few per cent), so an end segment steeper or flatter than this is noise.
+_SLOPE_BOUNDS = (0.8, 1.25)
+
+
 def _interp_extrap(x: float, xs: FloatArray, ys: FloatArray) -> float:
+    """Piecewise-linear inside the table; beyond its ends, the end segment's slope (clamped to
+    _SLOPE_BOUNDS)."""
+    lo, hi = _SLOPE_BOUNDS
     if x <= xs[0]:
-        k = (ys[1] - ys[0]) / (xs[1] - xs[0])
+        k = min(max((ys[1] - ys[0]) / (xs[1] - xs[0]), lo), hi)
         return float(ys[0] + k * (x - xs[0]))
     if x >= xs[-1]:
-        k = (ys[-1] - ys[-2]) / (xs[-1] - xs[-2])
+        k = min(max((ys[-1] - ys[-2]) / (xs[-1] - xs[-2]), lo), hi)
         return float(ys[-1] + k * (x - xs[-1]))
     return float(np.interp(x, xs, ys))
 

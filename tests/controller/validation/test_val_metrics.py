@@ -132,3 +132,18 @@ def test_inclinometer_resolution_and_noise() -> None:
     reads = np.array([inc.measure() for _ in range(400)])
     assert np.all(np.abs(units.to_deg(reads - q)) < 0.5)
     assert abs(units.to_deg(float(np.mean(reads[:, 0] - q[0])))) < 0.05
+
+
+def test_calibration_merges_indistinct_poses_and_bounds_extrapolation() -> None:
+    # two poses the arm could not tell apart (stuck near a limit), with inconsistent references
+    sh = [(D(-85.74), D(-84.0)), (D(-85.46), D(-85.5)), (D(-70.0), D(-69.0)), (D(-50.0), D(-48.0))]
+    el = [(D(10.0), D(11.0)), (D(50.0), D(52.0)), (D(90.0), D(91.0))]
+    cal = SensorCalibration.from_pairs((sh, el))
+    assert cal.sensor[0].size == 3  # the first two merged
+    assert np.all(np.diff(cal.reference[0]) > 0)
+    # far below the table: the slope beyond the end stays close to 1
+    below = cal.apply(np.array([D(-100.0), D(30.0)]))
+    slope = float((below[0] - cal.reference[0][0]) / (D(-100.0) - cal.sensor[0][0]))
+    assert 0.8 <= slope <= 1.25
+    with pytest.raises(ValueError, match="fewer than 2"):
+        SensorCalibration.from_pairs(([(0.0, 0.0), (0.001, 0.0)], el))
