@@ -18,6 +18,8 @@ class VizSettings(BaseSettings):
     trail_s: float = Field(default=5.0, gt=0, le=120)
     # the trail and the error text are re-sent at most this often (the pose goes at up to 60 Hz)
     trail_hz: float = Field(default=10.0, gt=0, le=60)
+    # the tracking-error text changes at most this often (text re-rasterises in the browser)
+    error_hz: float = Field(default=2.0, gt=0, le=60)
     # a pose is sent at most this often (viser itself windows its frames at 60 Hz)
     max_pose_hz: float = Field(default=60.0, gt=0, le=240)
     # a telemetry batch whose samples span more than this is squeezed into it when paced out

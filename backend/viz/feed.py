@@ -175,6 +175,7 @@ class LiveFeed:
         self.pending: Sample | None = None  # due but held back by max_pose_hz
         self.poses_applied = 0
         self._error_text: str | None = None
+        self._last_error = -math.inf
         self._trail_dirty = False
         self._badge: tuple[str | None, bool, str] | None = None
 
@@ -295,7 +296,7 @@ class LiveFeed:
         x, y = fk(s.q[0], s.q[1], m.l1, m.l2)
         err = math.hypot(target[0] - x, target[1] - y)
         e1, e2 = (units.to_deg(abs(s.q_ref[i] - s.q[i])) for i in (0, 1))
-        return f"tracking error {units.to_mm(err):.1f} mm  (shoulder {e1:.1f}°, elbow {e2:.1f}°)"
+        return f"tracking error {units.to_mm(err):.0f} mm (shoulder {e1:.1f}°, elbow {e2:.1f}°)"
 
     def _send_trail(self) -> None:
         self._trail_dirty = False
@@ -305,7 +306,10 @@ class LiveFeed:
                 self.trail.popleft()
         pts = np.asarray([(x, y) for _, x, y in self.trail]) if self.trail else None
         self.scene.set_trail(pts)
-        self.scene.set_error(self._error_text)
+        now = self.clock()
+        if now - self._last_error >= 1.0 / self.s.error_hz - 1e-9 or self._error_text is None:
+            self._last_error = now
+            self.scene.set_error(self._error_text)
 
     # --- asyncio ----------------------------------------------------------------------------
 

@@ -68,6 +68,7 @@ __all__ = [
     "PatientArm",
     "arc_segments",
     "polyline_segments",
+    "reach_pose",
     "rot_z",
 ]
 
@@ -78,6 +79,8 @@ def rot_z(angle: float) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z) of a rotation by ``angle`` rad about +z."""
     return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
 
+
+# Label texts are never empty (a label without glyphs is hidden through ``visible`` instead).
 
 # A cylinder's axis is its local +z: this rotation (+90 deg about y) lays it along +x.
 ALONG_X = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)
@@ -110,6 +113,18 @@ def arc_segments(
         ticks[k, 0] = (0.55 * radius * math.cos(ang), 0.55 * radius * math.sin(ang), z)
         ticks[k, 1] = (1.15 * radius * math.cos(ang), 1.15 * radius * math.sin(ang), z)
     return np.concatenate((arc, ticks))
+
+
+def reach_pose(x: float, y: float, l1: float, l2: float) -> tuple[float, float]:
+    """Joint angles (rad) of a two-segment arm (lengths l1, l2 m, shoulder at the origin)
+    whose hand is at (x, y) m, elbow-flexion branch (q2 >= 0); out of reach, the arm points at
+    the target, straight or folded. Drawing only (the controller's IK is
+    :func:`controller.kinematics.ik`)."""
+    r2 = x * x + y * y
+    c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    q2 = math.acos(min(1.0, max(-1.0, c2)))
+    q1 = math.atan2(y, x) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+    return q1, q2
 
 
 def _deg_text(angle: float) -> str:
@@ -213,6 +228,8 @@ class ArmScene:
         self.patient: PatientArm | None = None
         self.patient_view: ArmView | None = None
         self.state: str = "unknown"
+        self.status_text = self.error_text = ""
+        self.panel: Any = None  # a GUI markdown handle mirroring the badge and the error
         self.layers = {"workspace": True, "limits": True, "rom": True, "session": True,
                        "patient": True}  # fmt: skip
         self.bbox = workspace_bbox(model)
@@ -311,7 +328,7 @@ class ArmScene:
         self.workspace_q, self.workspace_p = q, p
         pts = np.column_stack((p, np.full(p.shape[0], -0.002))).astype(np.float32)
         self.nodes[NODES["workspace"]] = s.add_point_cloud(
-            NODES["workspace"], pts, WS_MACHINE, point_size=0.011, point_shape="circle",
+            NODES["workspace"], pts, WS_MACHINE, point_size=0.007, point_shape="circle",
             precision="float32",
         )  # fmt: skip
         self.nodes[NODES["workspace_boundary"]] = s.add_line_segments(
@@ -331,8 +348,8 @@ class ArmScene:
             NODES["target"], radius=0.022, color=TARGET, visible=False
         )
         self.nodes[NODES["error"]] = s.add_label(
-            NODES["error"], "", position=(self.bbox.x_min, self.bbox.y_max - 0.08, 0.05),
-            font_screen_scale=0.9, visible=False,
+            NODES["error"], "tracking error", font_screen_scale=0.9, visible=False,
+            position=(self.bbox.x_min, self.bbox.y_max - 0.08, 0.05),
         )  # fmt: skip
 
     def _status(self) -> None:
@@ -343,8 +360,9 @@ class ArmScene:
             position=(pos[0] - 0.05, pos[1] - 0.015, pos[2]),
         )  # fmt: skip
         self.nodes[NODES["status_label"]] = s.add_label(
-            NODES["status_label"], "", position=pos, font_screen_scale=1.1, anchor="center-left"
-        )
+            NODES["status_label"], "UNKNOWN", position=pos, font_screen_scale=1.1,
+            anchor="center-left",
+        )  # fmt: skip
 
     def _ghost_layer(self) -> None:
         s = self.scene
@@ -358,7 +376,7 @@ class ArmScene:
             NODES["ghost_target"], radius=0.018, color=GHOST
         )
         self.nodes[NODES["ghost_label"]] = s.add_label(
-            NODES["ghost_label"], "", position=(self.bbox.x_min, self.bbox.y_min, 0.05),
+            NODES["ghost_label"], "playback", position=(self.bbox.x_min, self.bbox.y_min, 0.05),
             font_screen_scale=0.9,
         )  # fmt: skip
 
@@ -387,10 +405,12 @@ class ArmScene:
     # --- live updates --------------------------------------------------------------------------
 
     def set_pose(self, q1: float, q2: float) -> None:
-        """The robot's measured joint angles, rad (the patient's arm, strapped to it, follows)."""
+        """The robot's measured joint angles, rad. The patient's arm follows: shoulder on the
+        robot's shoulder axis, hand on the handle (:func:`reach_pose` with its own lengths)."""
         self.live.set_q(q1, q2)
-        if self.patient_view is not None:
-            self.patient_view.set_q(q1, q2)
+        view = self.patient_view
+        if view is not None:
+            view.set_q(*reach_pose(*self.live.handle_xy(), view.l1, view.l2))
 
     def set_target(self, p: tuple[float, float] | None) -> None:
         """The moving target (the reference's handle position, m) or None to hide it."""
@@ -420,9 +440,13 @@ class ArmScene:
         node.visible = True
 
     def set_error(self, text: str | None) -> None:
+        """The tracking error text (3D label and panel), None to hide it."""
         node = self.nodes[NODES["error"]]
-        node.text = text or ""
+        if text and text != node.text:  # never an empty label text (see the note on labels)
+            node.text = text
         node.visible = bool(text)
+        self.error_text = text or ""
+        self.refresh_panel()
 
     def set_status(
         self,
@@ -437,6 +461,14 @@ class ArmScene:
         self.nodes[NODES["status_lamp"]].color = STATE_COLOURS.get(shown, STATE_COLOURS["unknown"])
         text = shown.upper() + (f" · {detail}" if detail else "")
         self.nodes[NODES["status_label"]].text = text
+        self.status_text = text
+        self.refresh_panel()
+
+    def refresh_panel(self) -> None:
+        """Mirror the badge and the error text into :attr:`panel` (a GUI markdown)."""
+        if self.panel is not None:
+            lines = [f"**{self.status_text}**"] + ([self.error_text] if self.error_text else [])
+            self.panel.content = "  \n".join(lines)
 
     # --- patient -------------------------------------------------------------------------------
 
@@ -491,7 +523,7 @@ class ArmScene:
             p = self.workspace_p[inside]
             pts = np.column_stack((p, np.full(p.shape[0], -0.001))).astype(np.float32)
             self.nodes[NODES["workspace_rom"]] = s.add_point_cloud(
-                NODES["workspace_rom"], pts, WS_PATIENT, point_size=0.013, point_shape="circle",
+                NODES["workspace_rom"], pts, WS_PATIENT, point_size=0.008, point_shape="circle",
                 precision="float32",
             )  # fmt: skip
         self.patient_view = view
@@ -531,4 +563,4 @@ class ArmScene:
             node.position = (p[0], p[1], 0.01)
 
     def ghost_label(self, text: str) -> None:
-        self.nodes[NODES["ghost_label"]].text = text
+        self.nodes[NODES["ghost_label"]].text = text or "playback"

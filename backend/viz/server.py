@@ -90,6 +90,8 @@ class RobotViz:
             f"**{self.robot.label}** · links {units.to_mm(self.model.l1):.0f} +"
             f" {units.to_mm(self.model.l2):.0f} mm"
         )
+        self.scene.panel = g.add_markdown("")
+        self.scene.refresh_panel()
         with g.add_folder("Layers", expand_by_default=False):
             for layer, label in (
                 ("workspace", "Reachable workspace"),
