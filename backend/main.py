@@ -95,7 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.allowed_hosts)
     route_limits: list[tuple[re.Pattern[str], int]] = []
     app.add_middleware(
-        CoreMiddleware,  # type: ignore[arg-type]
+        CoreMiddleware,
         default_limit=settings.max_body_bytes,
         hsts=not settings.is_dev,
         metrics=app.state.metrics,

@@ -177,8 +177,8 @@ def run(quick: bool = False) -> dict[str, Any]:
             detail_req = _request(f"/api/v1/sessions/{sessions[0]['id']}", auth)
             bare_req = _request("/hello", {})
             warm = 100 if quick else 500
-            for req, p in ((list_req, port), (detail_req, port), (bare_req, bare_port)):
-                asyncio.run(_load(p, req, warm, 10.0))
+            for req, target in ((list_req, port), (detail_req, port), (bare_req, bare_port)):
+                asyncio.run(_load(target, req, warm, 10.0))
             plist = asyncio.run(_load(port, list_req, n, max_s))
             detail = asyncio.run(_load(port, detail_req, n, max_s))
             bare = asyncio.run(_load(bare_port, bare_req, n, max_s))

@@ -7,6 +7,7 @@ from urllib.parse import urlsplit
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
+from backend.audit.service import client_ip
 from backend.auth import service
 from backend.auth.schemas import LoginRead, LoginRequest, MeRead
 from backend.core.deps import AppSettings, CurrentPrincipal, DbSession
@@ -75,7 +76,7 @@ def login(
 ) -> LoginRead | JSONResponse:
     _check_origin(request, settings)
     limiter = request.app.state.login_limiter
-    wait = limiter.hit(service.audit.service.client_ip(request) or "?")
+    wait = limiter.hit(client_ip(request) or "?")
     if wait is not None:
         raise RateLimitedError(
             "too many login requests from this address", headers={"Retry-After": str(int(wait) + 1)}

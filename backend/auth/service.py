@@ -214,7 +214,7 @@ def login(
     now = utcnow()
     window = dt.timedelta(minutes=settings.login_lockout_minutes)
     attempts = repo.recent_attempts(db, email, now - window)
-    failures = []
+    failures: list[LoginAttempt] = []
     for a in attempts:  # failures since the last success inside the window
         failures = [] if a.success else [*failures, a]
     n = settings.login_max_failures
