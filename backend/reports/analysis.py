@@ -204,7 +204,7 @@ def _window_metrics(
     moving = v > 0.05 * float(v.max()) if v.shape[0] else v.astype(bool)
     out["mean_speed"] = float(v[moving].mean()) if bool(moving.any()) else None
     out["peak_speed"] = float(v.max()) if v.shape[0] else None
-    out["path_length"] = m.path_length(p[sl])
+    out["path_length"] = length = m.path_length(p[sl])
     if per_rep:
         out["movement_time"] = m.movement_time(v, fs) if v.shape[0] else None
         out["velocity_peaks"] = float(m.velocity_peaks(v, fs)) if v.shape[0] else None
@@ -223,7 +223,8 @@ def _window_metrics(
             p_ref[sl], p[sl]
         )
         if per_rep:
-            out["path_length_ratio"] = m.path_length_ratio(p[sl], p_ref[sl])
+            ref_length = m.path_length(p_ref[sl])  # = metrics.path_length_ratio, one pass less
+            out["path_length_ratio"] = length / ref_length if ref_length >= 1e-3 else None
             out["initial_direction_error"] = m.initial_direction_error(p[sl], p_ref[sl])
         if active_mode:
             # sample intervals; a jump across a pause or a gap counts as one nominal interval

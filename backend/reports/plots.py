@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import datetime as dt
 import io
+import warnings
 from typing import Any
 
 import numpy as np
@@ -31,9 +32,13 @@ _REF, _MEAS = "#888888", "#1f5fa8"
 
 
 def _png(fig: Figure) -> bytes:
+    """PNG of ``fig``. Layouts are fixed (``subplots_adjust``): ``tight_layout`` would draw
+    every figure twice, the main cost of a report."""
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="AutoDateLocator was unable")
+        fig.savefig(buf, format="png", dpi=DPI)
     return buf.getvalue()
 
 
@@ -70,7 +75,7 @@ def session_figures(block: SampleBlock, result: dict[str, Any], model: RobotMode
     axes[0].legend(loc="upper right", fontsize=7)
     axes[1].set_xlabel("time since session start (s)")
     fig.suptitle("Joint angles")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.9, bottom=0.13, hspace=0.15)
     out.append(("Joint angles", _png(fig)))
 
     fs = float(result.get("info", {}).get("rate_hz") or 0.0) or 500.0
@@ -100,15 +105,13 @@ def session_figures(block: SampleBlock, result: dict[str, Any], model: RobotMode
     ax_speed.set_ylabel("hand speed (mm/s)")
     ax_speed.set_title("Speed profile (shaded: repetitions)", fontsize=9)
     ax_speed.grid(alpha=0.3)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.9, bottom=0.15, wspace=0.35)
     out.append(("Hand path and speed", _png(fig)))
     return out
 
 
 def _date_axis(ax: Any) -> None:
-    lo, hi = ax.get_xlim()
-    if hi - lo < 1e-3:  # one date (or several within a minute): matplotlib's default axis
-        return
+    """Concise date ticks (matplotlib warns, harmlessly, for spans of seconds: silenced)."""
     loc = AutoDateLocator(maxticks=5)
     ax.xaxis.set_major_locator(loc)
     ax.xaxis.set_major_formatter(ConciseDateFormatter(loc))
@@ -139,7 +142,7 @@ def progress_figures(report: dict[str, Any]) -> list[Plot]:
                     color=_MEAS, ms=2.5, lw=0.8)
             _date_axis(ax)
     fig.suptitle("Robot metrics per session")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.88, bottom=0.1, hspace=0.55, wspace=0.3)
     out.append(("Robot metrics per session", _png(fig)))
 
     cl = report["clinical"]
@@ -150,7 +153,8 @@ def progress_figures(report: dict[str, Any]) -> list[Plot]:
     a_fma.set_ylim(0, 66)
     a_fma.set_title("FMA-UE motor (0-66)", fontsize=8)
     for joint, pts in sorted(cl["ashworth"].items()):
-        a_mas.step(_dates(pts), [x["value"] for x in pts], where="post", label=joint)
+        a_mas.plot(_dates(pts), [x["value"] for x in pts], "o-", drawstyle="steps-post",
+                   ms=3, label=joint)
     if cl["ashworth"]:
         a_mas.legend(fontsize=6)
     a_mas.set_ylim(-0.2, 4.2)
@@ -170,13 +174,14 @@ def progress_figures(report: dict[str, Any]) -> list[Plot]:
         ax.grid(alpha=0.3)
         if ax.lines:
             _date_axis(ax)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.2, wspace=0.3)
     out.append(("Clinical scales", _png(fig)))
 
     items = [(f"{p['name'][:18]}: {it['exercise'][:18]}", it) for p in report["adherence"]
              for it in p["items"]]
     if items:
-        fig = Figure(figsize=(7.6, 0.6 + 0.35 * len(items)))
+        height = 0.9 + 0.35 * len(items)
+        fig = Figure(figsize=(7.6, height))
         ax = fig.subplots()
         y = np.arange(len(items))
         ax.barh(y, [it["prescribed"] for _, it in items], color="#dddddd", label="prescribed")
@@ -185,6 +190,6 @@ def progress_figures(report: dict[str, Any]) -> list[Plot]:
         ax.set_xlabel("sessions")
         ax.legend(fontsize=7, loc="lower right")
         ax.set_title("Adherence to the therapy plan", fontsize=9)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.3, right=0.97, top=1 - 0.3 / height, bottom=0.45 / height)
         out.append(("Adherence", _png(fig)))
     return out
