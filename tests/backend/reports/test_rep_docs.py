@@ -38,7 +38,7 @@ def test_python_verification_snippet() -> None:
     code = re.search(r"```python\n(.*?)```", DOC.read_text(), re.S)
     assert code is not None
     ns: dict[str, object] = {}
-    exec(code.group(1), ns)  # noqa: S102 - our own documentation
+    exec(code.group(1), ns)  # our own documentation
     verify = ns["verify"]
     secret, body = wh.new_secret(), b'{"id":"x","type":"report.ready"}'
     header = wh.sign(secret, int(time.time()), body)

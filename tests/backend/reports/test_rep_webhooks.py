@@ -150,7 +150,7 @@ def test_retries_with_backoff_then_delivered_or_failed(
     assert wh.verify(secret, calls[0]["headers"][wh.SIGNATURE_HEADER], calls[0]["body"])
     assert calls[0]["headers"]["X-Pneumarm-Event"] == "ping"
     now = t0
-    for attempt in range(2, wh.MAX_ATTEMPTS + 1):
+    for _ in range(2, wh.MAX_ATTEMPTS + 1):
         now = now + dt.timedelta(seconds=2 * wh.BACKOFF_MAX_S)
         assert wh.deliver_due(maker, failing, now=now) == 1
     (d,) = _deliveries(app, event="ping")
