@@ -65,7 +65,8 @@ def postgres_url() -> Iterator[str]:
         pytest.skip(f"{PG_ENV} is not set")
     url = make_url(base)
     name = f"pneumarm_t_{os.getpid()}_{uuid.uuid4().hex[:8]}"
-    admin = create_engine(url, isolation_level="AUTOCOMMIT")
+    # the maintenance database, so the URL's own database need not exist
+    admin = create_engine(url.set(database="postgres"), isolation_level="AUTOCOMMIT")
     with admin.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
     test_url = url.set(database=name).render_as_string(hide_password=False)
