@@ -368,14 +368,17 @@ class TimingSpec(_Spec):
     Repetitions: ``rest`` s between them. Open paths (end away from the start) with
     ``return_to_start`` come back along the same path before the rest; without it they go
     back and forth (every other repetition runs backwards).
+
+    Lower bounds (1 mm/s, 1e-3 rad/s and the like) keep degenerate caps such as 5e-324 out:
+    they would make the time law divide by zero or last forever.
     """
 
-    max_ee_speed: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.1
-    max_ee_acceleration: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 0.25
-    max_ee_jerk: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 1.0
-    max_joint_speed: Annotated[float, Field(gt=0.0, le=_TWO_PI, allow_inf_nan=False)] | None = None
-    max_joint_acceleration: Annotated[float, Field(gt=0.0, le=50.0, allow_inf_nan=False)] = 1.0
-    max_joint_jerk: Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)] = 5.0
+    max_ee_speed: Annotated[float, Field(ge=1e-3, le=1.0, allow_inf_nan=False)] = 0.1
+    max_ee_acceleration: Annotated[float, Field(ge=1e-3, le=10.0, allow_inf_nan=False)] = 0.25
+    max_ee_jerk: Annotated[float, Field(ge=1e-3, le=100.0, allow_inf_nan=False)] = 1.0
+    max_joint_speed: Annotated[float, Field(ge=1e-3, le=_TWO_PI, allow_inf_nan=False)] | None = None
+    max_joint_acceleration: Annotated[float, Field(ge=1e-3, le=50.0, allow_inf_nan=False)] = 1.0
+    max_joint_jerk: Annotated[float, Field(ge=1e-3, le=1000.0, allow_inf_nan=False)] = 5.0
     profile: Literal["auto", "s_curve", "min_jerk"] = "auto"
     repetitions: Annotated[int, Field(ge=1, le=1000)] = 1
     rest: Seconds = 0.0

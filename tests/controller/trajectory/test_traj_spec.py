@@ -186,3 +186,26 @@ def test_schema_snapshot() -> None:
     if os.environ.get("PNEUMARM_UPDATE_SNAPSHOTS") == "1":
         SNAPSHOT.write_text(schema, encoding="utf-8")
     assert SNAPSHOT.read_text(encoding="utf-8") == schema
+
+
+@pytest.mark.parametrize(
+    "field",
+    [
+        "max_ee_speed",
+        "max_ee_acceleration",
+        "max_ee_jerk",
+        "max_joint_speed",
+        "max_joint_acceleration",
+        "max_joint_jerk",
+    ],
+)
+def test_degenerate_timing_caps_are_rejected_naming_the_field(field: str) -> None:
+    """A cap like 5e-324 used to reach the time law and divide by zero (found by the backend's
+    schemathesis run); it is now a validation error on that field."""
+    from pydantic import ValidationError
+
+    from controller.trajectory import TimingSpec
+
+    with pytest.raises(ValidationError) as exc:
+        TimingSpec.model_validate({field: 5e-324})
+    assert exc.value.errors()[0]["loc"] == (field,)
