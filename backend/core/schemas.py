@@ -23,12 +23,22 @@ class ReadSchema(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
 
+# Explicit embeddings, overrides and isolates (the "Trojan Source" characters). Implicit marks
+# (LRM/RLM) and joiners (ZWJ/ZWNJ) stay allowed: real names in RTL and Indic scripts use them.
+_BIDI_CONTROLS = frozenset("\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
+
+
 def _no_control(value: str, *, allow_newlines: bool) -> str:
     for ch in value:
         if allow_newlines and ch in "\n\t\r":
             continue
         if unicodedata.category(ch) in ("Cc", "Cs", "Co", "Cn") or ch in "\u2028\u2029":
             raise ValueError(f"contains the control/unassigned character U+{ord(ch):04X}")
+        if ch in _BIDI_CONTROLS:
+            raise ValueError(
+                f"contains the bidirectional control character U+{ord(ch):04X}, which can make"
+                " text display differently from what is stored"
+            )
     return value
 
 
