@@ -10,7 +10,7 @@ from backend.demo import DEMO_PATIENTS, seed
 
 
 def test_demo_seed_is_complete_and_idempotent(app: Any) -> None:
-    from conftest import make_client
+    from backend_testkit import make_client
 
     with app.state.db.writer() as s:
         first = seed(s, "Demo Clinic", hasher=app.state.hasher)

@@ -184,7 +184,7 @@ def test_other_clinic_gets_404(clients: Any) -> None:
 
 
 def test_api_key_scopes(app: Any, world: Any) -> None:
-    from conftest import make_client
+    from backend_testkit import make_client
 
     from backend.api_keys.service import create_api_key
 

@@ -132,7 +132,7 @@ def test_who_may_write(app: Any, clients: Any, world: Any) -> None:
         db.get(TherapySession, uuid.UUID(s["id"])).robot_id = uuid.UUID(rid)
         db.commit()
     t_url = f"{URL}/{s['id']}/telemetry"
-    from conftest import make_client
+    from backend_testkit import make_client
 
     robot = make_client(app, "robot")
     robot.headers["Authorization"] = f"Bearer {token}"
