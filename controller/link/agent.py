@@ -122,6 +122,7 @@ class Agent:
         self.rejected_inbound = 0
         self.last_estop_rx_ns = 0
         self.last_heartbeat: float | None = None  # runtime time of the last server heartbeat
+        self.heartbeat_log: deque[float] = deque(maxlen=256)  # the recent ones (diagnostics)
         self._conn: Connection | None = None
         self._seen_jobs: deque[str] = deque(maxlen=10000)
         self._seen_jobs_set: set[str] = set()
@@ -236,6 +237,7 @@ class Agent:
     def on_heartbeat(self) -> None:
         t = self.rt.now()
         self.last_heartbeat = t
+        self.heartbeat_log.append(t)
         self.rt.heartbeat(t)
 
     def on_rejected(self, code: str, message: str) -> None:

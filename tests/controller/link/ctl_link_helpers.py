@@ -109,6 +109,36 @@ def cmd(kind: str, session: str | None = "sess-1", **kw: Any) -> Callable[[int],
     return lambda i: command_message(i, kind, session, **kw)
 
 
+def ensure_running(srv: Any, robot: Robot, session: str = "sess-1") -> None:
+    """Re-arm and start after a stop (a loaded machine can starve the link for > 200 ms)."""
+    if robot.state in ("holding", "estopped"):
+        assert srv.call(cmd("rearm", session)).type == "ack"
+    if robot.state == "armed":
+        assert srv.call(cmd("start", session)).type == "ack"
+    wait_until(lambda: robot.state == "running", what="running")
+
+
+def cut_and_stop(srv: Any, robot: Robot, cut: Callable[[], None], session: str = "sess-1") -> Any:
+    """Run a while, then ``cut()`` the link while the robot is running; returns the runtime's
+    protective-stop transition that followed. A stop before the cut (the loaded machine
+    starved a heartbeat) is re-armed and the cut tried again."""
+    from controller.runtime.states import State
+
+    for _ in range(5):
+        ensure_running(srv, robot, session)
+        n = len(robot.arm.writes)
+        wait_until(lambda k=n: len(robot.arm.writes) > k + 50, what="running a while")
+        t_cut = robot.rt.now()
+        if robot.state != "running":
+            continue
+        cut()
+        wait_until(lambda: robot.state == "holding", what="protective stop after the cut")
+        trs = [t for t in robot.rt.sm.history if t.target is State.HOLDING and t.t >= t_cut]
+        assert trs, "the robot stopped before the cut"
+        return trs[0]
+    raise AssertionError("the robot never kept running long enough to cut its link")
+
+
 def start_session(srv: Any, robot: Robot, job_id: str = "job-1", session: str = "sess-1") -> None:
     """Job + arm + start through the fake server; waits until the robot runs."""
     srv.run(srv.server.connected.wait(), WAIT)

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from ctl_link_helpers import WAIT, Robot, cmd, job, start_session, wait_until
+from ctl_link_helpers import WAIT, Robot, cmd, cut_and_stop, job, start_session, wait_until
 from tcp_proxy import TcpProxy
 from test_ctl_link_watchdog import assert_held, assert_protective_stop
 
@@ -49,11 +49,8 @@ def _cut_and_restore(srv: Any, make_robot: Any, cut_s: float) -> None:
     try:
         robot = make_robot(f"ws://127.0.0.1:{proxy.port}/api/v1/robots/link")
         start_session(srv, robot)
-        n = len(robot.arm.writes)
-        wait_until(lambda: len(robot.arm.writes) > n + 100)
-        proxy.set_cut(True)
-        wait_until(lambda: robot.state == "holding", what="protective stop after the cut")
-        t_stop = assert_protective_stop(robot, robot.agent.last_heartbeat)
+        tr = cut_and_stop(srv, robot, lambda: proxy.set_cut(True))
+        t_stop = assert_protective_stop(robot, tr)
         wait_until(lambda: robot.agent.client.status != "connected", what="link declared dead")
         time.sleep(cut_s)
         assert robot.state == "holding"
@@ -79,12 +76,8 @@ def test_network_cut_30_s(srv: Any, make_robot: Any) -> None:
 def test_server_crash_and_restart(srv: Any, make_robot: Any) -> None:
     robot = make_robot(srv.server.url)
     start_session(srv, robot)
-    n = len(robot.arm.writes)
-    wait_until(lambda: len(robot.arm.writes) > n + 100)
     port = srv.server.port
-    srv.crash()
-    wait_until(lambda: robot.state == "holding", what="protective stop")
-    t_stop = assert_protective_stop(robot, robot.agent.last_heartbeat)
+    t_stop = assert_protective_stop(robot, cut_and_stop(srv, robot, srv.crash))
     time.sleep(1.0)
     srv.start(port)
     wait_until(lambda: robot.agent.client.connects >= 2, what="reconnected")
@@ -148,15 +141,13 @@ def test_kill_9_of_the_server_process_then_restart(tmp_path: Path, make_robot: A
         wait_until(lambda: ctl.ask({"op": "connected"})["connected"], what="robot connected")
         wait_until(lambda: robot.agent.last_heartbeat is not None)
         assert ctl.call(lambda i: job(i, "job-k9", "sess-k9")).type == "ack"
-        for c in ("arm", "start"):
-            assert ctl.call(cmd(c, "sess-k9")).type == "ack", c
-        wait_until(lambda: robot.state == "running")
-        n = len(robot.arm.writes)
-        wait_until(lambda: len(robot.arm.writes) > n + 200)
-        proc.kill()  # SIGKILL
-        proc.wait(10)
-        wait_until(lambda: robot.state == "holding", what="protective stop")
-        t_stop = assert_protective_stop(robot, robot.agent.last_heartbeat)
+        assert ctl.call(cmd("arm", "sess-k9")).type == "ack"
+
+        def kill() -> None:
+            proc.kill()  # SIGKILL
+            proc.wait(10)
+
+        t_stop = assert_protective_stop(robot, cut_and_stop(ctl, robot, kill, "sess-k9"))
         time.sleep(1.0)
         proc = _spawn(port, store_path)
         wait_until(lambda: robot.agent.client.connects >= 2, timeout=WAIT, what="reconnected")

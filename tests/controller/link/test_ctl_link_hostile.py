@@ -60,7 +60,9 @@ def test_a_replayed_estop_is_still_executed(srv: Any, make_robot: Any) -> None:
     start_session(srv, robot)
     srv.send_raw(encode(command_message(1, "estop", "sess-1")))  # id far below the last one
     wait_until(lambda: robot.state == "estopped", what="estop despite the bad id")
-    assert not robot.last_duty().any()
+    t_stop = robot.rt.sm.history[-1].t
+    wait_until(lambda: robot.arm.writes[-1][0] > t_stop + 0.05)
+    assert not any(d.any() for t, d in list(robot.arm.writes) if t > t_stop)
 
 
 def test_server_only_messages_and_a_second_welcome_are_rejected(srv: Any, make_robot: Any) -> None:
