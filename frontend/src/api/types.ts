@@ -1,0 +1,33 @@
+// Short names for the server's schemas (all generated in schema.d.ts).
+import type { components } from "./schema";
+
+type S = components["schemas"];
+export type Me = S["MeRead"];
+export type Patient = S["PatientRead"];
+export type PatientCreate = S["PatientCreate"];
+export type PatientUpdate = S["PatientUpdate"];
+export type RomDeg = S["RomDeg"];
+export type Session = S["SessionRead"];
+export type SessionStatus = Session["status"];
+export type SessionEvent = S["EventRead"];
+export type Exercise = S["ExerciseRead"];
+export type ExerciseVersion = S["ExerciseVersionRead"];
+export type ExerciseCreate = S["ExerciseCreate"];
+export type ExerciseSpec = S["ExerciseSpec"];
+export type TimingSpec = S["TimingSpec"];
+export type ExerciseMode = NonNullable<ExerciseCreate["mode"]>;
+export type ControllerName = NonNullable<ExerciseCreate["controller"]>;
+export type PreviewResult = S["PreviewResult"];
+export type Violation = S["ViolationRead"];
+export type Plan = S["PlanRead"];
+export type Robot = S["RobotRead"];
+export type RobotStatus = Robot["status"];
+export type Assessment = S["AssessmentRead"];
+export type AssessmentCreate = S["AssessmentCreate"];
+export type User = S["UserRead"];
+export type ApiKey = S["ApiKeyRead"];
+export type AuditEntry = S["AuditRead"];
+export type Workspace = S["WorkspaceRead"];
+export type TelemetryWindow = S["WindowRead"];
+export type Series = S["SeriesRead"];
+export type Priority = SessionEvent["priority"];
