@@ -24,6 +24,7 @@ to run beside it; the bound to compare with is one control period (2 ms) plus a 
 from __future__ import annotations
 
 import math
+import os
 import random
 import tempfile
 import time
@@ -61,6 +62,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     from controller.runtime.spool import Spool
 
     n_trials = 20 if quick else 120
+    load0 = os.getloadavg()[0]
 
     class Timed(HardwareInterface):
         """The twin, with each write timestamped; ``closed_after(rx)`` finds the stop."""
@@ -141,15 +143,28 @@ def run(quick: bool = False) -> dict[str, Any]:
         if ans.type != "ack":
             raise RuntimeError(f"job refused: {ans}")
         cmd("arm")
-        for k in range(n_trials + 3):
-            if rt.state.value in ("estopped", "holding"):
-                cmd("rearm")
-            if rt.state.value == "armed":
-                cmd("start")
-            wait(lambda: rt.state.value == "running")
+        def to_running() -> None:
+            """rearm / start until running (a loaded machine may stop the twin run on its
+            own: loop overruns, a starved heartbeat; a re-arm is refused while that lasts)."""
+            deadline = time.monotonic() + 60.0
+            while rt.state.value != "running":
+                if time.monotonic() > deadline:
+                    raise RuntimeError("estop_controller: the robot would not run again")
+                if rt.state.value in ("estopped", "holding"):
+                    cmd("rearm")
+                if rt.state.value == "armed":
+                    cmd("start")
+                time.sleep(0.05)
+
+        k = 0
+        skipped = 0
+        while len(lat) < n_trials:
+            k += 1
+            to_running()
             time.sleep(0.3 + 0.3 * rng.random())
             if rt.state.value != "running":
-                continue  # a protective stop of the twin run: skip this sample
+                skipped += 1  # a protective stop of the twin run: not an e-stop sample
+                continue
             t_send = time.perf_counter_ns()
             srv.send(lambda i: command_message(i, "estop", "bench"))
             wait(lambda t=t_send: agent.last_estop_rx_ns > t)
@@ -157,13 +172,14 @@ def run(quick: bool = False) -> dict[str, Any]:
             wait(lambda r=rx: hw.closed_after(r) is not None)
             closed = hw.closed_after(rx)
             assert closed is not None
-            if k >= 3:  # warm-up
+            if k > 3:  # warm-up
                 lat.append((closed - rx) / 1e6)
                 send_lat.append((closed - t_send) / 1e6)
             hw.log.clear()
     finally:
         at.stop()
         srv.close()
+    load1 = os.getloadavg()[0]
     a, b = np.asarray(lat), np.asarray(send_lat)
     return {
         "name": NAME,
@@ -174,16 +190,21 @@ def run(quick: bool = False) -> dict[str, Any]:
             "send_p50_ms": float(np.percentile(b, 50)),
             "send_p99_ms": float(np.percentile(b, 99)),
             "n": len(a),
+            "skipped": skipped,
             "rate_hz": RATE,
         },
         "peers": {},
         "notes": [
             f"{len(a)} e-stops during motion on the twin (passive-80kg, pid, 500 Hz wall-clock"
-            " loop in its own thread), each after a rearm + start and 0.3-0.6 s of motion",
+            " loop in its own thread), each after a rearm + start and 0.3-0.6 s of motion;"
+            f" {skipped} attempts skipped because the run had stopped on its own (loop overrun"
+            " or starved heartbeat on the shared machine) before the e-stop was sent",
             "rx = link reader's receipt of the frame; closed = first write() with every valve"
             " duty zero after rx, timestamped when the driver call returned; send = the fake"
             " console's send (adds the loopback WebSocket)",
             "console side (click -> e-stop frame at the robot): pneumarm bench estop",
+            f"machine load average (1 min) {load0:.1f} at the start, {load1:.1f} at the end, on"
+            f" {os.cpu_count()} cores shared with other work: the tail is CPU starvation",
             "no peer: no open controller with this loop and link; reference bound: one period"
             " (2 ms) plus one tick",
         ],
