@@ -144,3 +144,13 @@ def test_lowpass_and_speed_profile() -> None:
     p = np.column_stack([0.05 * t, 0 * t])  # 50 mm/s along x
     assert np.allclose(m.speed_profile(p, 1 / fs), 0.05)
     assert np.allclose(m.speed_profile(p, t), 0.05)
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(50, 6000), seed=st.integers(0, 10_000), fs=st.sampled_from([100.0, 500.0]))
+def test_zoom_spectrum_equals_the_full_fft(n: int, seed: int, fs: float) -> None:
+    rng = np.random.default_rng(seed)
+    v = np.abs(rng.normal(size=n)) + 2.0 * np.hanning(n)
+    assert m.sparc(v, fs, method="zoom") == pytest.approx(m.sparc(v, fs, method="fft"), abs=1e-9)
+    with pytest.raises(ValueError, match="non-negative"):
+        m.sparc(v - 1.0, fs, method="zoom")
