@@ -60,8 +60,10 @@ Reader = Annotated[Principal, Depends(require_scope("read:reports"))]
 SessionWriter = Annotated[Principal, Depends(require_scope("write:sessions"))]
 AssessmentWriter = Annotated[Principal, Depends(require_scope("write:assessments"))]
 When = Annotated[dt.datetime | None, Query(description="ISO 8601 date or time (UTC if no zone)")]
-PDF = {200: {"content": {"application/pdf": {}}, "description": "PDF document"}}
-HTML = {200: {"content": {"text/html": {}}, "description": "Self-contained HTML document"}}
+PDF: dict[int | str, dict[str, Any]] = {
+    200: {"content": {"application/pdf": {}}, "description": "PDF document"}}
+HTML: dict[int | str, dict[str, Any]] = {
+    200: {"content": {"text/html": {}}, "description": "Self-contained HTML document"}}
 FILENAME = Annotated[str | None, Query(max_length=200, description="Download file name "
                                        "(letters, digits, _ . -; no path)")]
 
