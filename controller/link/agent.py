@@ -361,12 +361,9 @@ class Agent:
         await self._refuse(conn, msg.id, text, msg.session_id)
 
     def _first_seq(self, session_id: str) -> int:
-        """Where a session's numbering continues (a restarted controller resumes after its
-        spool, never re-using a sequence number the server may hold)."""
-        for s, _a, last in self.spool.status():
-            if s == session_id:
-                return last + 1
-        return 0
+        """Where a session's numbering continues (a restarted controller resumes after the
+        spool's high-water mark, never re-using a sequence number the server may hold)."""
+        return self.spool.last_seq(session_id) + 1
 
     async def _refuse(self, conn: Connection, ref: int, why: str, sid: str | None) -> None:
         log.warning("%s", why)

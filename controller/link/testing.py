@@ -143,6 +143,7 @@ class FakeServer:
         self.states: list[StateMsg] = []
         self.hellos: list[Hello] = []
         self.batches = 0
+        self.batch_log: list[tuple[str, int, int]] = []  # (session, seq_start, n) as received
         self.robot: ServerConnection | None = None
         self.port = 0
         self._server: Server | None = None
@@ -232,6 +233,7 @@ class FakeServer:
     async def _on(self, ws: ServerConnection, msg: Message) -> None:
         if isinstance(msg, TelemetryBatch):
             self.batches += 1
+            self.batch_log.append((msg.session_id, msg.seq_start, msg.n))
             await asyncio.to_thread(self.store.store, msg)
             if self.acking:
                 through = await asyncio.to_thread(self.store.through, msg.session_id)

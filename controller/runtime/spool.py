@@ -24,6 +24,10 @@ CREATE TABLE IF NOT EXISTS batch (
     payload BLOB NOT NULL,
     PRIMARY KEY (session_id, seq_start)
 ) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS watermark (
+    session_id TEXT PRIMARY KEY,
+    last_seq INTEGER NOT NULL
+) WITHOUT ROWID;
 """
 
 
@@ -55,16 +59,38 @@ class Spool:
         self._lock = threading.Lock()
 
     def append(self, session_id: str, seq_start: int, n: int, payload: bytes) -> None:
-        """Commit one encoded batch. Re-appending the same (session, seq_start) is a no-op."""
+        """Commit one encoded batch. Re-appending the same (session, seq_start) is a no-op.
+        The session's high-water mark (:meth:`last_seq`) is committed with it."""
         try:
             with self._lock:
-                self._db.execute(
-                    "INSERT OR IGNORE INTO batch (session_id, seq_start, n, payload)"
-                    " VALUES (?, ?, ?, ?)",
-                    (session_id, seq_start, n, payload),
-                )
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    self._db.execute(
+                        "INSERT OR IGNORE INTO batch (session_id, seq_start, n, payload)"
+                        " VALUES (?, ?, ?, ?)",
+                        (session_id, seq_start, n, payload),
+                    )
+                    self._db.execute(
+                        "INSERT INTO watermark (session_id, last_seq) VALUES (?, ?)"
+                        " ON CONFLICT(session_id) DO UPDATE SET"
+                        " last_seq = MAX(last_seq, excluded.last_seq)",
+                        (session_id, seq_start + n - 1),
+                    )
+                    self._db.execute("COMMIT")
+                except BaseException:
+                    self._db.execute("ROLLBACK")
+                    raise
         except sqlite3.Error as exc:
             raise SpoolError(f"cannot write telemetry spool {self.path}: {exc}") from None
+
+    def last_seq(self, session_id: str) -> int:
+        """The highest sequence number ever spooled for the session (acknowledged or not), -1
+        if none: a restarted controller continues a session's numbering after it."""
+        with self._lock:
+            row = self._db.execute(
+                "SELECT last_seq FROM watermark WHERE session_id = ?", (session_id,)
+            ).fetchone()
+        return -1 if row is None else int(row[0])
 
     def ack(self, session_id: str, through_seq: int) -> int:
         """Forget every batch of the session whose last sample is <= through_seq. Returns the

@@ -68,7 +68,9 @@ def _factory(name: str, model: RobotModel, profile: PatientProfile | None) -> Co
 class Robot:
     """An agent (FakeArm, proportional controller for every name) in its own thread."""
 
-    def __init__(self, url: str, spool: Path, token: str = TOKEN, **link: Any) -> None:
+    def __init__(
+        self, url: str, spool: Path, token: str = TOKEN, stop_grace: float = 3.0, **link: Any
+    ) -> None:
         self.arm = FakeArm(q0=Q_REST)
         self.rt = Runtime(
             self.arm, MODEL, _factory, config=RuntimeConfig(rate_hz=RATE), clock=WallClock()
@@ -81,7 +83,7 @@ class Robot:
         caps = Capabilities(hardware="sim", has_pressure_sensors=True, control_rate_hz=RATE,
                             controllers=("pid",), modes=("passive",))  # fmt: skip
         self.spool = Spool(spool)
-        self.agent = Agent(self.rt, self.spool, self.config, caps)
+        self.agent = Agent(self.rt, self.spool, self.config, caps, stop_grace=stop_grace)
         self.thread = AgentThread(self.agent)
 
     def start(self) -> Robot:

@@ -161,3 +161,43 @@ def test_kill_9_of_the_server_process_then_restart(tmp_path: Path, make_robot: A
     finally:
         proc.kill()
         proc.wait(10)
+
+
+def test_a_restarted_controller_reports_and_replays_its_spool(srv: Any, tmp_path: Path) -> None:
+    """Acks withheld, the controller stops (SIGTERM path): its spool keeps the session; the
+    next controller on the same spool announces it in Hello, replays it, and a new job of the
+    same session continues the numbering after it."""
+    spool = tmp_path / "robot.spool.db"
+    srv.server.acking = False
+    first = Robot(srv.server.url, spool, stop_grace=0.2).start()
+    try:
+        start_session(srv, first)
+        n = len(first.arm.writes)
+        wait_until(lambda: len(first.arm.writes) > n + 100)
+    finally:
+        first.stop()
+    recorded = first.agent.ring.recorded()["sess-1"]
+    left = first.spool.stats().samples
+    first.spool.close()
+    assert left == recorded, "nothing acknowledged: everything is still spooled"
+    srv.server.acking = True
+    hellos = len(srv.server.hellos)
+    second = Robot(srv.server.url, spool).start()
+    try:
+        wait_until(lambda: len(srv.server.hellos) > hellos)
+        (st,) = srv.server.hellos[-1].spool
+        assert (st.session_id, st.first_unacked_seq, st.last_seq) == ("sess-1", 0, recorded - 1)
+        wait_until(lambda: second.spool.stats().batches == 0, what="replayed and acked")
+        assert srv.server.store.seqs("sess-1") == list(range(recorded))
+        # the same session again (a new job, the spool already empty): numbering goes on
+        # after the replayed samples, whose numbers the server holds
+        seen = len(srv.server.batch_log)
+        srv.call(lambda i: job(i, "job-2", "sess-1"))
+        for c in ("arm", "start"):
+            assert srv.call(cmd(c)).type == "ack"
+        wait_until(lambda: len(srv.server.batch_log) > seen + 3, what="new batches")
+        starts = [a for _s, a, _n in srv.server.batch_log[seen:]]
+        assert min(starts) == recorded, f"numbering restarted at {min(starts)}"
+    finally:
+        second.stop()
+        second.spool.close()

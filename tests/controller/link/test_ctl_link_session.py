@@ -22,6 +22,9 @@ def test_hello_names_the_robot_and_its_spool(srv: Any, make_robot: Any) -> None:
     assert h.spool == ()
     wait_until(lambda: any(isinstance(m, StateMsg) for m in srv.server.received), what="state")
     assert srv.server.states[0].state == "idle"
+    # and again a few times a second, without any change
+    wait_until(lambda: len(srv.server.states) >= 5, what="periodic states")
+    assert {s.state for s in srv.server.states} == {"idle"}
     assert robot.agent.client.status == "connected"
 
 
