@@ -242,3 +242,21 @@ def test_the_twin_takes_a_wall_clock_tick_that_follows_a_late_one() -> None:
     assert hw.t == pytest.approx(0.006)  # type: ignore[attr-defined]
     with pytest.raises(ValueError, match="before the twin's time"):
         hw.write(0.001, 0.002, closed)
+
+
+def test_spool_high_water_mark_survives_acks_and_reopening(tmp_path: Path) -> None:
+    sp = Spool(tmp_path / "s.db")
+    assert sp.last_seq("s") == -1
+    sp.append("s", 0, 10, b"a")
+    sp.append("s", 10, 5, b"b")
+    sp.append("s", 0, 10, b"a")  # a re-append never lowers it
+    sp.ack("s", 14)
+    assert sp.stats().batches == 0 and sp.last_seq("s") == 14
+    sp.close()
+    sp = Spool(tmp_path / "s.db")
+    assert sp.last_seq("s") == 14 and sp.last_seq("other") == -1
+    assert [r[1] for r in sp.pending("s", after=-1, limit=5)] == []
+    sp.append("s", 15, 5, b"c")
+    sp.append("s", 20, 5, b"d")
+    assert [r[1] for r in sp.pending("s", after=15, limit=5)] == [20]
+    sp.close()
