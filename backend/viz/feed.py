@@ -9,9 +9,12 @@ supersedes whatever of the previous one is still queued (so lag never accumulate
 samples still go into the trail). The cost is a bounded extra delay for the later samples of a
 burst (at most the burst's span, 67 ms at the defaults), measured by ``pneumarm bench viz``.
 
-Coalescing: at most one pose per ``1 / max_pose_hz`` (the latest due sample wins) and viser's
-own 60 Hz windowing coalesces per node; the trail and the error text are re-sent at most
-``trail_hz``. Each tick's updates go in one ``server.atomic()`` block and are flushed at once.
+Coalescing: at most one pose per ``1 / max_pose_hz`` (60 Hz); samples that fall due together
+(a late tick on a busy machine, or telemetry faster than 60 Hz) are caught up at that rate
+rather than skipped, until the next burst supersedes them; viser's own 60 Hz windowing also
+coalesces per node. The trail is re-sent at most ``trail_hz`` and the error text ``error_hz``.
+Each tick's updates go in one ``server.atomic()`` block and are flushed at once (no wait for
+viser's window).
 
 Other bus messages: ``state`` (badge, alarms; moves the arm from ``q`` only when no telemetry
 came for ``state_pose_after_s``: an idle robot), ``link`` (offline badge), ``session`` (a
@@ -127,12 +130,19 @@ class Playout:
             self._queue.append((now + max(0.0, (s.t - t0) * k), s))
         return superseded
 
-    def due(self, now: float) -> list[Sample]:
-        """Pop every sample due at ``now`` (oldest first)."""
-        out = []
-        while self._queue and self._queue[0][0] <= now:
-            out.append(self._queue.popleft()[1])
-        return out
+    def pop(self, now: float, gap: float = 0.0) -> Sample | None:
+        """The oldest sample due at ``now`` (None if none is due). Samples still queued are
+        re-timed to follow at least ``gap`` s apart: several samples due together (a late
+        tick) are caught up at ``1 / gap`` Hz instead of being skipped; the next burst
+        supersedes whatever is left, so the lag stays bounded."""
+        if not self._queue or self._queue[0][0] > now:
+            return None
+        s = self._queue.popleft()[1]
+        t = now
+        for i, (due, x) in enumerate(self._queue):
+            t = max(due, t + gap)
+            self._queue[i] = (t, x)
+        return s
 
     def next_due(self) -> float | None:
         return self._queue[0][0] if self._queue else None
@@ -172,7 +182,6 @@ class LiveFeed:
         self.last_telemetry = -math.inf
         self.last_pose = -math.inf
         self.last_trail = -math.inf
-        self.pending: Sample | None = None  # due but held back by max_pose_hz
         self.poses_applied = 0
         self._error_text: str | None = None
         self._last_error = -math.inf
@@ -249,27 +258,25 @@ class LiveFeed:
     def next_wake(self) -> float | None:
         """When :meth:`tick` has something to do next (monotonic s), None if nothing queued."""
         nd = self.playout.next_due()
-        if self.pending is not None:
-            held = self.last_pose + 1.0 / self.s.max_pose_hz
-            nd = held if nd is None else min(nd, held)
+        if nd is not None:
+            nd = max(nd, self.last_pose + 1.0 / self.s.max_pose_hz)
         if self._trail_dirty:
             t = self.last_trail + 1.0 / self.s.trail_hz
             nd = t if nd is None else min(nd, t)
         return nd
 
     def tick(self, now: float) -> bool:
-        """Apply what is due at ``now``; True if a pose was sent."""
-        for s in self.playout.due(now):
-            self._to_trail(s)
-            self.pending = s
+        """Apply what is due at ``now`` (at most one pose); True if a pose was sent."""
+        gap = 1.0 / self.s.max_pose_hz
         sent = False
         with self._atomic():
-            due = self.pending
-            if due is not None and now - self.last_pose >= 1.0 / self.s.max_pose_hz - 1e-9:
-                self.pending = None
-                self._apply(due)
-                self.last_pose = now
-                sent = True
+            if now - self.last_pose >= gap - 1e-9:
+                s = self.playout.pop(now, gap)
+                if s is not None:
+                    self._to_trail(s)
+                    self._apply(s)
+                    self.last_pose = now
+                    sent = True
             if self._trail_dirty and now - self.last_trail >= 1.0 / self.s.trail_hz - 1e-9:
                 self._send_trail()
                 self.last_trail = now

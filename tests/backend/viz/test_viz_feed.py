@@ -28,16 +28,27 @@ def test_playout_paces_a_burst_from_its_arrival() -> None:
     p = Playout()
     assert p.push(10.0, [_s(1.0), _s(1.0 + 1 / 30), _s(1.0 + 2 / 30)]) == []
     assert p.next_due() == pytest.approx(10.0)
-    assert [s.t for s in p.due(10.0)] == [1.0]
-    assert p.due(10.0 + 1 / 30 - 1e-6) == []
-    assert len(p.due(10.0 + 1 / 30)) == 1
-    assert len(p.due(10.2)) == 1 and len(p) == 0
+    first = p.pop(10.0)
+    assert first is not None and first.t == 1.0
+    assert p.pop(10.0 + 1 / 30 - 1e-6) is None
+    assert p.pop(10.0 + 1 / 30) is not None
+    assert p.pop(10.2) is not None and len(p) == 0
+
+
+def test_playout_catches_up_late_samples() -> None:
+    p = Playout()
+    p.push(0.0, [_s(0.0), _s(0.01), _s(0.02)])
+    late = 0.5  # a tick half a second late: all three are due
+    assert p.pop(late, gap=1 / 60).t == 0.0
+    assert p.next_due() == pytest.approx(late + 1 / 60)  # the rest follow 1/60 s apart
+    assert p.pop(late + 1 / 60 - 1e-6, gap=1 / 60) is None
+    assert p.pop(late + 1 / 60, gap=1 / 60).t == 0.01
 
 
 def test_playout_new_burst_supersedes_without_lag() -> None:
     p = Playout()
     p.push(0.0, [_s(0.0), _s(0.1), _s(0.2)])
-    p.due(0.0)
+    p.pop(0.0)
     # the next burst arrives early (jitter): what is left of the previous one is superseded
     left = p.push(0.05, [_s(0.3), _s(0.4)])
     assert [s.t for s in left] == [0.1, 0.2]
@@ -47,7 +58,8 @@ def test_playout_new_burst_supersedes_without_lag() -> None:
 def test_playout_drops_old_and_restarts_on_a_new_clock() -> None:
     p = Playout()
     p.push(0.0, [_s(5.0), _s(5.1)])
-    p.due(1.0)
+    p.pop(1.0)
+    p.pop(1.0)
     p.push(1.0, [_s(5.0), _s(5.1)])  # a replayed burst
     assert len(p) == 0
     p.push(2.0, [_s(0.0)])  # clock went back by > 1 s: a new session
@@ -57,7 +69,7 @@ def test_playout_drops_old_and_restarts_on_a_new_clock() -> None:
 def test_playout_squeezes_a_long_burst() -> None:
     p = Playout(max_span=0.3)
     p.push(0.0, [_s(0.0), _s(3.0)])  # a 3 s backlog
-    p.due(0.0)
+    p.pop(0.0)
     assert p.next_due() == pytest.approx(0.3)
 
 
@@ -147,11 +159,15 @@ def test_feed_shows_every_sample_at_30hz(rig: tuple[Any, ...]) -> None:
 
 def test_feed_coalesces_above_max_pose_hz(rig: tuple[Any, ...]) -> None:
     feed, _, clock, poses, _ = rig
-    # 200 Hz samples in 0.1 s bursts: at most 60 poses per second (max_pose_hz)
-    _run(feed, clock, 101.0, _bursts(100.0, 10, per=20, rate=200.0))
-    assert 50 <= len(poses) <= 61
+    # 200 Hz samples in 0.1 s bursts: at most 60 poses per second (max_pose_hz); each new
+    # burst supersedes the rest of the previous one; the last one plays out to its end
+    _run(feed, clock, 101.5, _bursts(100.0, 10, per=20, rate=200.0))
+    during = [t for t, _ in poses if t < 101.0]
+    assert 50 <= len(during) <= 61
     assert min(np.diff([t for t, _ in poses])) >= 1 / 60 - 1e-9
-    assert poses[-1][1] == pytest.approx(-1.0 + 0.001 * 199)  # the newest sample wins
+    assert poses[-1][1] == pytest.approx(-1.0 + 0.001 * 199)  # the newest sample shown last
+    trail = np.asarray(feed.scene.nodes[NODES["trail"]].points)
+    assert trail.shape[0] + 1 >= 150  # superseded samples still made the 1 s trail
 
 
 def test_state_reports_move_an_idle_arm_and_set_the_badge(rig: tuple[Any, ...]) -> None:
