@@ -17,6 +17,8 @@ of measured hand speed above 10 % of the session's 99th percentile speed, runs c
 
 from __future__ import annotations
 
+import functools
+import json
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,11 +68,35 @@ class Checkpoints:
 def checkpoints_from_spec(spec: Any, model: Any, envelope: Any = None) -> Checkpoints:
     """Checkpoints of an ``ExerciseSpec`` (or its JSON dict) for ``model`` (RobotModel) and the
     patient's ``envelope`` (only ADL presets depend on it). Raises ValueError (pydantic's, or
-    the planner's TrajectoryError) when the spec cannot be planned."""
-    from controller.trajectory import ExerciseSpec, plan
+    the planner's TrajectoryError) when the spec cannot be planned. Planning costs ~15 ms, so
+    results are cached per (canonical spec, model, envelope)."""
+    from controller.trajectory import ExerciseSpec
 
     es = spec if isinstance(spec, ExerciseSpec) else ExerciseSpec.model_validate(spec)
-    planned = plan(es, None, model, envelope)
+    key = json.dumps(es.model_dump(mode="json"), sort_keys=True)
+    return _planned_checkpoints(key, _Key(model, str(id(model))), _Key(envelope, repr(envelope)))
+
+
+class _Key:
+    """A cache key for an object: compared by ``key`` (a string), carrying the object."""
+
+    __slots__ = ("key", "obj")
+
+    def __init__(self, obj: Any, key: str) -> None:
+        self.obj, self.key = obj, key
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Key) and other.key == self.key
+
+
+@functools.lru_cache(maxsize=256)
+def _planned_checkpoints(spec_json: str, model: _Key, envelope: _Key) -> Checkpoints:
+    from controller.trajectory import ExerciseSpec, plan
+
+    planned = plan(ExerciseSpec.model_validate_json(spec_json), None, model.obj, envelope.obj)
     n = max(2, int(planned.pass_duration * 50.0) + 1)
     x = planned.evaluate(np.linspace(0.0, planned.pass_duration, n))
     p = np.asarray(x.p, dtype=np.float64)
