@@ -225,6 +225,16 @@ class Agent:
 
     async def on_connected(self, conn: Connection) -> None:
         self._conn = conn
+        limit = self.rt.config.safety.heartbeat_timeout
+        every = conn.welcome.heartbeat_interval_s
+        if limit is not None and 2.0 * every > limit:
+            why = (
+                f"the server sends heartbeats every {every:g} s: too slow for this controller's"
+                f" {limit:g} s link watchdog (expect protective stops; fix the server's"
+                " PNEUMARM_LINK_HEARTBEAT_INTERVAL_S)"
+            )
+            log.warning("%s", why)
+            self.report.event("alarm", "medium", why)
         await self._send(conn, self.report.state_msg)
         self._reported = self.rt.state
         await self._flush()

@@ -108,3 +108,23 @@ def test_stale_or_expired_jobs_are_rejected(srv: Any, make_robot: Any) -> None:
     assert isinstance(ans, ErrorMsg) and "stale job" in ans.message
     ans = srv.call(lambda i: job(i, "j-expired", issued_at=time.time() - 20.0, ttl=10.0))
     assert isinstance(ans, ErrorMsg) and "expired" in ans.message
+
+
+def test_a_server_heartbeat_too_slow_for_the_watchdog_is_an_alarm(tmp_path: Any) -> None:
+    from ctl_link_helpers import Robot
+
+    from controller.link.testing import ServerThread
+
+    srv = ServerThread(tmp_path / "slow.db", heartbeat_interval=0.15)
+    srv.start()
+    robot = Robot(srv.server.url, tmp_path / "spool.db").start()
+    try:
+        wait_until(
+            lambda: any(isinstance(m, Event) and "too slow" in m.message
+                        for m in srv.server.received),
+            what="alarm about the heartbeat interval",
+        )  # fmt: skip
+    finally:
+        robot.stop()
+        robot.spool.close()
+        srv.close()
