@@ -143,6 +143,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         if ans.type != "ack":
             raise RuntimeError(f"job refused: {ans}")
         cmd("arm")
+
         def to_running() -> None:
             """rearm / start until running (a loaded machine may stop the twin run on its
             own: loop overruns, a starved heartbeat; a re-arm is refused while that lasts)."""
