@@ -111,10 +111,28 @@ class Feedforward:
             )
         self.dyn = ArmDynamics.build(model, self.arm)
         self.inertia = inertia
+        # first moments (kg m) times g, as in statics.gravity_torques
+        distal = model.m2 * model.l2 / 2.0 + model.mh * model.l2
+        distal_mass = model.m2 + model.mh
+        prox = model.m1 * model.l1 / 2.0 + model.mj2 * model.l1
+        if self.arm is not None:
+            distal += self.arm.fore_mass * self.arm.fore_com
+            distal_mass += self.arm.fore_mass
+            prox += self.arm.upper_mass * self.arm.upper_com
+        self._g_distal = model.g * distal
+        self._g_prox = model.g * (prox + distal_mass * model.l1)
 
     def gravity(self, q: FloatArray) -> FloatArray:
-        """Holding torque (2,) N m at q (2,) rad."""
-        return gravity_torques(np.asarray(q, dtype=np.float64), self.model, self.arm)
+        """Holding torque (2,) N m at q (2,) rad (the kineto-static model of
+        :func:`controller.kinematics.statics.gravity_torques`, scalar fast path for one pose;
+        tests check that the two agree)."""
+        qa = np.asarray(q, dtype=np.float64)
+        if qa.shape != (2,):
+            return gravity_torques(qa, self.model, self.arm)
+        c1 = math.cos(float(qa[0]))
+        c12 = math.cos(float(qa[0] + qa[1]))
+        tau2 = self._g_distal * c12
+        return np.array([self._g_prox * c1 + tau2, tau2])
 
     def torque(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> FloatArray:
         """tau_ff (2,) N m at the reference state (rad, rad/s, rad/s^2)."""

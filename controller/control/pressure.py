@@ -152,6 +152,11 @@ class PressureObserver:
         self._v = v
         return self.p.copy()
 
+    @property
+    def volumes(self) -> FloatArray | None:
+        """Couple volumes (4,) m^3 at the last predict/reset, or None before."""
+        return self._v
+
 
 class PressureLoop:
     """Couple commands (4,) in [-1, 1] that drive the couple pressures to p_des.

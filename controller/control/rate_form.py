@@ -169,7 +169,7 @@ class RateFormController(Controller):
     def _deliver(self, p: FloatArray, q: FloatArray, dt: float) -> FloatArray:
         """Feed-forward duties that deliver the queued pressure increments; empties the queue
         by the amount the valve model says will arrive this tick."""
-        v = self._pn.volumes(q)
+        v = self.observer.volumes if self.observer.volumes is not None else self._pn.volumes(q)
         d0 = self._pn.guess.dead_duty
         out = np.zeros(4)
         for c in range(4):

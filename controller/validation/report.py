@@ -37,11 +37,11 @@ PAPER: dict[str, dict[str, str]] = {
     "step_elbow": {"time_to_target_s": "4-6", "max_abs_error_deg": "~1"},
     "accuracy_shoulder": {"max_abs_error_deg": "~2"},
     "accuracy_elbow": {"max_abs_error_deg": "~1"},
-    "track_shoulder": {"max_abs_error_deg": "3"},
-    "track_elbow": {"max_abs_error_deg": "3"},
-    "line_horizontal": {"max_abs_error_mm": "30"},
-    "line_vertical": {"max_abs_error_mm": "30"},
-    "circle_300mm": {"max_abs_error_mm": "30"},
+    "track_shoulder": {"max_abs_error_deg": "±3"},
+    "track_elbow": {"max_abs_error_deg": "±3"},
+    "line_horizontal": {"max_abs_error_mm": "±30"},
+    "line_vertical": {"max_abs_error_mm": "±30"},
+    "circle_300mm": {"max_abs_error_mm": "±30"},
 }
 
 GOALS: dict[str, dict[str, float]] = {
