@@ -4,10 +4,11 @@ The link publishes telemetry decimated to ``PNEUMARM_LINK_LIVE_RATE_HZ`` (30 Hz)
 one bus message per controller ``TelemetryBatch`` (every 0.1 s by default, so 3 samples per
 message). Showing only the newest sample of each burst would move the arm at 10 Hz.
 :class:`Playout` paces each burst out at the samples' own spacing, starting at once: the first
-sample of a burst is shown when it arrives, the k-th ``t_k - t_0`` later, and a new burst
-supersedes whatever of the previous one is still queued (so lag never accumulates; superseded
-samples still go into the trail). The cost is a bounded extra delay for the later samples of a
-burst (at most the burst's span, 67 ms at the defaults), measured by ``pneumarm bench viz``.
+sample of a burst is shown when it arrives, the k-th ``t_k - t_0`` later. A burst arriving
+while the previous one is still being paced out follows it if that adds at most
+``max_backlog_s`` (0.1 s) of lag, else supersedes it (superseded samples still go into the
+trail), so the lag never grows beyond that. The cost is a bounded extra delay for the later
+samples of a burst (its span, 67 ms at the defaults), measured by ``pneumarm bench viz``.
 
 Coalescing: at most one pose per ``1 / max_pose_hz`` (60 Hz); samples that fall due together
 (a late tick on a busy machine, or telemetry faster than 60 Hz) are caught up at that rate
@@ -102,16 +103,19 @@ def _notable(event: dict[str, Any]) -> bool:
 class Playout:
     """Paces bursts of samples (pure: the caller passes the clock). See the module doc."""
 
-    def __init__(self, max_span: float = 0.3) -> None:
-        self.max_span = max_span
+    def __init__(self, max_span: float = 0.3, max_backlog: float = 0.1) -> None:
+        self.max_span, self.max_backlog = max_span, max_backlog
         self._queue: deque[tuple[float, Sample]] = deque()  # (due, sample), due ascending
         self._last_t: float | None = None
 
     def push(self, now: float, samples: Sequence[Sample]) -> list[Sample]:
-        """Queue a burst (samples in time order). Returns the samples superseded: still queued
-        from the previous burst (not to be shown, but to go into the trail). Samples not newer
-        than the last one pushed are ignored, unless the clock went back by more than
-        :data:`RESTART_GAP_S` (a new session)."""
+        """Queue a burst (samples in time order). If samples of the previous burst are still
+        queued (the burst came early, or the ticks ran late), the new one follows them at the
+        telemetry spacing as long as its first sample is then due within ``max_backlog`` s;
+        otherwise the leftovers are superseded and returned (not to be shown, but to go into
+        the trail) and the new burst starts now. Samples not newer than the last one pushed are
+        ignored, unless the clock went back by more than :data:`RESTART_GAP_S` (a new session).
+        """
         fresh = []
         for s in samples:
             last = self._last_t
@@ -121,13 +125,21 @@ class Playout:
             fresh.append(s)
         if not fresh:
             return []
-        superseded = [s for _, s in self._queue]
-        self._queue.clear()
         t0 = fresh[0].t
+        start = now
+        superseded: list[Sample] = []
+        if self._queue:
+            last_due, last = self._queue[-1]
+            follow = last_due + min(max(t0 - last.t, 0.0), self.max_span)
+            if follow - now <= self.max_backlog:
+                start = max(now, follow)
+            else:
+                superseded = [s for _, s in self._queue]
+                self._queue.clear()
         span = fresh[-1].t - t0
         k = self.max_span / span if span > self.max_span else 1.0
         for s in fresh:
-            self._queue.append((now + max(0.0, (s.t - t0) * k), s))
+            self._queue.append((start + max(0.0, (s.t - t0) * k), s))
         return superseded
 
     def pop(self, now: float, gap: float = 0.0) -> Sample | None:
@@ -172,7 +184,7 @@ class LiveFeed:
         self.clock = clock
         self._flush = flush or scene.server.flush
         self._atomic = scene.server.atomic
-        self.playout = Playout(self.s.max_pace_span_s)
+        self.playout = Playout(self.s.max_pace_span_s, self.s.max_backlog_s)
         self.trail: deque[tuple[float, float, float]] = deque()  # (t, x, y)
         self.session_id: str | None = None
         self.state: str | None = None

@@ -45,11 +45,20 @@ def test_playout_catches_up_late_samples() -> None:
     assert p.pop(late + 1 / 60, gap=1 / 60).t == 0.01
 
 
-def test_playout_new_burst_supersedes_without_lag() -> None:
-    p = Playout()
+def test_playout_early_burst_follows_within_the_backlog() -> None:
+    p = Playout(max_backlog=0.1)
+    p.push(0.0, [_s(0.0), _s(1 / 30), _s(2 / 30)])
+    p.pop(0.0)
+    # the next burst comes 40 ms early (jitter): it follows the previous one's last sample
+    assert p.push(0.06, [_s(0.1), _s(0.1 + 1 / 30)]) == []
+    assert [round(d, 4) for d, _ in p._queue] == [0.0333, 0.0667, 0.1, 0.1333]
+
+
+def test_playout_new_burst_supersedes_beyond_the_backlog() -> None:
+    p = Playout(max_backlog=0.1)
     p.push(0.0, [_s(0.0), _s(0.1), _s(0.2)])
     p.pop(0.0)
-    # the next burst arrives early (jitter): what is left of the previous one is superseded
+    # following would put the new burst 0.25 s behind: what is left is superseded
     left = p.push(0.05, [_s(0.3), _s(0.4)])
     assert [s.t for s in left] == [0.1, 0.2]
     assert p.next_due() == pytest.approx(0.05)  # the new burst starts at its arrival
