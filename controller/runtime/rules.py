@@ -275,22 +275,42 @@ def sensor_range(
 def sensor_jump(
     c: SafetyContext, k: SafetyConfig, L: SafetyLimits, m: SafetyMemory
 ) -> Breach | None:
-    """|q_k - q_(k-1)| beyond what the arm can physically do in one tick: high."""
+    """A step in a measured angle beyond what the arm can physically do in one tick, CONFIRMED on
+    the next tick: high. A one-sample spike that comes straight back is an ADC noise outlier (a
+    12-bit DAQ with 2 LSB RMS noise gives several per minute at 500 Hz: seen on the twin), not a
+    jump; a step that persists (slipping shaft, broken track, bad wiring) is. Steps larger than
+    ``jump_immediate`` trip at once. Latency of a confirmed jump: one tick."""
     prev = m.prev_q
     q = c.q
-    m.prev_q = q if (math.isfinite(q[0]) and math.isfinite(q[1])) else prev
-    if prev is None:
+    finite = math.isfinite(q[0]) and math.isfinite(q[1])
+    m.prev_q = q if finite else prev
+    if prev is None or not finite:
         return None
     lim = k.jump_floor + k.jump_speed * c.dt
+    ref = m.jump_ref
+    if ref is not None:
+        m.jump_ref = None
+        d2 = max(abs(q[0] - ref[0]), abs(q[1] - ref[1]))
+        if d2 > lim:
+            return Breach(
+                "sensor_jump",
+                f"angle jumped {units.to_deg(d2):.1f} deg and stayed there",
+                d2,
+                lim,
+                Severity.HIGH,
+            )
+        return None  # the spike came back: noise
     d = max(abs(q[0] - prev[0]), abs(q[1] - prev[1]))
-    if d > lim:
+    if d > k.jump_immediate:
         return Breach(
             "sensor_jump",
             f"angle jumped {units.to_deg(d):.1f} deg in one tick",
             d,
-            lim,
+            k.jump_immediate,
             Severity.HIGH,
         )
+    if d > lim:
+        m.jump_ref = prev
     return None
 
 

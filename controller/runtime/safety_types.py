@@ -71,6 +71,7 @@ class SafetyConfig:
     volts_max: float = 9.9  # V above -> open wiper / short to the reference
     jump_floor: float = units.deg(1.0)  # rad always allowed per tick (noise, LSBs)
     jump_speed: float = units.deg(600.0)  # rad/s physically impossible joint speed
+    jump_immediate: float = units.deg(10.0)  # rad: a step this large trips without confirmation
     stale_timeout: float = 0.05  # s without a fresh sample
     response_duty: float = 0.5  # supply duty considered "commanded"
     response_time: float = 0.5  # s of commanded supply before checking
@@ -189,6 +190,7 @@ class SafetyMemory:
     ee_f: float = 0.0  # filtered hand speed, m/s
     track_since: float | None = None
     prev_q: tuple[float, float] | None = None
+    jump_ref: tuple[float, float] | None = None  # pre-step angle awaiting confirmation
     prev_reading_t: float | None = None
     fresh_t: float | None = None
     supply_since: list[float | None] = field(default_factory=lambda: [None] * 4)

@@ -190,8 +190,28 @@ def test_sensor_jump() -> None:
     limit = CFG.jump_floor + CFG.jump_speed * 0.002
     assert f(ctx(q=(0.0, 0.0)), CFG, L, m) is None  # first sample
     assert f(ctx(q=(0.9 * limit, 0.0)), CFG, L, m) is None
+    # a step that persists is confirmed on the next tick
+    assert f(ctx(q=(0.9 * limit, 1.1 * limit)), CFG, L, m) is None
     b = f(ctx(q=(0.9 * limit, 1.1 * limit)), CFG, L, m)
-    assert b is not None and b.severity is Severity.HIGH and b.limit == pytest.approx(limit)
+    assert b is not None and b.severity is Severity.HIGH
+    assert b.limit == pytest.approx(limit)
+
+
+def test_sensor_jump_ignores_a_noise_spike_that_comes_back() -> None:
+    """Seen on the twin (seed 2, 12-bit ADC, 2 LSB RMS noise): -48.85, -50.01, -47.69 deg while
+    the true angle moved 0.02 deg. Not a jump."""
+    L, m = lim(), SafetyMemory()
+    f = rules.sensor_jump
+    for q in (-48.85, -50.01, -47.69, -48.80):
+        assert f(ctx(q=(math.radians(q), 0.0)), CFG, L, m) is None
+
+
+def test_sensor_jump_huge_step_trips_at_once() -> None:
+    L, m = lim(), SafetyMemory()
+    f = rules.sensor_jump
+    assert f(ctx(q=(0.0, 0.0)), CFG, L, m) is None
+    b = f(ctx(q=(0.0, math.radians(12.0))), CFG, L, m)
+    assert b is not None and b.limit == pytest.approx(CFG.jump_immediate)
 
 
 def test_sensor_stale_frozen_and_lagging() -> None:
