@@ -16,11 +16,12 @@ profiles only (Front. Bioeng. Biotechnol. 2021, doi 10.3389/fbioe.2020.558771).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import butter, find_peaks, sosfiltfilt, zoom_fft
+from scipy.signal import ZoomFFT, butter, find_peaks, sosfiltfilt
 
 __all__ = [
     "FloatArray",
@@ -63,6 +64,12 @@ def _rate(fs: float) -> float:
 # --------------------------------------------------------------------------- smoothness
 
 
+@functools.lru_cache(maxsize=64)
+def _zoom(n: int, k: int, step: float, fs: float) -> ZoomFFT:
+    """The chirp-z transform of ``n`` samples onto the bins 0, step, .., k * step Hz."""
+    return ZoomFFT(n, [0.0, k * step], m=k + 1, fs=fs, endpoint=True)
+
+
 def _band_spectrum(
     v: FloatArray, fs: float, padlevel: int, fc: float, method: str
 ) -> tuple[FloatArray, FloatArray]:
@@ -72,13 +79,17 @@ def _band_spectrum(
     ``fft``: the whole zero-padded FFT. ``zoom``: only the bins <= fc, by the chirp-z zoom FFT
     (same values to ~1e-15; 3-5x faster for long profiles); valid for a non-negative profile,
     whose spectrum peaks at 0 Hz (|sum v e^-iwt| <= sum v), so the maximum is ``sum(v)``."""
-    nfft = 1 << (math.ceil(math.log2(v.shape[0])) + padlevel)
+    length = 1 << math.ceil(math.log2(v.shape[0]))
+    nfft = length << padlevel
     step = fs / nfft
     if method == "zoom":
         k = min(math.floor(fc / step + 1e-9), nfft // 2)
         if k < 1:
             return np.zeros(1), np.ones(1)
-        mag = np.abs(zoom_fft(v, [0.0, k * step], m=k + 1, fs=fs, endpoint=True))
+        # trailing zeros change no DFT value: padding to the power of two lets every profile
+        # of that size share one (cached) transform
+        padded = np.concatenate([v, np.zeros(length - v.shape[0])])
+        mag = np.abs(_zoom(length, k, step, fs)(padded))
         return np.arange(k + 1) * step, mag / float(v.sum())
     mag = np.abs(np.fft.rfft(v, nfft))  # one-sided: fs / 2 >= fc for any sensible rate
     peak = float(mag.max())
