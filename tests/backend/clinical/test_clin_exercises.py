@@ -149,13 +149,15 @@ def test_preview_errors(clients: Any) -> None:
     )
     crawl = {"path": LINE_SPEC["path"], "timing": {"max_ee_speed": 1e-9}}  # ~6 years long
     assert (
-        problem(c.post(f"{URL}/preview", json={"spec": crawl}), 422)["field"] == "body.spec.timing"
+        problem(c.post(f"{URL}/preview", json={"spec": crawl}), 422)["field"]
+        == "body.spec.timing.max_ee_speed"
     )
     for caps in ({"max_ee_jerk": 5e-324}, {"max_ee_acceleration": 5e-324},
                  {"max_joint_speed": 5e-324}):  # fmt: skip
         degenerate = {"path": LINE_SPEC["path"], "timing": caps}
         p = problem(c.post(f"{URL}/preview", json={"spec": degenerate}), 422)
-        assert p["field"] == "body.spec.timing", (caps, p)
+        # TimingSpec's lower bounds name the exact cap (the spec is refused before planning)
+        assert p["field"] == f"body.spec.timing.{next(iter(caps))}", (caps, p)
     unreachable = {"path": {"kind": "line", "start": [0.5, 0.0], "end": [1.2, 0.0]}}
     resp = c.post(f"{URL}/preview", json={"spec": unreachable})
     r = json.loads(resp.text, parse_constant=lambda k: pytest.fail(f"{k} in JSON"))
