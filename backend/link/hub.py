@@ -202,8 +202,15 @@ class RobotConnection:
         if isinstance(steps, str):
             return {"status": "rejected", "detail": steps, "state": self.state}
         out: dict[str, Any] = {"status": "acked", "steps": [], "state": self.state}
+        # steps before a new job (rearm, stop) act on the job still loaded, i.e. the previous
+        # session's: naming the new session there makes the controller refuse the rearm
+        loaded_sid = self.session_id if "job" in steps else sid
         for step in steps:
-            res = await (self._job(job) if step == "job" and job else self._command(step, sid))
+            if step == "job":
+                loaded_sid = sid
+            res = await (
+                self._job(job) if step == "job" and job else self._command(step, loaded_sid)
+            )
             out["steps"].append(step)
             if res["status"] != "acked":
                 return {**res, "steps": out["steps"], "state": self.state}
