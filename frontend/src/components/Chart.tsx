@@ -26,6 +26,8 @@ export interface ChartProps {
   yRange?: [number, number];
   /** Formats a number for axis ticks and the legend (locale). */
   fmt?: (v: number) => string;
+  /** Formats x (with `time`: epoch seconds) for the axis and the legend. */
+  fmtX?: (v: number) => string;
 }
 
 function options(p: ChartProps, width: number): uPlot.Options {
@@ -37,11 +39,11 @@ function options(p: ChartProps, width: number): uPlot.Options {
     legend: { show: true },
     cursor: { drag: { x: false, y: false } },
     axes: [
-      { label: p.xLabel ?? "", stroke: "#1a1a1a", grid: { stroke: "#d0d0d0" }, ...(p.time ? {} : { values: (_u, vals) => vals.map((v) => fmt(v)) }) },
+      { label: p.xLabel ?? "", stroke: "#1a1a1a", grid: { stroke: "#d0d0d0" }, values: (_u, vals) => vals.map((v) => (p.fmtX ? p.fmtX(v) : fmt(v))) },
       { label: p.yLabel ?? "", stroke: "#1a1a1a", grid: { stroke: "#d0d0d0" }, values: (_u, vals) => vals.map((v) => fmt(v)), size: 60 },
     ],
     series: [
-      {},
+      { label: p.xLabel || " ", value: (_u: uPlot, v: number | null) => (v === null || v === undefined ? "–" : p.fmtX ? p.fmtX(v) : fmt(v)) },
       ...p.series.map((s) => ({
         label: s.label,
         stroke: s.color,

@@ -2,7 +2,7 @@
 // origin): the robot's workspace, the part inside the patient's ROM, the drawn shape with
 // draggable handles (also by keyboard: arrows move 5 mm, Shift+arrows 20 mm), the planned path
 // with its violating runs in red (dashed, numbered markers: never colour alone).
-import { useMemo, useRef, useState, type KeyboardEvent, type PointerEvent } from "react";
+import { useEffect, useMemo, useRef, useState, type KeyboardEvent, type PointerEvent } from "react";
 import type { PreviewResult, Workspace } from "../api/types";
 import { useI18n } from "../i18n/context";
 import { pathRuns, violationsPerSample, worstSample, type Run } from "../lib/feasibility";
@@ -68,6 +68,14 @@ export function DesignerCanvas({ workspace, shape, onShape, preview, selected }:
   const { t, locale } = useI18n();
   const svg = useRef<SVGSVGElement>(null);
   const [drag, setDrag] = useState<{ kind: "handle"; id: string } | { kind: "new"; from: Mm } | null>(null);
+  const [px, setPx] = useState<{ w: number; h: number }>({ w: 760, h: 640 });
+  useEffect(() => {
+    const el = svg.current;
+    if (!el || typeof ResizeObserver === "undefined") return;
+    const ro = new ResizeObserver(() => setPx({ w: el.clientWidth || 760, h: el.clientHeight || 640 }));
+    ro.observe(el);
+    return () => ro.disconnect();
+  }, []);
 
   const machine = workspace?.machine.boundary_mm ?? [];
   const region = workspace?.patient?.boundary_mm ?? null;
@@ -136,7 +144,9 @@ export function DesignerCanvas({ workspace, shape, onShape, preview, selected }:
   };
 
   const handles = handlesOf(shape, t);
-  const scale = view.w / 700; // mm per px (roughly): keeps strokes and markers readable
+  // mm per screen pixel (the viewBox is fitted inside the element): strokes, markers and labels
+  // keep their size on screen whatever the zoom
+  const scale = Math.max(view.w / Math.max(px.w, 1), view.h / Math.max(px.h, 1));
   const grid: number[] = [];
   for (let g = Math.ceil(view.x / 100) * 100; g <= view.x + view.w; g += 100) grid.push(g);
   const gridY: number[] = [];

@@ -416,6 +416,8 @@ export const en = {
   "runner.open_detail": "Open the session report",
   "runner.again": "Another session",
   "runner.robot_state": "robot: {state}",
+  "runner.robot_stopped_itself": "The robot has stopped (protective stop or emergency stop): the valves are closed. Check the patient, then end the session.",
+  "runner.robot_fault": "The robot reports a fault and has switched off its valves. Check the patient, end the session, and have the robot checked.",
   "runner.started": "started {when}",
   "runner.duration": "Duration {d}.",
   "runner.msg.start": "started from the console",

@@ -417,6 +417,8 @@ export const it: Record<MessageKey, string> = {
   "runner.open_detail": "Apri la relazione della seduta",
   "runner.again": "Un'altra seduta",
   "runner.robot_state": "robot: {state}",
+  "runner.robot_stopped_itself": "Il robot si è fermato (arresto protettivo o di emergenza): le valvole sono chiuse. Controllare il paziente, poi terminare la seduta.",
+  "runner.robot_fault": "Il robot segnala un guasto e ha chiuso le valvole. Controllare il paziente, terminare la seduta e far controllare il robot.",
   "runner.started": "iniziata alle {when}",
   "runner.duration": "Durata {d}.",
   "runner.msg.start": "avviata dalla console",

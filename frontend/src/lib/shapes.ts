@@ -217,3 +217,21 @@ export function insidePolygon(poly: ReadonlyArray<readonly [number, number]>, p:
   }
   return inside;
 }
+
+interface RangeDegLike {
+  shoulder_min_deg: number;
+  shoulder_max_deg: number;
+  elbow_min_deg: number;
+  elbow_max_deg: number;
+}
+
+/** The hand position (mm) at the middle of a joint range: always inside that range's region
+ * (the FK image of the range's centre), unlike a centroid of a curved region. */
+export function rangeCentre(upperArmMm: number, forearmMm: number, r: RangeDegLike): Mm {
+  const q1 = degToRad((r.shoulder_min_deg + r.shoulder_max_deg) / 2);
+  const q2 = degToRad((r.elbow_min_deg + r.elbow_max_deg) / 2);
+  return [
+    Math.round(upperArmMm * Math.cos(q1) + forearmMm * Math.cos(q1 + q2)),
+    Math.round(upperArmMm * Math.sin(q1) + forearmMm * Math.sin(q1 + q2)),
+  ];
+}

@@ -11,11 +11,17 @@ import { NumInput, ShapeFields } from "../designer/ShapeFields";
 import { explainViolation } from "../lib/feasibility";
 import { patientName, useLookups } from "../lib/lookups";
 import { navigate, Link } from "../lib/router";
-import { centroid, DEFAULT_TIMING, defaultShape, pathToShape, SHAPE_KINDS, timingFromSpec, toSpec, type Shape, type ShapeKind, type TimingForm } from "../lib/shapes";
+import { DEFAULT_TIMING, rangeCentre, defaultShape, pathToShape, SHAPE_KINDS, timingFromSpec, toSpec, type Shape, type ShapeKind, type TimingForm } from "../lib/shapes";
 import { useDebounced, useLoad } from "../lib/useLoad";
 import { formatNumber, formatSeconds, formatDuration } from "../lib/units";
 import { CheckField, ProblemAlert, SelectField, TextArea, TextField } from "../components/forms";
 import { ViewerFrame } from "../components/ViewerFrame";
+
+/** Where a new shape goes: the middle of the patient's range (or the robot's). */
+function centreOf(w: Workspace): [number, number] {
+  const c = rangeCentre(w.upper_arm_mm, w.forearm_mm, (w.patient ?? w.machine).range);
+  return [c[0], c[1]];
+}
 
 const MODES: ExerciseMode[] = ["passive", "active-constrained", "active-assistive"];
 const CONTROLLERS: ControllerName[] = ["paper-fuzzy", "fuzzy-pd", "pid", "gpc"];
@@ -111,8 +117,7 @@ export function Designer({ patientId: initialPatient, exerciseId }: { patientId:
   }, [existing.data]);
   useEffect(() => {
     if (shape || exerciseId || !workspace.data) return;
-    const region = workspace.data.patient?.boundary_mm ?? workspace.data.machine.boundary_mm;
-    setShape(defaultShape("circle", centroid(region), 60));
+    setShape(defaultShape("circle", centreOf(workspace.data), 60));
   }, [workspace.data, shape, exerciseId]);
   useEffect(() => {
     if (!robotId && look.robotList[0]) setRobotId(look.robotList[0].id);
@@ -149,8 +154,7 @@ export function Designer({ patientId: initialPatient, exerciseId }: { patientId:
   }, [debounced, patientId]);
 
   const changeKind = (k: ShapeKind) => {
-    const region = workspace.data?.patient?.boundary_mm ?? workspace.data?.machine.boundary_mm ?? [];
-    setShape(defaultShape(k, region.length ? centroid(region) : [450, -250], k === "circle" ? 60 : 80));
+    setShape(defaultShape(k, workspace.data ? centreOf(workspace.data) : [450, -250], k === "circle" ? 60 : 80));
   };
 
   const show3d = async () => {

@@ -117,7 +117,7 @@ export function PatientForm({ id }: { id?: string }) {
             <div data-field="elbow_min_deg"><NumberField label={t("patient.elbow_min")} unit={deg} hint={romHint("elbow")} value={form.elbow_min_deg} onValue={set("elbow_min_deg")} error={err("elbow_min_deg")} /></div>
             <div data-field="elbow_max_deg"><NumberField label={t("patient.elbow_max")} unit={deg} hint={romHint("elbow")} value={form.elbow_max_deg} onValue={set("elbow_max_deg")} error={err("elbow_max_deg")} /></div>
           </div>
-          <div data-field="max_ee_speed_mm_s"><NumberField label={t("patient.max_speed")} unit="mm/s" hint={t("patient.max_speed_hint")} value={form.max_ee_speed_mm_s} onValue={set("max_ee_speed_mm_s")} error={err("max_ee_speed_mm_s")} /></div>
+          <div className="grid-4"><div data-field="max_ee_speed_mm_s"><NumberField label={t("patient.max_speed")} unit="mm/s" hint={t("patient.max_speed_hint")} value={form.max_ee_speed_mm_s} onValue={set("max_ee_speed_mm_s")} error={err("max_ee_speed_mm_s")} /></div></div>
           {measured.length > 0 && (
             <div className="subpanel">
               <h3>{t("patient.rom_from_assessment")}</h3>

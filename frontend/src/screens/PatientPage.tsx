@@ -122,6 +122,7 @@ function AssessmentForm({ patient, onSaved }: { patient: Patient; onSaved: () =>
 function Trends({ assessments, sessions }: { assessments: Assessment[]; sessions: Session[] }) {
   const { t, locale } = useI18n();
   const fmt = (v: number) => formatNumber(locale, v, Number.isInteger(v) ? 0 : 1);
+  const fmtX = (v: number) => formatDate(locale, new Date(v * 1000).toISOString());
   const a = [...assessments].sort((x, y) => Date.parse(x.assessed_at) - Date.parse(y.assessed_at));
   const ax = a.map((x) => Date.parse(x.assessed_at) / 1000);
   const fma = useMemo(() => [ax, a.map((x) => x.fma_ue?.total ?? null)] as [number[], (number | null)[]], [assessments]); // eslint-disable-line react-hooks/exhaustive-deps
@@ -141,16 +142,16 @@ function Trends({ assessments, sessions }: { assessments: Assessment[]; sessions
     <div className="grid-charts">
       <figure>
         <figcaption>{t("trend.fma")}</figcaption>
-        <Chart title={t("trend.fma")} time fmt={fmt} yRange={[0, 66]} series={[{ label: t("assessment.fma"), color: "#0b5cad", points: true }]} data={fma} height={180} />
+        <Chart title={t("trend.fma")} time fmt={fmt} fmtX={fmtX} xLabel={t("common.date")} yRange={[0, 66]} series={[{ label: t("assessment.fma"), color: "#0b5cad", points: true }]} data={fma} height={180} />
       </figure>
       <figure>
         <figcaption>{t("trend.pain")}</figcaption>
-        <Chart title={t("trend.pain")} time fmt={fmt} yRange={[0, 10]} height={180} data={pain}
+        <Chart title={t("trend.pain")} time fmt={fmt} fmtX={fmtX} xLabel={t("common.date")} yRange={[0, 10]} height={180} data={pain}
           series={[{ label: t("assessment.pain_before"), color: "#8a4b00", points: true }, { label: t("assessment.pain_after"), color: "#5b2a86", dash: [6, 4], points: true }]} />
       </figure>
       <figure>
         <figcaption>{t("trend.ashworth")}</figcaption>
-        <Chart title={t("trend.ashworth")} time fmt={fmt} yRange={[0, 4]} height={180} data={ashworth}
+        <Chart title={t("trend.ashworth")} time fmt={fmt} fmtX={fmtX} xLabel={t("common.date")} yRange={[0, 4]} height={180} data={ashworth}
           series={[{ label: t("joint.shoulder"), color: "#0b5cad", points: true }, { label: t("joint.elbow"), color: "#a3262a", dash: [6, 4], points: true }]} />
       </figure>
     </div>

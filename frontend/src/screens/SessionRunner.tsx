@@ -391,6 +391,11 @@ export function SessionRunner({ sessionId, patientId, exerciseId, robotId: robot
         </section>
       )}
 
+      {(phase === "running" || phase === "paused") && (live.state === "holding" || live.state === "estopped" || live.state === "fault") && (
+        <p className="alert alert-error" role="alert" data-testid="robot-stopped-itself">
+          {t(live.state === "fault" ? "runner.robot_fault" : "runner.robot_stopped_itself")}
+        </p>
+      )}
       {(phase === "armed" || phase === "running" || phase === "paused") && (
         <section className="panel controls" aria-labelledby="ctl-h">
           <h2 id="ctl-h">{t("runner.controls")}</h2>

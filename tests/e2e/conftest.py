@@ -1,0 +1,163 @@
+"""End-to-end fixtures: the real system (``pneumarm run``: server, SQLite, demo seed, one
+simulated robot as a child process) on a temporary data directory and a free port, and
+Debian's Chromium driven by Playwright (never a downloaded browser).
+
+- ``system`` (session scope): :class:`System` with the base URL, the demo logins, the data
+  directory and the robot id; the robot is online when the fixture returns. Stopped at the end
+  with SIGINT to its process group (the command stops its controllers, then the server), then
+  SIGKILL for whatever is left.
+- ``new_page``: a factory of pages, each in its own browser profile (a fresh user-data
+  directory: separate cookies, so two logins never mix).
+- ``shots``: where screenshots go (``test-artifacts/e2e/``); ``shots.take(page, name)``.
+
+Browser tests are marked ``browser`` and skipped only when ``/usr/bin/chromium`` is missing
+(``.ci/run`` installs it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import pytest
+from e2e_kit import (
+    ARTIFACTS,
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    ROOT,
+    START_TIMEOUT_S,
+    Shots,
+    System,
+    wait_for,
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if CHROMIUM.exists():
+        return
+    skip = pytest.mark.skip(reason=f"{CHROMIUM} is not installed (apt-get install chromium)")
+    for item in items:
+        if "browser" in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
+    data = tmp_path_factory.mktemp("pneumarm-e2e")
+    log = data / "run.log"
+    # This machine is shared (2 cores, other test suites, software WebGL for the 3D view): a
+    # 200 ms heartbeat watchdog trips on scheduling hiccups and protective-stops the robot in
+    # the middle of the UI flow. The console's own STOP path is what this test checks; the
+    # watchdog has its own tests (tests/backend/link, tests/controller/link).
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PNEUMARM_LINK_HEARTBEAT_TIMEOUT_S": "3.0"}
+    with log.open("wb") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "pneumarm.cli", "run", "--port", "0", "--data-dir", str(data)],
+            cwd=ROOT,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env=env,
+            # Ctrl-C semantics even when this pytest inherited an ignored SIGINT
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )
+    try:
+
+        def started() -> str | None:
+            if proc.poll() is not None:
+                raise AssertionError(f"pneumarm run exited with {proc.returncode}")
+            m = re.search(
+                r"Pneumarm console: (http://[0-9.]+:\d+)/", log.read_text(errors="replace")
+            )
+            return m.group(1) if m else None
+
+        url = wait_for(started, START_TIMEOUT_S, "the console server", log)
+        login = json.loads((data / "demo-login.json").read_text())
+        sysm = System(url=url, data_dir=data, login=login, robot_id="", log=log)
+        c = sysm.api()
+        try:
+            robot = c.get("/api/v1/robots").json()["items"][0]
+            sysm.robot_id = robot["id"]
+
+            def online() -> bool:
+                r = c.get(f"/api/v1/robots/{robot['id']}/link").json()
+                return bool(r["online"]) and r["state"] == "idle"
+
+            wait_for(online, START_TIMEOUT_S, "the simulated robot (online, idle)", log)
+        finally:
+            c.close()
+        yield sysm
+    finally:
+        _stop(proc)
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    """SIGINT to the process group we started (the command stops its controllers, then the
+    server), then SIGKILL to what is left of that group."""
+    try:
+        pgid = os.getpgid(proc.pid)
+    except ProcessLookupError:
+        return
+    try:
+        os.killpg(pgid, signal.SIGINT)
+        proc.wait(timeout=30)
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        pass
+    time.sleep(1.0)
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(pgid, signal.SIGKILL)
+    proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="session")
+def playwright_driver() -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        yield p
+
+
+@pytest.fixture
+def new_page(playwright_driver: Any) -> Iterator[Callable[..., Any]]:
+    """``new_page(locale="en-GB")``: a page in a fresh browser profile."""
+    contexts: list[Any] = []
+    dirs: list[tempfile.TemporaryDirectory[str]] = []
+
+    def make(locale: str = "en-GB", width: int = 1440, height: int = 1000) -> Any:
+        d = tempfile.TemporaryDirectory(prefix="pneumarm-chromium-")
+        dirs.append(d)
+        ctx = playwright_driver.chromium.launch_persistent_context(
+            d.name,
+            executable_path=str(CHROMIUM),
+            args=CHROMIUM_ARGS,
+            headless=True,
+            locale=locale,
+            viewport={"width": width, "height": height},
+        )
+        ctx.set_default_timeout(30_000)
+        contexts.append(ctx)
+        page = ctx.pages[0] if ctx.pages else ctx.new_page()
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.js_errors = errors  # type: ignore[attr-defined]
+        return page
+
+    yield make
+    for ctx in contexts:
+        ctx.close()
+    for d in dirs:
+        d.cleanup()
+
+
+@pytest.fixture(scope="session")
+def shots() -> Shots:
+    return Shots(ARTIFACTS)

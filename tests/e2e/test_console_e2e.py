@@ -1,0 +1,215 @@
+"""The therapist console end to end, in Debian's Chromium, against the real server and a
+simulated robot (``pneumarm run``): log in, create a patient, design the 300 mm circle, see it
+rejected where it leaves the patient's range of motion and why, fix it, run it, watch live data
+arrive, press STOP (the button, then Space on a focused button, then Escape on a focused
+select), see the stopped state and the event, and open the session report. Screenshots of each
+screen go to test-artifacts/e2e/."""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+import uuid
+from typing import Any
+
+import pytest
+from e2e_kit import ARTIFACTS, Shots, System
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(900)]
+
+ROM = {"shoulder_min": "-90", "shoulder_max": "30", "elbow_min": "20", "elbow_max": "130"}
+#: where the 300 mm circle leaves this patient's ROM, and where it fits (mm, shoulder frame)
+BAD_CENTRE = ("380", "-100")
+GOOD_CENTRE = ("500", "-100")
+
+
+def expect(obj: Any) -> Any:
+    from playwright.sync_api import expect as _expect
+
+    return _expect(obj)
+
+
+def login(page: Any, system: System, who: str = "therapist") -> None:
+    page.goto(system.url + "/")
+    page.get_by_label("Email").fill(system.login[who]["email"])
+    page.get_by_label("Password").fill(system.login[who]["password"])
+    page.get_by_role("button", name="Sign in").click()
+    expect(page.get_by_role("navigation", name="Main")).to_be_visible()
+
+
+def samples(page: Any) -> int:
+    text = page.get_by_test_id("live-numbers").inner_text()
+    m = re.search(r"([\d,.]+) samples received", text)
+    return int(re.sub(r"[,.]", "", m.group(1))) if m else 0
+
+
+def prepare_and_start(page: Any, shots: Shots | None = None) -> None:
+    """From the runner's setup (patient, exercise, robot chosen): prepare, tick the checklist,
+    arm, start, and wait until live data arrives."""
+    page.get_by_test_id("prepare-session").click()
+    checklist = page.locator("section.checklist")
+    expect(checklist).to_be_visible()
+    expect(page.get_by_test_id("preview-check")).to_contain_text(
+        "fits this patient", timeout=60_000
+    )
+    arm = page.get_by_test_id("arm")
+    expect(arm).to_be_disabled()  # nothing ticked yet
+    for box in checklist.get_by_role("checkbox").all():
+        box.check()
+    page.get_by_test_id("pain-before").fill("2")
+    expect(arm).to_be_enabled()
+    arm.click()
+    start = page.get_by_test_id("start")
+    expect(start).to_be_enabled(timeout=60_000)
+    if shots:
+        shots.take(page, "07-runner-armed")
+    start.click()
+    expect(page.get_by_test_id("robot-state")).to_contain_text("running", timeout=60_000)
+    deadline = time.monotonic() + 60
+    while samples(page) < 30 and time.monotonic() < deadline:
+        page.wait_for_timeout(500)
+    assert samples(page) >= 30, "no live telemetry arrived"
+
+
+def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: Shots) -> None:
+    page = new_page()
+    t0 = time.perf_counter()
+    page.goto(system.url + "/")
+    expect(page.get_by_role("button", name="Sign in")).to_be_visible()
+    first_load_ms = (time.perf_counter() - t0) * 1e3
+    nav = page.evaluate("JSON.stringify(performance.getEntriesByType('navigation')[0])")
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    (ARTIFACTS / "first-load.json").write_text(
+        json.dumps({"login_visible_ms": first_load_ms, "navigation": json.loads(nav)}, indent=1)
+    )
+    shots.take(page, "01-login")
+    login(page, system)
+
+    # dashboard: today's sessions, the robot with its live status
+    expect(page.get_by_role("heading", name="Today", exact=True)).to_be_visible()
+    expect(page.get_by_test_id("robot-status").first).to_contain_text("Idle")
+    shots.take(page, "02-dashboard")
+    page.get_by_test_id("lang-switch").select_option("it")
+    expect(page.get_by_role("heading", name="Sedute di oggi")).to_be_visible()
+    shots.take(page, "02-dashboard-it")
+    page.get_by_test_id("lang-switch").select_option("en")
+
+    # a new patient: first the errors next to their fields, then a valid one
+    page.get_by_role("link", name="Patients").click()
+    page.get_by_role("link", name="New patient").click()
+    mrn = f"E2E-{uuid.uuid4().hex[:8].upper()}"
+    page.get_by_label("Identifier (MRN)").fill(mrn)
+    page.get_by_label("Shoulder maximum").fill("-120")
+    page.get_by_role("button", name="Save").click()
+    expect(page.locator("[data-field=given_name] .field-error")).to_have_text("Required.")
+    expect(page.locator("[data-field=shoulder_max_deg] .field-error")).to_contain_text(
+        "greater than the minimum"
+    )
+    shots.take(page, "03-patient-form-errors", full_page=True)
+    page.get_by_label("Given name").fill("Lucia")
+    page.get_by_label("Family name").fill("Marino")
+    page.get_by_label("Date of birth").fill("1958-03-14")
+    page.get_by_label("Sex").select_option("female")
+    page.get_by_label("Affected side").select_option("left")
+    page.get_by_label("Body mass").fill("64,5")  # a decimal comma is fine
+    page.get_by_label("Upper arm length").fill("300")
+    page.get_by_label("Forearm length").fill("330")
+    for key, value in ROM.items():
+        label = {"shoulder_min": "Shoulder minimum", "shoulder_max": "Shoulder maximum",
+                 "elbow_min": "Elbow minimum", "elbow_max": "Elbow maximum"}[key]  # fmt: skip
+        page.get_by_label(label).fill(value)
+    page.get_by_label("The patient gave informed consent").check()
+    page.get_by_label("Date of consent").fill("2026-11-02")
+    # the server's own checks land next to the field they name (the robot allows 100 mm/s)
+    page.get_by_label("Hand speed limit").fill("400")
+    page.get_by_role("button", name="Save").click()
+    expect(page.locator("[data-field=max_ee_speed_mm_s] .field-error")).to_be_visible()
+    page.get_by_label("Hand speed limit").fill("80")
+    page.get_by_role("button", name="Save").click()
+    expect(page.get_by_role("heading", name=re.compile("Marino Lucia"))).to_be_visible()
+    expect(page.get_by_test_id("rom-shoulder")).to_contain_text("-90 deg")
+    patient_url = page.url
+    shots.take(page, "04-patient", full_page=True)
+
+    # the designer: the 300 mm circle, first where it leaves the patient's ROM
+    page.get_by_role("link", name="Design an exercise").click()
+    expect(page.get_by_test_id("rom-region")).to_be_visible()
+    page.get_by_label("Circle").check()
+    page.get_by_test_id("diameter").fill("300")
+    page.get_by_test_id("centre-x").fill(BAD_CENTRE[0])
+    page.get_by_test_id("centre-y").fill(BAD_CENTRE[1])
+    page.get_by_test_id("speed").fill("60")
+    page.get_by_test_id("repetitions").fill("3")
+    verdict = page.get_by_test_id("verdict")
+    expect(verdict).to_contain_text("No:", timeout=60_000)
+    violations = page.get_by_test_id("violations")
+    expect(violations).to_contain_text("Beyond the patient's range of motion")
+    expect(violations).to_contain_text("the patient's")  # the why, in words, with the numbers
+    expect(violations).to_contain_text("deg")
+    expect(page.get_by_test_id("path-bad").first).to_be_visible()
+    expect(page.get_by_test_id("violation-marker").first).to_be_visible()
+    shots.take(page, "05-designer-rejected", full_page=True)
+    page.get_by_test_id("centre-x").fill(GOOD_CENTRE[0])
+    page.get_by_test_id("centre-y").fill(GOOD_CENTRE[1])
+    expect(verdict).to_contain_text("Yes", timeout=60_000)
+    assert page.get_by_test_id("path-bad").count() == 0
+    shots.take(page, "06-designer-ok", full_page=True)
+    page.get_by_test_id("exercise-name").fill(f"Circle 300 mm {mrn}")
+    page.get_by_test_id("save-exercise").click()
+    expect(page.get_by_text(re.compile(r"Saved .*version 1"))).to_be_visible()
+
+    # run it: checklist, arm, start, live data
+    page.get_by_test_id("run-exercise").click()
+    expect(page.get_by_test_id("run-robot")).not_to_have_value("")
+    prepare_and_start(page, shots)
+    expect(page.get_by_test_id("stop-button")).to_be_visible()
+    page.wait_for_timeout(1500)  # let the charts draw a little
+    shots.take(page, "08-runner-live")
+
+    # STOP (the button)
+    page.get_by_test_id("stop-button").click()
+    expect(page.get_by_test_id("ended")).to_contain_text("stopped", timeout=30_000)
+    expect(page.get_by_test_id("event-log")).to_contain_text("Emergency stop", timeout=30_000)
+    expect(page.locator(".stop-status")).to_contain_text("stopped")
+    shots.take(page, "09-runner-stopped")
+
+    # after the session: pain and notes
+    page.get_by_test_id("pain-after").fill("3")
+    page.get_by_label("Notes").fill("Stopped by the therapist (e2e).")
+    page.get_by_test_id("save-after").click()
+    expect(page.get_by_text("Saved.")).to_be_visible()
+    first_session = page.url
+
+    # STOP by keyboard: Space while the Pause button has the focus stops (it does not pause)
+    page.get_by_test_id("new-session").click()
+    prepare_and_start(page)
+    page.get_by_test_id("pause").focus()
+    page.keyboard.press("Space")
+    expect(page.get_by_test_id("ended")).to_contain_text("stopped", timeout=30_000)
+    expect(page.get_by_test_id("event-log")).to_contain_text("Emergency stop", timeout=30_000)
+
+    # and Escape, with the focus on a form control (the language select)
+    page.get_by_test_id("new-session").click()
+    prepare_and_start(page)
+    page.get_by_test_id("lang-switch").focus()
+    page.keyboard.press("Escape")
+    expect(page.get_by_test_id("ended")).to_contain_text("stopped", timeout=30_000)
+    assert page.get_by_test_id("lang-switch").input_value() == "en"
+
+    # the first session's report
+    page.goto(first_session)
+    page.get_by_test_id("open-report").click()
+    expect(page.get_by_role("heading", name="Session report")).to_be_visible()
+    expect(page.get_by_test_id("report-links")).to_be_visible()
+    expect(page.get_by_text("Stopped by the therapist (e2e).")).to_be_visible()
+    page.wait_for_timeout(2500)
+    shots.take(page, "10-session-detail", full_page=True)
+    pdf = page.get_by_test_id("report-pdf").get_attribute("href")
+    r = page.request.get(system.url + pdf)
+    assert r.status == 200 and r.headers["content-type"].startswith("application/pdf")
+
+    # the patient page lists the three stopped sessions
+    page.goto(patient_url)
+    expect(page.get_by_text("Stopped", exact=True)).to_have_count(3)
+    assert not page.js_errors, page.js_errors
