@@ -23,10 +23,14 @@ def test_every_metric_is_defined_in_the_docs() -> None:
     assert not missing, f"add these metrics to docs/reports.md: {missing}"
 
 
-def test_documented_routes_exist() -> None:
+def test_documented_routes_exist(tmp_path: Path) -> None:
+    from backend.core.settings import Settings
     from backend.main import create_app
 
-    paths = set(create_app().openapi()["paths"])
+    app = create_app(Settings(mode="dev", data_dir=tmp_path, auto_migrate=False,
+                              database_url=f"sqlite:///{tmp_path / 'docs.db'}"))
+    paths = set(app.openapi()["paths"])
+    app.state.db.dispose()
     for p in ("/api/v1/sessions/{session_id}/report.pdf", "/api/v1/patients/{patient_id}/fhir",
               "/api/v1/fhir/CodeSystem/pneumarm-metrics", "/api/v1/webhooks/{endpoint_id}/ping",
               "/api/v1/sessions/{session_id}/telemetry.parquet",
