@@ -101,9 +101,20 @@ async def _publish(app: Any, robot_ids: list[str], seconds: float) -> dict[str, 
     import uuid
 
     from backend.link.hub import get_link
+    from backend.viz.server import get_viz
     from backend.viz.wire import live_telemetry
 
     bus = get_link(app).bus
+    hub = get_viz(app)
+
+    def counters() -> dict[str, tuple[int, int]]:
+        out = {}
+        for rid in robot_ids:
+            rv = hub.get(rid)
+            out[rid] = (rv.feed.poses_applied, rv.feed.superseded) if rv else (0, 0)
+        return out
+
+    before = counters()
     sessions = {rid: str(uuid.uuid4()) for rid in robot_ids}
     period = PER_BURST / RATE
     bursts = round(seconds / period)
@@ -125,7 +136,10 @@ async def _publish(app: Any, robot_ids: list[str], seconds: float) -> dict[str, 
         t_next += period
     await asyncio.sleep(0.3)  # let the last burst pace out
     cpu1, wall1 = time.process_time(), time.perf_counter()
+    after = counters()
     return {
+        "applied": {r: after[r][0] - before[r][0] for r in robot_ids},
+        "superseded": {r: after[r][1] - before[r][1] for r in robot_ids},
         "published": {rid: {str(k): v for k, v in p.items()} for rid, p in published.items()},
         "cpu_s": cpu1 - cpu0,
         "wall_s": wall1 - wall0,
@@ -252,6 +266,8 @@ def _case(
         "cpu_pct": 100.0 * out["cpu_s"] / window,
         "kb_s_per_viewer": statistics.fmean(kb),
         "samples_per_robot": out["samples"],
+        "applied_fraction": statistics.fmean(out["applied"][r] / out["samples"] for r in robots),
+        "superseded_per_robot": statistics.fmean(out["superseded"][r] for r in robots),
     }
 
 

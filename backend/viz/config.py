@@ -24,9 +24,6 @@ class VizSettings(BaseSettings):
     max_pose_hz: float = Field(default=60.0, gt=0, le=240)
     # a telemetry batch whose samples span more than this is squeezed into it when paced out
     max_pace_span_s: float = Field(default=0.3, gt=0, le=5)
-    # a burst arriving while the previous one is still paced out follows it if that adds at
-    # most this much lag, else supersedes it
-    max_backlog_s: float = Field(default=0.1, ge=0, le=2)
     # state reports move the arm only when no telemetry came for this long (idle robot)
     state_pose_after_s: float = Field(default=0.5, gt=0)
     # joint grid of the drawn reachable workspace (the issue asks for 5 deg)

@@ -5,10 +5,11 @@ one bus message per controller ``TelemetryBatch`` (every 0.1 s by default, so 3 
 message). Showing only the newest sample of each burst would move the arm at 10 Hz.
 :class:`Playout` paces each burst out at the samples' own spacing, starting at once: the first
 sample of a burst is shown when it arrives, the k-th ``t_k - t_0`` later. A burst arriving
-while the previous one is still being paced out follows it if that adds at most
-``max_backlog_s`` (0.1 s) of lag, else supersedes it (superseded samples still go into the
-trail), so the lag never grows beyond that. The cost is a bounded extra delay for the later
-samples of a burst (its span, 67 ms at the defaults), measured by ``pneumarm bench viz``.
+while the previous one is still being paced out (jitter) is merged behind its leftovers and
+the lot is spread over the new burst's span, so the lag never grows and samples are dropped
+(superseded: they still go into the trail) only when they would come faster than 60 Hz. The
+cost is a bounded extra delay for the later samples of a burst (its span, 67 ms at the
+defaults), measured by ``pneumarm bench viz``.
 
 Coalescing: at most one pose per ``1 / max_pose_hz`` (60 Hz); samples that fall due together
 (a late tick on a busy machine, or telemetry faster than 60 Hz) are caught up at that rate
@@ -103,19 +104,21 @@ def _notable(event: dict[str, Any]) -> bool:
 class Playout:
     """Paces bursts of samples (pure: the caller passes the clock). See the module doc."""
 
-    def __init__(self, max_span: float = 0.3, max_backlog: float = 0.1) -> None:
-        self.max_span, self.max_backlog = max_span, max_backlog
+    def __init__(self, max_span: float = 0.3, min_gap: float = 1.0 / 60.0) -> None:
+        self.max_span, self.min_gap = max_span, min_gap
         self._queue: deque[tuple[float, Sample]] = deque()  # (due, sample), due ascending
         self._last_t: float | None = None
 
     def push(self, now: float, samples: Sequence[Sample]) -> list[Sample]:
-        """Queue a burst (samples in time order). If samples of the previous burst are still
-        queued (the burst came early, or the ticks ran late), the new one follows them at the
-        telemetry spacing as long as its first sample is then due within ``max_backlog`` s;
-        otherwise the leftovers are superseded and returned (not to be shown, but to go into
-        the trail) and the new burst starts now. Samples not newer than the last one pushed are
-        ignored, unless the clock went back by more than :data:`RESTART_GAP_S` (a new session).
-        """
+        """Queue a burst (samples in time order), its first sample due ``now`` and the others
+        at their telemetry spacing (a span over ``max_span`` is squeezed into it). Samples of
+        the previous burst still queued (it came early, or the ticks ran late) are merged in
+        front: the whole queue is then spread evenly over the new burst's span, so its newest
+        sample is due exactly when it would have been alone (the lag never grows). Only what
+        does not fit at ``min_gap`` spacing is superseded: those oldest samples are returned
+        (not to be shown, but to go into the trail). Samples not newer than the last one pushed
+        are ignored, unless the clock went back by more than :data:`RESTART_GAP_S` (a new
+        session)."""
         fresh = []
         for s in samples:
             last = self._last_t
@@ -126,20 +129,21 @@ class Playout:
         if not fresh:
             return []
         t0 = fresh[0].t
-        start = now
-        superseded: list[Sample] = []
-        if self._queue:
-            last_due, last = self._queue[-1]
-            follow = last_due + min(max(t0 - last.t, 0.0), self.max_span)
-            if follow - now <= self.max_backlog:
-                start = max(now, follow)
-            else:
-                superseded = [s for _, s in self._queue]
-                self._queue.clear()
         span = fresh[-1].t - t0
         k = self.max_span / span if span > self.max_span else 1.0
-        for s in fresh:
-            self._queue.append((start + max(0.0, (s.t - t0) * k), s))
+        span *= k
+        if not self._queue:
+            self._queue.extend((now + max(0.0, (s.t - t0) * k), s) for s in fresh)
+            return []
+        merged = [s for _, s in self._queue] + fresh
+        room = int(span / self.min_gap + 1e-9) + 1 if self.min_gap > 0 else len(merged)
+        cut = max(0, len(merged) - max(room, len(fresh)))
+        superseded, merged = merged[:cut], merged[cut:]
+        self._queue.clear()
+        n = len(merged)
+        self._queue.extend(
+            (now + (span * i / (n - 1) if n > 1 else 0.0), s) for i, s in enumerate(merged)
+        )
         return superseded
 
     def pop(self, now: float, gap: float = 0.0) -> Sample | None:
@@ -184,7 +188,7 @@ class LiveFeed:
         self.clock = clock
         self._flush = flush or scene.server.flush
         self._atomic = scene.server.atomic
-        self.playout = Playout(self.s.max_pace_span_s, self.s.max_backlog_s)
+        self.playout = Playout(self.s.max_pace_span_s, 1.0 / self.s.max_pose_hz)
         self.trail: deque[tuple[float, float, float]] = deque()  # (t, x, y)
         self.session_id: str | None = None
         self.state: str | None = None
@@ -194,7 +198,8 @@ class LiveFeed:
         self.last_telemetry = -math.inf
         self.last_pose = -math.inf
         self.last_trail = -math.inf
-        self.poses_applied = 0
+        self.poses_applied = 0  # counters (tests, benchmark)
+        self.superseded = 0
         self._error_text: str | None = None
         self._last_error = -math.inf
         self._trail_dirty = False
@@ -211,6 +216,7 @@ class LiveFeed:
             if samples:
                 self.last_telemetry = now
                 for s in self.playout.push(now, samples):
+                    self.superseded += 1
                     self._to_trail(s)
         elif kind == "state":
             self.online = True

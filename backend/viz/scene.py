@@ -115,6 +115,12 @@ def arc_segments(
     return np.concatenate((arc, ticks))
 
 
+def _show(node: Any, visible: bool) -> None:
+    """Set ``visible`` only when it changes (each set is a message to every viewer)."""
+    if bool(node.visible) != visible:
+        node.visible = visible
+
+
 def reach_pose(x: float, y: float, l1: float, l2: float) -> tuple[float, float]:
     """Joint angles (rad) of a two-segment arm (lengths l1, l2 m, shoulder at the origin)
     whose hand is at (x, y) m, elbow-flexion branch (q2 >= 0); out of reach, the arm points at
@@ -416,35 +422,35 @@ class ArmScene:
         """The moving target (the reference's handle position, m) or None to hide it."""
         node = self.nodes[NODES["target"]]
         if p is None or not all(math.isfinite(v) for v in p):
-            node.visible = False
+            _show(node, False)
             return
         node.position = (p[0], p[1], 0.0)
-        node.visible = True
+        _show(node, True)
 
     def set_trail(self, p: FloatArray | None) -> None:
         """The actual handle trail (N, 2) m (oldest first), or None to hide it."""
         node = self.nodes[NODES["trail"]]
         if p is None or len(p) < 2:
-            node.visible = False
+            _show(node, False)
             return
         node.points = polyline_segments(p, 0.004)
-        node.visible = True
+        _show(node, True)
 
     def set_reference(self, p: FloatArray | None) -> None:
         """The session's reference path (M, 2) m, or None to hide it."""
         node = self.nodes[NODES["reference"]]
         if p is None or len(p) < 2:
-            node.visible = False
+            _show(node, False)
             return
         node.points = polyline_segments(p, 0.002)
-        node.visible = True
+        _show(node, True)
 
     def set_error(self, text: str | None) -> None:
         """The tracking error text (3D label and panel), None to hide it."""
         node = self.nodes[NODES["error"]]
         if text and text != node.text:  # never an empty label text (see the note on labels)
             node.text = text
-        node.visible = bool(text)
+        _show(node, bool(text))
         self.error_text = text or ""
         self.refresh_panel()
 

@@ -45,23 +45,28 @@ def test_playout_catches_up_late_samples() -> None:
     assert p.pop(late + 1 / 60, gap=1 / 60).t == 0.01
 
 
-def test_playout_early_burst_follows_within_the_backlog() -> None:
-    p = Playout(max_backlog=0.1)
+def test_playout_early_burst_merges_without_lag() -> None:
+    p = Playout(min_gap=1 / 60)
     p.push(0.0, [_s(0.0), _s(1 / 30), _s(2 / 30)])
     p.pop(0.0)
-    # the next burst comes 40 ms early (jitter): it follows the previous one's last sample
+    p.pop(0.04)
+    # the next burst comes 40 ms early (jitter): the leftover goes first and all three are
+    # spread over the new burst's span, the newest due when it would have been alone
     assert p.push(0.06, [_s(0.1), _s(0.1 + 1 / 30)]) == []
-    assert [round(d, 4) for d, _ in p._queue] == [0.0333, 0.0667, 0.1, 0.1333]
+    dues = [d for d, _ in p._queue]
+    assert [s.t for _, s in p._queue] == pytest.approx([2 / 30, 0.1, 0.1 + 1 / 30])
+    assert dues == pytest.approx([0.06, 0.06 + 1 / 60, 0.06 + 1 / 30])
 
 
-def test_playout_new_burst_supersedes_beyond_the_backlog() -> None:
-    p = Playout(max_backlog=0.1)
-    p.push(0.0, [_s(0.0), _s(0.1), _s(0.2)])
+def test_playout_supersedes_only_what_would_exceed_60hz() -> None:
+    p = Playout(min_gap=1 / 60)
+    p.push(0.0, [_s(0.0), _s(0.1), _s(0.2)])  # three samples, 0.1 s apart
     p.pop(0.0)
-    # following would put the new burst 0.25 s behind: what is left is superseded
-    left = p.push(0.05, [_s(0.3), _s(0.4)])
-    assert [s.t for s in left] == [0.1, 0.2]
-    assert p.next_due() == pytest.approx(0.05)  # the new burst starts at its arrival
+    # a burst spanning 1/30 s has room for 3 samples at 60 Hz: the oldest leftover goes
+    left = p.push(0.01, [_s(0.3), _s(0.3 + 1 / 30)])
+    assert [s.t for s in left] == [0.1]
+    assert [s.t for _, s in p._queue] == pytest.approx([0.2, 0.3, 0.3 + 1 / 30])
+    assert p._queue[-1][0] == pytest.approx(0.01 + 1 / 30)
 
 
 def test_playout_drops_old_and_restarts_on_a_new_clock() -> None:
