@@ -47,6 +47,7 @@ from controller.model import units
 __all__ = ["LiveFeed", "Playout", "Sample", "samples_of"]
 
 log = logging.getLogger("pneumarm.viz.feed")
+TRAIL_POINTS = 80  # the trail is drawn with at most this many points (oldest and newest kept)
 RESTART_GAP_S = 1.0  # a sample this much before the last one starts a new clock (new session)
 
 
@@ -330,6 +331,8 @@ class LiveFeed:
             while self.trail and self.trail[0][0] < horizon:
                 self.trail.popleft()
         pts = np.asarray([(x, y) for _, x, y in self.trail]) if self.trail else None
+        if pts is not None and pts.shape[0] > TRAIL_POINTS:  # the wire cost is per point
+            pts = pts[np.linspace(0, pts.shape[0] - 1, TRAIL_POINTS).round().astype(int)]
         self.scene.set_trail(pts)
         now = self.clock()
         if now - self._last_error >= 1.0 / self.s.error_hz - 1e-9 or self._error_text is None:

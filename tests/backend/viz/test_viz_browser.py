@@ -1,5 +1,6 @@
 """Optional: the real viser page in Debian's Chromium through the proxy (Playwright, no browser
-download). Skipped when Playwright or /usr/bin/chromium is absent. Checks that the page loads
+download). Runs only with ``PNEUMARM_BROWSER_TESTS=1`` (about 90 s with software WebGL on 2
+cores) and is skipped when Playwright or /usr/bin/chromium is absent. Checks that the page loads
 under the console's CSP (no violation reported), connects through the proxy, and saves light
 and dark screenshots (``PNEUMARM_VIZ_SHOTS=<dir>`` keeps them) of a running session with a
 patient: camera framing and labels are checked by eye (docs/viz.md shows them)."""
@@ -22,6 +23,8 @@ from backend.viz.wire import live_telemetry
 
 CHROMIUM = "/usr/bin/chromium"
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
+if os.environ.get("PNEUMARM_BROWSER_TESTS") != "1":  # pragma: no cover - opt-in
+    pytest.skip("set PNEUMARM_BROWSER_TESTS=1 to drive Chromium", allow_module_level=True)
 playwright = pytest.importorskip("playwright.sync_api")
 if not Path(CHROMIUM).exists():  # pragma: no cover - depends on the machine
     pytest.skip("Debian's chromium is not installed", allow_module_level=True)

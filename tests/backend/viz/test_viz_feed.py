@@ -13,7 +13,7 @@ import pytest
 import viser
 
 from backend.viz.config import VizSettings
-from backend.viz.feed import LiveFeed, Playout, Sample, samples_of
+from backend.viz.feed import TRAIL_POINTS, LiveFeed, Playout, Sample, samples_of
 from backend.viz.scene import ArmScene
 from backend.viz.style import NODES
 from backend.viz.wire import live_telemetry
@@ -180,8 +180,9 @@ def test_feed_coalesces_above_max_pose_hz(rig: tuple[Any, ...]) -> None:
     assert 50 <= len(during) <= 61
     assert min(np.diff([t for t, _ in poses])) >= 1 / 60 - 1e-9
     assert poses[-1][1] == pytest.approx(-1.0 + 0.001 * 199)  # the newest sample shown last
+    assert len(feed.trail) >= 150  # superseded samples still made the 1 s trail
     trail = np.asarray(feed.scene.nodes[NODES["trail"]].points)
-    assert trail.shape[0] + 1 >= 150  # superseded samples still made the 1 s trail
+    assert trail.shape[0] + 1 == TRAIL_POINTS  # drawn decimated
 
 
 def test_state_reports_move_an_idle_arm_and_set_the_badge(rig: tuple[Any, ...]) -> None:
