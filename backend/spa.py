@@ -15,19 +15,26 @@ matched:
   escaping ``dist``: the app's usual 404 problem (the exception handlers render it); other
   methods than GET / HEAD: 405; WebSocket scopes: closed.
 
-The security headers (CSP ``script-src 'self'``: the build has no inline script) come from
+Text files (JS, CSS, HTML, SVG, JSON) of 1 KiB or more are sent gzip-compressed to clients
+that accept it (compressed once per file version and kept in memory; ``Vary:
+Accept-Encoding``; ``If-None-Match`` answered with 304). The security headers (CSP
+``script-src 'self'``: the build has no inline script) come from
 :class:`backend.core.middleware.CoreMiddleware` like every other response.
 """
 
 from __future__ import annotations
 
+import gzip
+import hashlib
 import logging
+import mimetypes
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote
 
 from fastapi import FastAPI
+from starlette.datastructures import Headers
 from starlette.exceptions import HTTPException
-from starlette.responses import FileResponse
+from starlette.responses import FileResponse, Response
 from starlette.types import Receive, Scope, Send
 
 __all__ = ["ASSET_CACHE", "FILE_CACHE", "INDEX_CACHE", "SpaFiles", "default_dist", "mount_spa"]
@@ -38,6 +45,8 @@ FILE_CACHE = "public, max-age=3600"
 INDEX_CACHE = "no-cache"
 #: Paths the SPA never answers (the API keeps its own 404s there).
 RESERVED_PREFIXES = ("/api/", "/api", "/openapi.json", "/healthz", "/readyz", "/metrics")
+COMPRESSIBLE = frozenset({".js", ".mjs", ".css", ".html", ".svg", ".json", ".map", ".txt"})
+MIN_COMPRESS_BYTES = 1024
 
 
 def default_dist() -> Path:
@@ -51,6 +60,43 @@ class SpaFiles:
     def __init__(self, dist: Path) -> None:
         self.dist = dist.resolve()
         self.index = self.dist / "index.html"
+        # path -> (mtime_ns, size, gzip bytes, etag)
+        self._gz: dict[Path, tuple[int, int, bytes, str]] = {}
+
+    def _compressed(self, path: Path) -> tuple[bytes, str] | None:
+        """(gzip bytes, ETag) of a compressible file, cached per file version; None if the
+        file is not worth compressing."""
+        if path.suffix.lower() not in COMPRESSIBLE:
+            return None
+        st = path.stat()
+        if st.st_size < MIN_COMPRESS_BYTES:
+            return None
+        hit = self._gz.get(path)
+        if hit and hit[0] == st.st_mtime_ns and hit[1] == st.st_size:
+            return hit[2], hit[3]
+        raw = path.read_bytes()
+        body = gzip.compress(raw, compresslevel=6, mtime=0)
+        etag = '"' + hashlib.sha256(raw).hexdigest()[:32] + '-gz"'
+        self._gz[path] = (st.st_mtime_ns, st.st_size, body, etag)
+        return body, etag
+
+    def _respond(self, scope: Scope, path: Path, cache: str, media_type: str | None) -> Response:
+        headers = Headers(scope=scope)
+        accepts_gzip = any(
+            part.strip().split(";")[0] == "gzip" and "q=0" not in part.replace(" ", "")
+            for part in headers.get("accept-encoding", "").split(",")
+        )
+        packed = self._compressed(path) if accepts_gzip and scope["method"] == "GET" else None
+        if packed is None:
+            return FileResponse(path, headers={"Cache-Control": cache}, media_type=media_type)
+        body, etag = packed
+        common = {"Cache-Control": cache, "ETag": etag, "Vary": "Accept-Encoding"}
+        if etag in headers.get("if-none-match", ""):
+            return Response(status_code=304, headers=common)
+        kind = media_type or mimetypes.guess_type(path.name)[0] or "application/octet-stream"
+        if kind.startswith("text/") or kind in ("application/javascript", "image/svg+xml"):
+            kind += "; charset=utf-8"
+        return Response(body, media_type=kind, headers={**common, "Content-Encoding": "gzip"})
 
     def _file(self, path: str) -> Path | None:
         """The existing regular file of ``dist`` at URL path ``path``, or None (also for paths
@@ -77,11 +123,9 @@ class SpaFiles:
         found = self._file(path) if path != "/" else None
         if found is not None and found != self.index:
             cache = ASSET_CACHE if path.startswith("/assets/") else FILE_CACHE
-            response = FileResponse(found, headers={"Cache-Control": cache})
+            response = self._respond(scope, found, cache, None)
         elif found == self.index or not _looks_like_file(path):
-            response = FileResponse(
-                self.index, headers={"Cache-Control": INDEX_CACHE}, media_type="text/html"
-            )
+            response = self._respond(scope, self.index, INDEX_CACHE, "text/html")
         else:
             raise HTTPException(status_code=404)
         await response(scope, receive, send)

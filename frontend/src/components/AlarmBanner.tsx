@@ -2,7 +2,7 @@
 // listed under it. High = red with "!!!", medium = amber "!!", low = blue "!" (shape + word +
 // colour). New high alarms are announced assertively.
 import { useI18n } from "../i18n/context";
-import type { MessageKey } from "../i18n";
+import { isMessageKey, type MessageKey } from "../i18n";
 import { bannerAlarms, type Alarm } from "../lib/alarms";
 import { formatTime } from "../lib/units";
 
@@ -11,7 +11,7 @@ const ICON = { high: "!!!", medium: "!!", low: "!", info: "i" } as const;
 export function alarmText(t: (k: MessageKey, v?: Record<string, string | number>) => string, a: Alarm): string {
   if (a.message) return a.message;
   const key = `alarm.rules.${a.code}`;
-  return t(key as MessageKey) === key ? t("alarm.rule", { rule: a.code }) : t(key as MessageKey);
+  return isMessageKey(key) ? t(key) : t("alarm.rule", { rule: a.code });
 }
 
 export function AlarmBanner({ alarms, acknowledged, onAck }: { alarms: Alarm[]; acknowledged: ReadonlySet<string>; onAck: (id: string) => void }) {

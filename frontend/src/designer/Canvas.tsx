@@ -3,9 +3,9 @@
 // draggable handles (also by keyboard: arrows move 5 mm, Shift+arrows 20 mm), the planned path
 // with its violating runs in red (dashed, numbered markers: never colour alone).
 import { useEffect, useMemo, useRef, useState, type KeyboardEvent, type PointerEvent } from "react";
-import type { PreviewResult, Workspace } from "../api/types";
+import type { PreviewResult, Violation, Workspace } from "../api/types";
 import { useI18n } from "../i18n/context";
-import { pathRuns, violationsPerSample, worstSample, type Run } from "../lib/feasibility";
+import { groupViolations, pathRuns, violationsPerSample, worstSample, type Run } from "../lib/feasibility";
 import { angleDeg, dist, outline, type Mm, type Shape } from "../lib/shapes";
 import { formatNumber } from "../lib/units";
 
@@ -152,8 +152,8 @@ export function DesignerCanvas({ workspace, shape, onShape, preview, selected }:
   const gridY: number[] = [];
   for (let g = Math.ceil(-(view.y + view.h) / 100) * 100; g <= -view.y; g += 100) gridY.push(g);
 
-  const markers = (preview?.violations ?? [])
-    .map((v, k) => ({ k, i: worstSample(preview as PreviewResult, v) }))
+  const markers = groupViolations(preview?.violations ?? [])
+    .map((g, k) => ({ k, i: worstSample(preview as PreviewResult, preview?.violations[g.worst] as Violation) }))
     .filter((m): m is { k: number; i: number } => m.i !== null)
     .map(({ k, i }) => ({ k, p: preview?.path_mm[i] }))
     .filter((m) => m.p && m.p[0] !== null && m.p[1] !== null) as Array<{ k: number; p: [number, number] }>;

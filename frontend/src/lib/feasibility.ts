@@ -149,3 +149,40 @@ export function explainViolation(t: T, locale: Locale, v: Violation): string {
   }
   return v.message;
 }
+
+export interface ViolationGroup {
+  /** Indices into preview.violations, in time order. */
+  members: number[];
+  /** The member with the largest excess (its numbers are the ones worded). */
+  worst: number;
+  kind: string;
+  joint: string | null;
+}
+
+/** Repetitions repeat a violation: one group per (kind, joint, side of the limit), so the
+ * therapist reads each problem once, with every time it happens. */
+export function groupViolations(violations: readonly Violation[]): ViolationGroup[] {
+  const groups = new Map<string, ViolationGroup>();
+  const excess = (v: Violation) => (v.value !== null && v.limit !== null ? Math.abs(v.value - v.limit) : 0);
+  violations.forEach((v, k) => {
+    const side = v.value !== null && v.limit !== null ? (v.value > v.limit ? "upper" : "lower") : "";
+    const key = `${v.kind}|${v.joint ?? ""}|${side}`;
+    const g = groups.get(key);
+    if (!g) groups.set(key, { members: [k], worst: k, kind: v.kind, joint: v.joint });
+    else {
+      g.members.push(k);
+      if (excess(v) > excess(violations[g.worst] as Violation)) g.worst = k;
+    }
+  });
+  return [...groups.values()].sort((a, b) => (a.members[0] ?? 0) - (b.members[0] ?? 0));
+}
+
+/** "4.7–10.2 s, 22.9–28.4 s and 2 more" for a group's time spans. */
+export function groupTimes(locale: Locale, violations: readonly Violation[], g: ViolationGroup, and: (n: number) => string, max = 3): string {
+  const spans = g.members.map((k) => {
+    const v = violations[k] as Violation;
+    return `${formatNumber(locale, v.time, 1)}–${formatNumber(locale, Math.max(v.end_time, v.time), 1)} s`;
+  });
+  const shown = spans.slice(0, max).join(", ");
+  return spans.length > max ? `${shown} ${and(spans.length - max)}` : shown;
+}

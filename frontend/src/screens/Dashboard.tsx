@@ -10,7 +10,7 @@ import { formatClock, formatTime, formatDateTime } from "../lib/units";
 import { ProblemAlert } from "../components/forms";
 import { SessionBadge, StatusBadge } from "../components/RobotBadge";
 import { rulePriority, sortAlarms, type Alarm } from "../lib/alarms";
-import type { MessageKey } from "../i18n";
+import { isMessageKey, type MessageKey } from "../i18n";
 
 function RobotCard({ robot }: { robot: Robot }) {
   const { t, locale } = useI18n();
@@ -25,7 +25,7 @@ function RobotCard({ robot }: { robot: Robot }) {
         <ul className="alarm-chips" aria-label={t("dashboard.active_alarms")}>
           {live.alarms.map((a) => (
             <li key={a} className={`chip prio-${rulePriority(a)}`}>
-              {t(`prio.${rulePriority(a)}` as MessageKey)}: {t("alarm.rule", { rule: a })}
+              {t(`prio.${rulePriority(a)}` as MessageKey)}: {isMessageKey(`alarm.rules.${a}`) ? t(`alarm.rules.${a}` as MessageKey) : t("alarm.rule", { rule: a })}
             </li>
           ))}
         </ul>

@@ -3,12 +3,12 @@
 import { useEffect, useMemo, useRef, useState } from "react";
 import { api } from "../api/client";
 import { ApiError } from "../api/problem";
-import type { ControllerName, ExerciseMode, PreviewResult, Workspace } from "../api/types";
+import type { ControllerName, ExerciseMode, PreviewResult, Violation, Workspace } from "../api/types";
 import { useI18n } from "../i18n/context";
 import type { MessageKey } from "../i18n";
 import { DesignerCanvas } from "../designer/Canvas";
 import { NumInput, ShapeFields } from "../designer/ShapeFields";
-import { explainViolation } from "../lib/feasibility";
+import { explainViolation, groupTimes, groupViolations } from "../lib/feasibility";
 import { patientName, useLookups } from "../lib/lookups";
 import { navigate, Link } from "../lib/router";
 import { DEFAULT_TIMING, rangeCentre, defaultShape, pathToShape, SHAPE_KINDS, timingFromSpec, toSpec, type Shape, type ShapeKind, type TimingForm } from "../lib/shapes";
@@ -29,6 +29,7 @@ const CONTROLLERS: ControllerName[] = ["paper-fuzzy", "fuzzy-pd", "pid", "gpc"];
 function Feasibility({ preview, error, busy, selected, onSelect }: { preview: PreviewResult | null; error: unknown; busy: boolean; selected: number | null; onSelect: (k: number | null) => void }) {
   const { t, locale } = useI18n();
   const specError = error instanceof ApiError && error.status === 422;
+  const groups = preview ? groupViolations(preview.violations) : [];
   return (
     <section className="panel feasibility" aria-labelledby="feas-h" aria-live="polite" data-testid="feasibility">
       <h2 id="feas-h">{t("designer.feasibility")}</h2>
@@ -50,25 +51,31 @@ function Feasibility({ preview, error, busy, selected, onSelect }: { preview: Pr
           ) : (
             <p className="verdict verdict-bad" data-testid="verdict">
               <span aria-hidden="true">✖ </span>
-              {t("designer.not_feasible", { n: preview.violations.length })}
+              {t("designer.not_feasible", { n: groups.length })}
             </p>
           )}
           <p className="muted">
             {t("designer.duration", { d: formatDuration(preview.duration_s) })} · {t("designer.speed_cap", { v: formatNumber(locale, preview.max_ee_speed_mm_s, 0) })}
             {preview.patient_range ? ` · ${t("designer.checked_patient")}` : ` · ${t("designer.checked_robot")}`}
           </p>
-          {preview.violations.length > 0 && (
+          {groups.length > 0 && (
             <ol className="violations" data-testid="violations">
-              {preview.violations.map((v, k) => (
-                <li key={k} className={selected === k ? "selected" : ""}>
-                  <button type="button" className="linklike" onClick={() => onSelect(selected === k ? null : k)} aria-pressed={selected === k}>
-                    <span className="vio-num" aria-hidden="true">{k + 1}</span>
-                    <span className="vio-kind">{t(`feas.kind.${v.kind}` as MessageKey)}</span>
-                  </button>
-                  <p className="vio-text">{explainViolation(t, locale, v)}</p>
-                  <p className="vio-fix muted">{t(`feas.fix.${v.kind}` as MessageKey)}</p>
-                </li>
-              ))}
+              {groups.map((g, k) => {
+                const v = preview.violations[g.worst] as Violation;
+                return (
+                  <li key={k} className={selected === k ? "selected" : ""}>
+                    <button type="button" className="linklike" onClick={() => onSelect(selected === k ? null : k)} aria-pressed={selected === k}>
+                      <span className="vio-num" aria-hidden="true">{k + 1}</span>
+                      <span className="vio-kind">{t(`feas.kind.${v.kind}` as MessageKey)}</span>
+                    </button>
+                    <p className="vio-text">{explainViolation(t, locale, v)}</p>
+                    {g.members.length > 1 && (
+                      <p className="vio-when">{t("feas.every_time", { n: g.members.length, times: groupTimes(locale, preview.violations, g, (n) => t("feas.and_more", { n })) })}</p>
+                    )}
+                    <p className="vio-fix muted">{t(`feas.fix.${v.kind}` as MessageKey)}</p>
+                  </li>
+                );
+              })}
             </ol>
           )}
           {preview.notes.length > 0 && <ul className="muted">{preview.notes.map((n, i) => <li key={i}>{n}</li>)}</ul>}

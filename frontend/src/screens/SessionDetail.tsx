@@ -103,7 +103,7 @@ export function SessionDetail({ id }: { id: string }) {
             <thead><tr><th scope="col">{t("detail.metric")}</th><th scope="col">{t("detail.value")}</th></tr></thead>
             <tbody>
               {metrics.filter((m) => !m.twin_only).map((m) => (
-                <tr key={m.key}><td>{m.display}</td><td>{m.value === null ? "–" : `${formatNumber(locale, m.value, Math.abs(m.value) >= 100 ? 0 : 2)} ${m.unit === "1" ? "" : m.unit === "deg" ? deg : m.unit}`}</td></tr>
+                <tr key={m.key}><td>{m.display}</td><td>{m.value === null ? "–" : `${formatNumber(locale, m.value, Number.isInteger(m.value) || Math.abs(m.value) >= 100 ? 0 : 2)} ${m.unit === "1" ? "" : m.unit === "deg" ? deg : m.unit}`}</td></tr>
               ))}
             </tbody>
           </table>

@@ -105,3 +105,31 @@ def test_no_dist_means_api_only(tmp_path: Path) -> None:
     c = make_client(create_app(settings))
     assert c.get("/").status_code == 404
     assert c.get("/healthz").status_code == 200
+
+
+def test_text_files_are_gzipped_for_clients_that_accept_it(client: TestClient, dist: Path) -> None:
+
+    big = "export const x = " + repr("pneumarm " * 400) + ";\n"
+    (dist / "assets" / "big-1a2b3c.js").write_text(big)
+    r = client.get("/assets/big-1a2b3c.js", headers={"Accept-Encoding": "gzip, br"})
+    assert r.status_code == 200
+    assert r.headers["content-encoding"] == "gzip"
+    assert r.headers["vary"] == "Accept-Encoding"
+    assert r.headers["cache-control"] == ASSET_CACHE
+    assert "javascript" in r.headers["content-type"]
+    assert int(r.headers["content-length"]) < len(big) / 5
+    assert r.text == big  # httpx decodes it: the bytes are the file
+    etag = r.headers["etag"]
+    again = client.get(
+        "/assets/big-1a2b3c.js", headers={"Accept-Encoding": "gzip", "If-None-Match": etag}
+    )
+    assert again.status_code == 304
+    plain = client.get("/assets/big-1a2b3c.js", headers={"Accept-Encoding": "identity"})
+    assert "content-encoding" not in plain.headers and plain.text == big
+    # a new build of the same name is compressed anew (no stale cache)
+    (dist / "assets" / "big-1a2b3c.js").write_text(big + "// v2\n")
+    r2 = client.get("/assets/big-1a2b3c.js", headers={"Accept-Encoding": "gzip"})
+    assert r2.text.endswith("// v2\n") and r2.headers["etag"] != etag
+    # small files are sent as they are
+    small = client.get("/favicon.svg", headers={"Accept-Encoding": "gzip"})
+    assert "content-encoding" not in small.headers
