@@ -70,7 +70,7 @@ def test_viewer_page_in_chromium(vw: Any, tmp_path: Path) -> None:
 
     out = Path(os.environ.get("PNEUMARM_VIZ_SHOTS") or tmp_path)
     out.mkdir(parents=True, exist_ok=True)
-    problems: list[str] = []
+    console: list[str] = []
     if True:
         with playwright.sync_playwright() as p:
             browser = p.chromium.launch(
@@ -83,33 +83,28 @@ def test_viewer_page_in_chromium(vw: Any, tmp_path: Path) -> None:
             ctx.add_cookies([{"name": SESSION_COOKIE, "value": token, "url": base}])
             for theme, query in (("light", ""), ("dark", "?darkMode")):
                 page = ctx.new_page()
-                page.on(
-                    "console",
-                    lambda m: (
-                        problems.append(m.text)
-                        if ("Content Security Policy" in m.text or "Refused to" in m.text)
-                        else None
-                    ),
-                )
+                page.on("console", lambda m: console.append(m.text))
                 page.goto(vw.page_url(rid) + query)
                 page.wait_for_selector("canvas", timeout=60_000)
                 wait_until(lambda: vw.hub.get(rid) and vw.hub.get(rid).viewers >= 1, 30, "viewer")
                 stop = threading.Event()
                 feeder = threading.Thread(target=stream, args=(stop,), daemon=True)
                 feeder.start()
-                time.sleep(5.0)  # scene replay, HDRI, a few seconds of the circle
+                page.wait_for_timeout(5000)  # scene replay, HDRI, a few seconds of the circle
                 stop.set()
                 feeder.join(5)
                 # The page renders on demand and rasterises label glyphs within a per-frame
-                # budget: on this software renderer a few more frames let every label in.
-                for i in range(12):
-                    page.set_viewport_size({"width": 1280 + (i % 2), "height": 800})
-                    time.sleep(0.25)
-                page.set_viewport_size({"width": 1280, "height": 800})
-                time.sleep(1.5)
+                # budget; with software WebGL the labels sometimes wait for more frames: a
+                # pointer moving over the canvas (as a user's does) renders them.
+                for i in range(40):
+                    page.mouse.move(300 + i, 300 + (i % 3))
+                    page.wait_for_timeout(100)
+                page.wait_for_timeout(1000)
                 page.screenshot(path=str(out / f"viz-{theme}.png"), timeout=120_000)
                 page.close()
             browser.close()
+    (out / "console.txt").write_text("\n".join(console))
+    problems = [m for m in console if "Content Security Policy" in m or "Refused to" in m]
     assert problems == [], problems
     for theme in ("light", "dark"):
         shot = out / f"viz-{theme}.png"
