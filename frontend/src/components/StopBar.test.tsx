@@ -1,0 +1,72 @@
+import { afterEach, beforeEach, describe, expect, it } from "vitest";
+import { act, cleanup, fireEvent, render, screen, waitFor } from "@testing-library/react";
+import { useEffect } from "react";
+import { setFetch } from "../api/client";
+import { I18nProvider } from "../i18n/context";
+import { ActiveRobotProvider, useActiveRobot } from "../lib/session";
+import { StopBar } from "./StopBar";
+import { fakeFetch, FakeSocket, installFakeSocket } from "../test/fakes";
+
+function Activate({ sessionId }: { sessionId: string | null }) {
+  const { setActive } = useActiveRobot();
+  useEffect(() => setActive({ robotId: "r1", robotName: "Demo Pneumarm", sessionId }), [setActive, sessionId]);
+  return <input aria-label="notes" />;
+}
+
+function setup(route: Parameters<typeof fakeFetch>[0], sessionId: string | null = "s1") {
+  const f = fakeFetch(route);
+  setFetch(f);
+  render(
+    <I18nProvider locale="en">
+      <ActiveRobotProvider>
+        <Activate sessionId={sessionId} />
+        <StopBar />
+      </ActiveRobotProvider>
+    </I18nProvider>,
+  );
+  return f;
+}
+
+beforeEach(installFakeSocket);
+afterEach(cleanup);
+
+describe("STOP bar", () => {
+  it("is not there without a robot in use", () => {
+    render(
+      <I18nProvider locale="en">
+        <ActiveRobotProvider>
+          <StopBar />
+        </ActiveRobotProvider>
+      </I18nProvider>,
+    );
+    expect(screen.queryByRole("button", { name: "STOP" })).toBeNull();
+  });
+  it("the button e-stops the robot first, then the session, and shows the confirmation", async () => {
+    const f = setup((url) => {
+      if (url.endsWith("/robots/r1/estop")) return { body: { robot_id: "r1", status: "acked", delivered: true, round_trip_ms: 4.2, steps: [] } };
+      if (url.endsWith("/sessions/s1/estop")) return { status: 409, body: { title: "Conflict", status: 409, detail: "already stopped", errors: [] } };
+      return undefined;
+    });
+    fireEvent.click(await screen.findByRole("button", { name: "STOP" }));
+    await screen.findByText("Robot stopped (confirmed in 4 ms).");
+    const urls = f.mock.calls.map((c) => String(c[0]));
+    expect(urls).toEqual(["/api/v1/robots/r1/estop", "/api/v1/sessions/s1/estop"]);
+  });
+  it("Escape stops even from a text field; a failure says: use the hardware button", async () => {
+    const f = setup(() => ({ status: 503, body: { title: "Service Unavailable", status: 503, detail: "busy", errors: [] } }), null);
+    const input = await screen.findByLabelText("notes");
+    input.focus();
+    fireEvent.keyDown(input, { key: "Escape" });
+    await screen.findByText(/Press the red emergency button on the robot NOW/);
+    expect(f).toHaveBeenCalledTimes(1);
+  });
+  it("an unconfirmed stop is flagged until the robot reports it stopped", async () => {
+    setup((url) => (url.endsWith("/robots/r1/estop") ? { body: { robot_id: "r1", status: "timeout", delivered: false, steps: [] } } : { body: {} }));
+    fireEvent.keyDown(document.body, { key: " ", code: "Space" });
+    await screen.findByText(/has NOT confirmed the stop/);
+    const sock = FakeSocket.all.find((s) => s.url.endsWith("/api/v1/live/robots/r1"));
+    expect(sock).toBeDefined();
+    act(() => sock?.emit({ type: "state", state: "estopped", session_id: "s1", t: 1, alarms: ["estop"], q: [0, 0] }));
+    await waitFor(() => expect(screen.queryByText(/has NOT confirmed/)).toBeNull());
+  });
+});
