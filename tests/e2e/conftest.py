@@ -26,6 +26,8 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
+from contextlib import closing
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -50,18 +52,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(skip)
 
 
-@pytest.fixture(scope="session")
-def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
-    data = tmp_path_factory.mktemp("pneumarm-e2e")
-    log = data / "run.log"
-    # This machine is shared (2 cores, other test suites, software WebGL for the 3D view): a
-    # 200 ms heartbeat watchdog trips on scheduling hiccups and protective-stops the robot in
-    # the middle of the UI flow. The console's own STOP path is what this test checks; the
-    # watchdog has its own tests (tests/backend/link, tests/controller/link).
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PNEUMARM_LINK_HEARTBEAT_TIMEOUT_S": "3.0"}
-    with log.open("wb") as out:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "pneumarm.cli", "run", "--port", "0", "--data-dir", str(data)],
+def _spawn(cmd: list[str], log: Path, env: dict[str, str]) -> subprocess.Popen[bytes]:
+    with log.open("ab") as out:
+        return subprocess.Popen(
+            cmd,
             cwd=ROOT,
             stdout=out,
             stderr=subprocess.STDOUT,
@@ -70,11 +64,32 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
             # Ctrl-C semantics even when this pytest inherited an ignored SIGINT
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
+
+
+@pytest.fixture(scope="session")
+def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
+    """``pneumarm run --robots 0`` (server, SQLite, demo seed) plus one
+    ``pneumarm controller --sim`` for the demo robot, both started here."""
+    data = tmp_path_factory.mktemp("pneumarm-e2e")
+    log = data / "run.log"
+    # This machine is shared (2 cores, other test suites): at the default 500 Hz the twin's
+    # loop overruns and a 200 ms heartbeat watchdog trips on scheduling hiccups, and either
+    # protective-stops the robot in the middle of the UI flow. The console's own STOP path is
+    # what this test checks; the watchdog and the overrun rule have their own tests
+    # (tests/backend/link, tests/controller). So: a 3 s heartbeat timeout, a 200 Hz loop.
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PNEUMARM_LINK_HEARTBEAT_TIMEOUT_S": "3.0"}
+    procs: list[subprocess.Popen[bytes]] = []
     try:
+        server = _spawn(
+            [sys.executable, "-m", "pneumarm.cli", "run", "--robots", "0", "--port", "0",
+             "--data-dir", str(data)],
+            log, env,
+        )  # fmt: skip
+        procs.append(server)
 
         def started() -> str | None:
-            if proc.poll() is not None:
-                raise AssertionError(f"pneumarm run exited with {proc.returncode}")
+            if server.poll() is not None:
+                raise AssertionError(f"pneumarm run exited with {server.returncode}")
             m = re.search(
                 r"Pneumarm console: (http://[0-9.]+:\d+)/", log.read_text(errors="replace")
             )
@@ -83,21 +98,29 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
         url = wait_for(started, START_TIMEOUT_S, "the console server", log)
         login = json.loads((data / "demo-login.json").read_text())
         sysm = System(url=url, data_dir=data, login=login, robot_id="", log=log)
-        c = sysm.api()
-        try:
-            robot = c.get("/api/v1/robots").json()["items"][0]
-            sysm.robot_id = robot["id"]
+        with closing(sysm.api("admin")) as admin:
+            robot = admin.get("/api/v1/robots").json()["items"][0]
+            token = admin.post(f"/api/v1/robots/{robot['id']}/token").json()["token"]
+        sysm.robot_id = robot["id"]
+        procs.append(
+            _spawn(
+                [sys.executable, "-m", "pneumarm.cli", "controller", "--server",
+                 url.replace("http://", "ws://"), "--robot-id", robot["id"], "--sim",
+                 "--rate", "200", "--spool", str(data / "robot.spool.db")],
+                log, {**env, "PNEUMARM_ROBOT_TOKEN": token},
+            )
+        )  # fmt: skip
+        with closing(sysm.api()) as c:
 
             def online() -> bool:
                 r = c.get(f"/api/v1/robots/{robot['id']}/link").json()
                 return bool(r["online"]) and r["state"] == "idle"
 
             wait_for(online, START_TIMEOUT_S, "the simulated robot (online, idle)", log)
-        finally:
-            c.close()
         yield sysm
     finally:
-        _stop(proc)
+        for p in reversed(procs):
+            _stop(p)
 
 
 def _stop(proc: subprocess.Popen[bytes]) -> None:
@@ -128,11 +151,14 @@ def playwright_driver() -> Iterator[Any]:
 
 @pytest.fixture
 def new_page(playwright_driver: Any) -> Iterator[Callable[..., Any]]:
-    """``new_page(locale="en-GB")``: a page in a fresh browser profile."""
+    """``new_page(locale="en-GB", viewer3d=False)``: a page in a fresh browser profile (the 3D
+    view off unless asked for: it renders in software here)."""
     contexts: list[Any] = []
     dirs: list[tempfile.TemporaryDirectory[str]] = []
 
-    def make(locale: str = "en-GB", width: int = 1440, height: int = 1000) -> Any:
+    def make(
+        locale: str = "en-GB", width: int = 1440, height: int = 1000, viewer3d: bool = False
+    ) -> Any:
         d = tempfile.TemporaryDirectory(prefix="pneumarm-chromium-")
         dirs.append(d)
         ctx = playwright_driver.chromium.launch_persistent_context(
@@ -144,6 +170,8 @@ def new_page(playwright_driver: Any) -> Iterator[Callable[..., Any]]:
             viewport={"width": width, "height": height},
         )
         ctx.set_default_timeout(30_000)
+        if not viewer3d:  # software WebGL would take a core of this shared machine
+            ctx.add_init_script("try { localStorage.setItem('pneumarm.viewer3d', 'off') } catch {}")
         contexts.append(ctx)
         page = ctx.pages[0] if ctx.pages else ctx.new_page()
         errors: list[str] = []
