@@ -288,6 +288,8 @@ class Player:
                 if speed is None:
                     raise PlaybackError("speed needs speed (x)")
                 tl.set_speed(speed, now)
+                if self.gui:
+                    self.gui["speed"].value = f"{tl.speed:g}x"
             else:
                 raise PlaybackError(
                     f"action must be play, pause, toggle, seek, speed or close, got {action!r}"

@@ -141,7 +141,7 @@ class RobotViz:
         if session_id is None or self._stopped:
             return
         task = asyncio.get_running_loop().create_task(self._load_session(session_id))
-        self._tasks.append(task)
+        self._tasks = [t for t in self._tasks if not t.done()] + [task]
 
     async def _load_session(self, session_id: str) -> None:
         try:

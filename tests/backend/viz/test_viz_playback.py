@@ -150,6 +150,7 @@ def test_player_replays_at_4x_on_the_ghost(server: viser.ViserServer) -> None:
     with pytest.raises(PlaybackError, match="speed must be one of"):
         player.control("speed", speed=0.5)  # replays: 1x, 2x, 4x only
     player.control("speed", speed=2.0)
+    assert player.gui["speed"].value == "2x"  # the panel follows REST changes
     clock.t += 1.0
     player.tick(clock.t)
     assert player.status()["position_s"] == pytest.approx(6.0)
