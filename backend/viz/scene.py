@@ -9,13 +9,14 @@ positive. Joints rotate about +z: the shoulder frame by q1 (absolute), the elbow
 (relative to the upper arm). Depth layers (z): robot links at 0, joint-limit arcs just in front
 (+0.03), the patient's arm behind (-0.16), the workspace and the paths in the plane z = 0.
 
+Label texts are never empty (a label without text is hidden through ``visible`` instead).
+
 Node names (stable, tested): :data:`backend.viz.style.NODES`; handles in :attr:`ArmScene.nodes`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +24,16 @@ import numpy as np
 import numpy.typing as npt
 import viser
 
+from backend.viz.geometry import (
+    ALONG_X,
+    EMPTY_SEGMENTS,
+    arc_segments,
+    deg_text,
+    polyline_segments,
+    reach_pose,
+    rot_z,
+    show,
+)
 from backend.viz.style import (
     ARC_Z,
     ELBOW_ARC_R,
@@ -55,86 +66,14 @@ from backend.viz.style import (
 )
 from controller.kinematics.planar import fk_batch
 from controller.kinematics.workspace import sample_workspace, workspace_bbox, workspace_boundary
-from controller.model import units
 from controller.model.params import RobotModel
 from controller.model.patient import PatientEnvelope
 
 LAYER_ROOTS = ("/workspace", "/limits", "/rom", "/session", "/status")
 
-__all__ = [
-    "LAYER_ROOTS",
-    "ArmScene",
-    "ArmView",
-    "PatientArm",
-    "arc_segments",
-    "polyline_segments",
-    "reach_pose",
-    "rot_z",
-]
+__all__ = ["LAYER_ROOTS", "ArmScene", "ArmView", "PatientArm"]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-def rot_z(angle: float) -> tuple[float, float, float, float]:
-    """Unit quaternion (w, x, y, z) of a rotation by ``angle`` rad about +z."""
-    return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
-
-
-# Label texts are never empty (a label without glyphs is hidden through ``visible`` instead).
-
-# A cylinder's axis is its local +z: this rotation (+90 deg about y) lays it along +x.
-ALONG_X = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)
-_EMPTY_SEGMENTS = np.zeros((1, 2, 3), dtype=np.float32)
-
-
-def polyline_segments(points: FloatArray | Sequence[Sequence[float]], z: float = 0.0) -> Any:
-    """Line segments (M-1, 2, 3) float32 joining consecutive planar points (M, 2) m at depth z;
-    NaN points break the line. A single degenerate segment when fewer than 2 points."""
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if p.shape[0] < 2:
-        return _EMPTY_SEGMENTS.copy()
-    seg = np.empty((p.shape[0] - 1, 2, 3), dtype=np.float32)
-    seg[:, 0, :2], seg[:, 1, :2] = p[:-1], p[1:]
-    seg[:, :, 2] = z
-    ok = np.all(np.isfinite(seg.reshape(seg.shape[0], -1)), axis=1)
-    return seg[ok] if bool(ok.any()) else _EMPTY_SEGMENTS.copy()
-
-
-def arc_segments(
-    radius: float, a0: float, a1: float, z: float = 0.0, step: float = math.radians(3.0)
-) -> Any:
-    """An arc of ``radius`` m from angle ``a0`` to ``a1`` rad (counter-clockwise from +x) about the
-    local origin, plus a radial tick at each end: segments (N, 2, 3) float32 at depth z."""
-    n = max(2, math.ceil(abs(a1 - a0) / step) + 1)
-    a = np.linspace(a0, a1, n)
-    arc = polyline_segments(np.column_stack((radius * np.cos(a), radius * np.sin(a))), z)
-    ticks = np.zeros((2, 2, 3), dtype=np.float32)
-    for k, ang in enumerate((a0, a1)):
-        ticks[k, 0] = (0.55 * radius * math.cos(ang), 0.55 * radius * math.sin(ang), z)
-        ticks[k, 1] = (1.15 * radius * math.cos(ang), 1.15 * radius * math.sin(ang), z)
-    return np.concatenate((arc, ticks))
-
-
-def _show(node: Any, visible: bool) -> None:
-    """Set ``visible`` only when it changes (each set is a message to every viewer)."""
-    if bool(node.visible) != visible:
-        node.visible = visible
-
-
-def reach_pose(x: float, y: float, l1: float, l2: float) -> tuple[float, float]:
-    """Joint angles (rad) of a two-segment arm (lengths l1, l2 m, shoulder at the origin)
-    whose hand is at (x, y) m, elbow-flexion branch (q2 >= 0); out of reach, the arm points at
-    the target, straight or folded. Drawing only (the controller's IK is
-    :func:`controller.kinematics.ik`)."""
-    r2 = x * x + y * y
-    c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-    q2 = math.acos(min(1.0, max(-1.0, c2)))
-    q1 = math.atan2(y, x) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
-    return q1, q2
-
-
-def _deg_text(angle: float) -> str:
-    return f"{units.to_deg(angle):.0f}°".replace("-", "−")
 
 
 @dataclass(frozen=True, slots=True)
@@ -325,7 +264,7 @@ class ArmScene:
             path = f"{origin}/{name}"
             at = (1.35 * r * math.cos(a), 1.35 * r * math.sin(a), ARC_Z)
             self.nodes[path] = s.add_label(
-                path, _deg_text(a), position=at, font_screen_scale=0.65, anchor="center-center"
+                path, deg_text(a), position=at, font_screen_scale=0.65, anchor="center-center"
             )
 
     def _workspace(self, step: float) -> None:
@@ -345,10 +284,10 @@ class ArmScene:
     def _session_layer(self) -> None:
         s = self.scene
         self.nodes[NODES["reference"]] = s.add_line_segments(
-            NODES["reference"], _EMPTY_SEGMENTS, REFERENCE, thickness=0.006, visible=False
+            NODES["reference"], EMPTY_SEGMENTS, REFERENCE, thickness=0.006, visible=False
         )
         self.nodes[NODES["trail"]] = s.add_line_segments(
-            NODES["trail"], _EMPTY_SEGMENTS, TRAIL, thickness=0.008, visible=False
+            NODES["trail"], EMPTY_SEGMENTS, TRAIL, thickness=0.008, visible=False
         )
         self.nodes[NODES["target"]] = s.add_icosphere(
             NODES["target"], radius=0.022, color=TARGET, visible=False
@@ -373,10 +312,10 @@ class ArmScene:
     def _ghost_layer(self) -> None:
         s = self.scene
         self.nodes[NODES["ghost_path"]] = s.add_line_segments(
-            NODES["ghost_path"], _EMPTY_SEGMENTS, GHOST, thickness=0.005
+            NODES["ghost_path"], EMPTY_SEGMENTS, GHOST, thickness=0.005
         )
         self.nodes[NODES["ghost_trail"]] = s.add_line_segments(
-            NODES["ghost_trail"], _EMPTY_SEGMENTS, TRAIL, thickness=0.006
+            NODES["ghost_trail"], EMPTY_SEGMENTS, TRAIL, thickness=0.006
         )
         self.nodes[NODES["ghost_target"]] = s.add_icosphere(
             NODES["ghost_target"], radius=0.018, color=GHOST
@@ -422,35 +361,35 @@ class ArmScene:
         """The moving target (the reference's handle position, m) or None to hide it."""
         node = self.nodes[NODES["target"]]
         if p is None or not all(math.isfinite(v) for v in p):
-            _show(node, False)
+            show(node, False)
             return
         node.position = (p[0], p[1], 0.0)
-        _show(node, True)
+        show(node, True)
 
     def set_trail(self, p: FloatArray | None) -> None:
         """The actual handle trail (N, 2) m (oldest first), or None to hide it."""
         node = self.nodes[NODES["trail"]]
         if p is None or len(p) < 2:
-            _show(node, False)
+            show(node, False)
             return
         node.points = polyline_segments(p, 0.004)
-        _show(node, True)
+        show(node, True)
 
     def set_reference(self, p: FloatArray | None) -> None:
         """The session's reference path (M, 2) m, or None to hide it."""
         node = self.nodes[NODES["reference"]]
         if p is None or len(p) < 2:
-            _show(node, False)
+            show(node, False)
             return
         node.points = polyline_segments(p, 0.002)
-        _show(node, True)
+        show(node, True)
 
     def set_error(self, text: str | None) -> None:
         """The tracking error text (3D label and panel), None to hide it."""
         node = self.nodes[NODES["error"]]
         if text and text != node.text:  # never an empty label text (see the note on labels)
             node.text = text
-        _show(node, bool(text))
+        show(node, bool(text))
         self.error_text = text or ""
         self.refresh_panel()
 
@@ -521,7 +460,7 @@ class ArmScene:
         ):
             path = f"{origin}/{name}"
             self.nodes[path] = s.add_label(
-                path, "ROM " + _deg_text(a), anchor="center-center", font_screen_scale=0.6,
+                path, "ROM " + deg_text(a), anchor="center-center", font_screen_scale=0.6,
                 position=(0.62 * r * math.cos(a), 0.62 * r * math.sin(a), ARC_Z),
             )  # fmt: skip
         inside = self.rom_mask(env)
@@ -555,12 +494,12 @@ class ArmScene:
 
     def ghost_path(self, p: FloatArray | None) -> None:
         self.nodes[NODES["ghost_path"]].points = (
-            _EMPTY_SEGMENTS if p is None else polyline_segments(p, 0.006)
+            EMPTY_SEGMENTS if p is None else polyline_segments(p, 0.006)
         )
 
     def ghost_trail(self, p: FloatArray | None) -> None:
         self.nodes[NODES["ghost_trail"]].points = (
-            _EMPTY_SEGMENTS if p is None else polyline_segments(p, 0.008)
+            EMPTY_SEGMENTS if p is None else polyline_segments(p, 0.008)
         )
 
     def ghost_target(self, p: tuple[float, float] | None) -> None:

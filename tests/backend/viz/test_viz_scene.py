@@ -14,7 +14,8 @@ import viser
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from backend.viz.scene import ArmScene, PatientArm, arc_segments, polyline_segments, reach_pose
+from backend.viz.geometry import arc_segments, polyline_segments, reach_pose
+from backend.viz.scene import ArmScene, PatientArm
 from backend.viz.style import NODES, STATE_COLOURS, STATE_NAMES, state_name
 from controller.kinematics.planar import fk
 from controller.model.params import default_robot
