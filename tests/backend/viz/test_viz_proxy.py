@@ -235,3 +235,25 @@ def test_logout_ends_the_view(vw: Any) -> None:
 
     assert asyncio.run(go()) == 4401
     c.close()
+
+
+def test_shutdown_stops_the_viser_servers(vw: Any) -> None:
+    """The router's lifespan (merged into the app's) stops every robot's server at exit."""
+    import socket
+
+    rid = vw.robot()
+    c = vw.clients.a_therapist
+
+    async def start() -> None:
+        async with ViewerClient(vw.ws_url(rid), vw.cookie(c)) as viewer:
+            await viewer.frame()
+
+    asyncio.run(start())
+    rv = vw.hub.get(rid)
+    port = rv.port
+    with socket.create_connection(("127.0.0.1", port), timeout=2):
+        pass  # listening
+    vw.server.stop()
+    assert vw.hub.robots() == []
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", port), timeout=2).close()
