@@ -139,9 +139,21 @@ def run(quick: bool = False) -> dict[str, Any]:
         spec = {"path": path, "timing": {}}
         env = {"shoulder_min": d(-110.0), "shoulder_max": d(90.0), "elbow_min": 0.0,
                "elbow_max": d(160.0), "max_ee_speed": 0.1}  # fmt: skip
-        ans = srv.call(lambda i: job_message(i, "bench-job", "bench", spec, env), 30)
-        if ans.type != "ack":
+        # On a starved machine the link can drop while the job is in flight (the controller
+        # reconnects on its own): send it again; a "duplicate" refusal means it had arrived.
+        ans = None
+        for _attempt in range(4):
+            try:
+                ans = srv.call(lambda i: job_message(i, "bench-job", "bench", spec, env), 10)
+            except (TimeoutError, ConnectionError):
+                time.sleep(0.5)
+                srv.run(srv.server.connected.wait(), 20)
+                continue
+            if ans.type == "ack" or "duplicate" in str(getattr(ans, "message", "")).lower():
+                break
             raise RuntimeError(f"job refused: {ans}")
+        else:
+            raise RuntimeError(f"estop_controller: the job was never acknowledged ({ans})")
         cmd("arm")
 
         def to_running() -> None:
