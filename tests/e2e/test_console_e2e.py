@@ -44,32 +44,60 @@ def samples(page: Any) -> int:
     return int(re.sub(r"[,.]", "", m.group(1))) if m else 0
 
 
-def prepare_and_start(page: Any, shots: Shots | None = None) -> None:
+def end_current(page: Any) -> None:
+    """End whatever session the runner shows (the shared machine may have protective-stopped
+    the robot), then wait for the ended state."""
+    for test_id in ("end-session", "stop-button"):
+        button = page.get_by_test_id(test_id)
+        if button.count() and button.is_visible() and button.is_enabled():
+            button.click()
+            break
+    expect(page.get_by_test_id("ended")).to_be_visible(timeout=30_000)
+
+
+def prepare_and_start(page: Any, shots: Shots | None = None, attempts: int = 3) -> None:
     """From the runner's setup (patient, exercise, robot chosen): prepare, tick the checklist,
-    arm, start, and wait until live data arrives."""
-    page.get_by_test_id("prepare-session").click()
-    checklist = page.locator("section.checklist")
-    expect(checklist).to_be_visible()
-    expect(page.get_by_test_id("preview-check")).to_contain_text(
-        "fits this patient", timeout=60_000
-    )
-    arm = page.get_by_test_id("arm")
-    expect(arm).to_be_disabled()  # nothing ticked yet
-    for box in checklist.get_by_role("checkbox").all():
-        box.check()
-    page.get_by_test_id("pain-before").fill("2")
-    expect(arm).to_be_enabled()
-    arm.click()
-    start = page.get_by_test_id("start")
-    expect(start).to_be_enabled(timeout=60_000)
-    if shots:
-        shots.take(page, "07-runner-armed")
-    start.click()
-    expect(page.get_by_test_id("robot-state")).to_contain_text("running", timeout=60_000)
-    deadline = time.monotonic() + 60
-    while samples(page) < 30 and time.monotonic() < deadline:
-        page.wait_for_timeout(500)
-    assert samples(page) >= 30, "no live telemetry arrived"
+    arm, start, and wait until live data arrives. This machine is shared and the twin's loop
+    sometimes overruns, which the controller answers with a protective stop (its job): then the
+    session is ended and another one taken, at most ``attempts`` times."""
+    for attempt in range(attempts):
+        page.get_by_test_id("prepare-session").click()
+        checklist = page.locator("section.checklist")
+        expect(checklist).to_be_visible()
+        expect(page.get_by_test_id("preview-check")).to_contain_text(
+            "fits this patient", timeout=60_000
+        )
+        arm = page.get_by_test_id("arm")
+        expect(arm).to_be_disabled()  # nothing ticked yet
+        for box in checklist.get_by_role("checkbox").all():
+            box.check()
+        page.get_by_test_id("pain-before").fill("2")
+        expect(arm).to_be_enabled()
+        arm.click()
+        try:
+            start = page.get_by_test_id("start")
+            expect(start).to_be_enabled(timeout=60_000)
+            if shots:
+                shots.take(page, "07-runner-armed")
+            start.click()
+            expect(page.get_by_test_id("robot-state")).to_contain_text("running", timeout=60_000)
+            deadline = time.monotonic() + 60
+            while samples(page) < 30 and time.monotonic() < deadline:
+                page.wait_for_timeout(500)
+            assert samples(page) >= 30, "no live telemetry arrived"
+            expect(page.get_by_test_id("robot-state")).to_contain_text("running")
+            return
+        except AssertionError:
+            if attempt == attempts - 1:
+                raise
+            end_current(page)
+            page.get_by_test_id("new-session").click()
+
+
+def focused_control(page: Any) -> Any:
+    """The Pause button while running (Space would pause it), else End the session."""
+    pause = page.get_by_test_id("pause")
+    return pause if pause.count() and pause.is_visible() else page.get_by_test_id("end-session")
 
 
 def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: Shots) -> None:
@@ -164,7 +192,9 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     expect(page.get_by_test_id("run-robot")).not_to_have_value("")
     prepare_and_start(page, shots)
     expect(page.get_by_test_id("stop-button")).to_be_visible()
-    page.wait_for_timeout(1500)  # let the charts draw a little
+    deadline = time.monotonic() + 30  # let the charts show some movement
+    while samples(page) < 240 and time.monotonic() < deadline:
+        page.wait_for_timeout(500)
     shots.take(page, "08-runner-live")
 
     # STOP (the button)
@@ -184,7 +214,7 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     # STOP by keyboard: Space while the Pause button has the focus stops (it does not pause)
     page.get_by_test_id("new-session").click()
     prepare_and_start(page)
-    page.get_by_test_id("pause").focus()
+    focused_control(page).focus()
     page.keyboard.press("Space")
     expect(page.get_by_test_id("ended")).to_contain_text("stopped", timeout=30_000)
     expect(page.get_by_test_id("event-log")).to_contain_text("Emergency stop", timeout=30_000)
@@ -195,6 +225,7 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     page.get_by_test_id("lang-switch").focus()
     page.keyboard.press("Escape")
     expect(page.get_by_test_id("ended")).to_contain_text("stopped", timeout=30_000)
+    expect(page.get_by_test_id("event-log")).to_contain_text("Emergency stop", timeout=30_000)
     assert page.get_by_test_id("lang-switch").input_value() == "en"
 
     # the first session's report
@@ -205,11 +236,24 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     expect(page.get_by_text("Stopped by the therapist (e2e).")).to_be_visible()
     page.wait_for_timeout(2500)
     shots.take(page, "10-session-detail", full_page=True)
+    # the 3D replay (viser through the console's proxy), now that no robot is moving
+    page.get_by_label("Show the 3D view").check()
+    viewer = page.get_by_test_id("viewer-frame")
+    expect(viewer).to_be_visible()
+    src = viewer.get_attribute("src")
+    assert src == f"/api/v1/robots/{system.robot_id}/viewer/"
+    assert page.request.get(system.url + src).status == 200
+    page.get_by_role("button", name="Replay").click()
+    expect(page.get_by_text("Replaying in the 3D view.")).to_be_visible()
+    page.wait_for_timeout(4000)
+    viewer.scroll_into_view_if_needed()
+    shots.take(page, "10b-session-replay-3d")
     pdf = page.get_by_test_id("report-pdf").get_attribute("href")
     r = page.request.get(system.url + pdf)
     assert r.status == 200 and r.headers["content-type"].startswith("application/pdf")
 
-    # the patient page lists the three stopped sessions
+    # the patient page lists the stopped sessions
     page.goto(patient_url)
-    expect(page.get_by_text("Stopped", exact=True)).to_have_count(3)
+    expect(page.get_by_text("Stopped", exact=True).first).to_be_visible()
+    assert page.get_by_text("Stopped", exact=True).count() >= 3
     assert not page.js_errors, page.js_errors

@@ -190,13 +190,13 @@ export function DesignerCanvas({ workspace, shape, onShape, preview, selected }:
       {grid.map((g) => (
         <g key={`x${g}`}>
           <line x1={g} x2={g} y1={view.y} y2={view.y + view.h} stroke="#000" strokeOpacity={0.08} strokeWidth={scale} />
-          <text x={g + 3 * scale} y={view.y + view.h - 6 * scale} fontSize={11 * scale} fill="#444">{formatNumber(locale, g)}</text>
+          <text x={g + 3 * scale} y={view.y + view.h - 6 * scale} fontSize={11 * scale} fill="#444">{formatNumber(locale, g + 0)}</text>
         </g>
       ))}
       {gridY.map((g) => (
         <g key={`y${g}`}>
           <line y1={-g} y2={-g} x1={view.x} x2={view.x + view.w} stroke="#000" strokeOpacity={0.08} strokeWidth={scale} />
-          <text x={view.x + 4 * scale} y={-g - 3 * scale} fontSize={11 * scale} fill="#444">{formatNumber(locale, g)}</text>
+          <text x={view.x + 4 * scale} y={-g - 3 * scale} fontSize={11 * scale} fill="#444">{formatNumber(locale, g + 0)}</text>
         </g>
       ))}
       <g aria-label={t("designer.shoulder")}>

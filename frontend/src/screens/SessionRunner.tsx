@@ -276,6 +276,14 @@ export function SessionRunner({ sessionId, patientId, exerciseId, robotId: robot
       buffer.current.clear();
       setSamples(0);
     });
+  const robotStopped = live.state === "holding" || live.state === "estopped";
+  const [rearmOk, setRearmOk] = useState(false);
+  const rearm = () =>
+    act("arm", async () => {
+      if (!sid) return;
+      await api.post("/api/v1/sessions/{session_id}/arm", { path: { session_id: sid } });
+      setRearmOk(false);
+    });
   const transition = (action: "start" | "pause" | "resume" | "stop" | "abort") =>
     act(action, async () => {
       if (!sid) return;
@@ -393,7 +401,7 @@ export function SessionRunner({ sessionId, patientId, exerciseId, robotId: robot
 
       {(phase === "running" || phase === "paused") && (live.state === "holding" || live.state === "estopped" || live.state === "fault") && (
         <p className="alert alert-error" role="alert" data-testid="robot-stopped-itself">
-          {t(live.state === "fault" ? "runner.robot_fault" : "runner.robot_stopped_itself")}
+          {t(live.state === "fault" ? "runner.robot_fault" : phase === "paused" ? "runner.robot_stopped_paused" : "runner.robot_stopped_itself")}
         </p>
       )}
       {(phase === "armed" || phase === "running" || phase === "paused") && (
@@ -410,7 +418,15 @@ export function SessionRunner({ sessionId, patientId, exerciseId, robotId: robot
                 {t("runner.pause")}
               </button>
             )}
-            {phase === "paused" && (
+            {phase === "paused" && robotStopped && (
+              <>
+                <CheckField label={t("runner.rearm_check")} checked={rearmOk} onChecked={setRearmOk} />
+                <button type="button" className="btn btn-large" disabled={busy !== null || !rearmOk} onClick={() => void rearm()} data-testid="rearm">
+                  {busy === "arm" ? t("common.wait") : t("runner.rearm")}
+                </button>
+              </>
+            )}
+            {phase === "paused" && !robotStopped && (
               <button type="button" className="btn btn-go btn-large" disabled={busy !== null || !can("resume")} onClick={() => void transition("resume")} data-testid="resume">
                 {t("runner.resume")}
               </button>
