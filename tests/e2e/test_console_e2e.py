@@ -116,7 +116,8 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
 
     # dashboard: today's sessions, the robot with its live status
     expect(page.get_by_role("heading", name="Today", exact=True)).to_be_visible()
-    expect(page.get_by_test_id("robot-status").first).to_contain_text("Idle")
+    demo_robot = page.get_by_test_id("robot-PNEUMARM-DEMO-CLINIC-01")
+    expect(demo_robot.get_by_test_id("robot-status")).to_contain_text("Idle")
     shots.take(page, "02-dashboard")
     page.get_by_test_id("lang-switch").select_option("it")
     expect(page.get_by_role("heading", name="Sedute di oggi")).to_be_visible()
@@ -184,12 +185,13 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     assert page.get_by_test_id("path-bad").count() == 0
     shots.take(page, "06-designer-ok", full_page=True)
     page.get_by_test_id("exercise-name").fill(f"Circle 300 mm {mrn}")
+    page.get_by_label("Also add it to this patient's therapy plan").check()  # a new 4-week plan
     page.get_by_test_id("save-exercise").click()
     expect(page.get_by_text(re.compile(r"Saved .*version 1"))).to_be_visible()
 
     # run it: checklist, arm, start, live data
     page.get_by_test_id("run-exercise").click()
-    expect(page.get_by_test_id("run-robot")).not_to_have_value("")
+    page.get_by_test_id("run-robot").select_option(system.robot_id)
     prepare_and_start(page, shots)
     expect(page.get_by_test_id("stop-button")).to_be_visible()
     deadline = time.monotonic() + 30  # let the charts show some movement
@@ -255,5 +257,7 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     # the patient page lists the stopped sessions
     page.goto(patient_url)
     expect(page.get_by_text("Stopped", exact=True).first).to_be_visible()
+    expect(page.get_by_text(f"Plan: Circle 300 mm {mrn}")).to_be_visible()
+    expect(page.get_by_text(f"Circle 300 mm {mrn}: 3 per week")).to_be_visible()
     assert page.get_by_text("Stopped", exact=True).count() >= 3
     assert not page.js_errors, page.js_errors
