@@ -39,6 +39,7 @@ from e2e_kit import (
     START_TIMEOUT_S,
     Shots,
     System,
+    ensure_built,
     wait_for,
 )
 
@@ -70,6 +71,7 @@ def _spawn(cmd: list[str], log: Path, env: dict[str, str]) -> subprocess.Popen[b
 def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
     """``pneumarm run --robots 0`` (server, SQLite, demo seed) plus one
     ``pneumarm controller --sim`` for the demo robot, both started here."""
+    ensure_built()
     data = tmp_path_factory.mktemp("pneumarm-e2e")
     log = data / "run.log"
     # This machine is shared (2 cores, other test suites): at the default 500 Hz the twin's

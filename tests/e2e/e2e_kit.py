@@ -3,6 +3,8 @@ test directories have a ``conftest.py`` and the name is ambiguous in a full run)
 
 from __future__ import annotations
 
+import shutil
+import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,6 +27,24 @@ CHROMIUM_ARGS = [
 ROOT = Path(__file__).resolve().parents[2]
 ARTIFACTS = ROOT / "test-artifacts" / "e2e"
 START_TIMEOUT_S = 180.0
+
+
+FRONTEND = ROOT / "frontend"
+
+
+def ensure_built() -> None:
+    """Build the console (``npm run build``) when ``frontend/dist`` is missing or older than its
+    sources (``make test`` builds it first; this covers a bare ``pytest tests/e2e``)."""
+    index = FRONTEND / "dist" / "index.html"
+    sources = [*FRONTEND.joinpath("src").rglob("*"), FRONTEND / "index.html",
+               FRONTEND / "vite.config.ts", FRONTEND / "package.json"]  # fmt: skip
+    newest = max(p.stat().st_mtime for p in sources if p.is_file())
+    if index.exists() and index.stat().st_mtime >= newest:
+        return
+    npm = shutil.which("npm")
+    if npm is None or not (FRONTEND / "node_modules").exists():
+        raise AssertionError("frontend/dist is missing or stale and cannot be built: make install")
+    subprocess.run([npm, "run", "build", "--silent"], cwd=FRONTEND, check=True, timeout=600)
 
 
 @dataclass

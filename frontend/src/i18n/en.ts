@@ -440,6 +440,8 @@ export const en = {
   "runner.robot_stopped_paused": "The robot has stopped by itself (protective stop): the valves are closed and the session is paused. Check the patient; then re-arm and resume, or end the session.",
   "runner.rearm_check": "I have checked the patient and the cause of the stop",
   "runner.rearm": "Re-arm the robot",
+  "runner.live_lost": "The live connection to the console server is lost; reconnecting… The robot stops by itself when it loses the server. If in doubt, press the red emergency button on the robot.",
+  "runner.robot_offline": "The robot is not connected to the console server. A robot that loses its link stops by itself; check it and its network.",
   "runner.robot_fault": "The robot reports a fault and has switched off its valves. Check the patient, end the session, and have the robot checked.",
   "runner.started": "started {when}",
   "runner.duration": "Duration {d}.",

@@ -441,6 +441,8 @@ export const it: Record<MessageKey, string> = {
   "runner.robot_stopped_paused": "Il robot si è fermato da solo (arresto protettivo): le valvole sono chiuse e la seduta è in pausa. Controllare il paziente; poi riarmare e riprendere, o terminare la seduta.",
   "runner.rearm_check": "Ho controllato il paziente e la causa dell'arresto",
   "runner.rearm": "Riarma il robot",
+  "runner.live_lost": "Il collegamento in tempo reale con il server della console si è interrotto; nuovo tentativo in corso… Il robot si ferma da solo quando perde il server. Nel dubbio, premere il pulsante rosso di emergenza sul robot.",
+  "runner.robot_offline": "Il robot non è collegato al server della console. Un robot che perde il collegamento si ferma da solo; controllare il robot e la sua rete.",
   "runner.robot_fault": "Il robot segnala un guasto e ha chiuso le valvole. Controllare il paziente, terminare la seduta e far controllare il robot.",
   "runner.started": "iniziata alle {when}",
   "runner.duration": "Durata {d}.",

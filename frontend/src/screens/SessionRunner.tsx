@@ -399,6 +399,11 @@ export function SessionRunner({ sessionId, patientId, exerciseId, robotId: robot
         </section>
       )}
 
+      {robotId && (live.status === "closed" || live.status === "denied" || live.online === false) && (
+        <p className="alert alert-error" role="alert" data-testid="live-lost">
+          {t(live.online === false && live.status === "open" ? "runner.robot_offline" : "runner.live_lost")}
+        </p>
+      )}
       {(phase === "running" || phase === "paused") && (live.state === "holding" || live.state === "estopped" || live.state === "fault") && (
         <p className="alert alert-error" role="alert" data-testid="robot-stopped-itself">
           {t(live.state === "fault" ? "runner.robot_fault" : phase === "paused" ? "runner.robot_stopped_paused" : "runner.robot_stopped_itself")}
