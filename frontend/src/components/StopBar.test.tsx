@@ -27,7 +27,10 @@ function setup(route: Parameters<typeof fakeFetch>[0], sessionId: string | null 
   return f;
 }
 
-beforeEach(installFakeSocket);
+beforeEach(() => {
+  installFakeSocket();
+  window.history.replaceState(null, "", "/run?session=s1");
+});
 afterEach(cleanup);
 
 describe("STOP bar", () => {
@@ -68,5 +71,18 @@ describe("STOP bar", () => {
     expect(sock).toBeDefined();
     act(() => sock?.emit({ type: "state", state: "estopped", session_id: "s1", t: 1, alarms: ["estop"], q: [0, 0] }));
     await waitFor(() => expect(screen.queryByText(/has NOT confirmed/)).toBeNull());
+    expect(screen.getByText("Robot stopped (confirmed).")).toBeTruthy();
+  });
+  it("away from the runner it leaves once the robot is at rest (and its keys with it)", async () => {
+    window.history.replaceState(null, "", "/patients");
+    const f = setup(() => ({ body: {} }));
+    await screen.findByRole("button", { name: "STOP" });
+    const sock = FakeSocket.all.find((s) => s.url.endsWith("/api/v1/live/robots/r1"));
+    act(() => sock?.emit({ type: "state", state: "running", session_id: "s1", t: 1, alarms: [], q: [0, 0] }));
+    expect(screen.getByRole("button", { name: "STOP" })).toBeTruthy(); // moving: it stays
+    act(() => sock?.emit({ type: "state", state: "idle", session_id: null, t: 2, alarms: [], q: [0, 0] }));
+    await waitFor(() => expect(screen.queryByRole("button", { name: "STOP" })).toBeNull());
+    fireEvent.keyDown(document.body, { key: "Escape" });
+    expect(f).not.toHaveBeenCalled();
   });
 });

@@ -1,6 +1,7 @@
 // The big STOP: fixed to the bottom of the screen whenever a robot is in use, on every page,
 // and on the keyboard (Escape always; Space unless typing in a text field: lib/stopKeys.ts).
-import { useCallback, useRef, useState } from "react";
+import { useCallback, useEffect, useRef, useState } from "react";
+import { useLocation } from "../lib/router";
 import { useI18n } from "../i18n/context";
 import { emergencyStop, useActiveRobot, type StopOutcome } from "../lib/session";
 import { useStopKeys } from "../lib/stopKeys";
@@ -9,7 +10,8 @@ import { useLiveRobot } from "../lib/live";
 
 export function StopBar() {
   const { t, locale } = useI18n();
-  const { active } = useActiveRobot();
+  const { active, setActive } = useActiveRobot();
+  const loc = useLocation();
   const [busy, setBusy] = useState(false);
   const [outcome, setOutcome] = useState<StopOutcome | null>(null);
   const pending = useRef(false);
@@ -29,6 +31,11 @@ export function StopBar() {
   }, [active, t]);
 
   useStopKeys(stop, active !== null);
+  // away from the runner, the bar (and its keys) stays only while the robot can move
+  const atRest = live.online === false || ["idle", "estopped", "holding", "fault"].includes(live.state ?? "");
+  useEffect(() => {
+    if (active && atRest && !loc.path.startsWith("/run")) setActive(null);
+  }, [active, atRest, loc.path, setActive]);
   if (!active) return null;
 
   const stopped = robotState === "estopped" || robotState === "holding" || robotState === "fault";
