@@ -40,6 +40,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     setup_logging(settings.log_level, as_json=settings.log_json)
     secret_key = settings.resolved_secret_key()
     database = Database(settings.resolved_database_url)
+    database.limit_writers(settings.worker_threads - 1)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

@@ -15,7 +15,7 @@ from fastapi import Request
 from sqlalchemy import insert
 from sqlalchemy.orm import Session
 
-from backend.core.db import SAFE_METHODS, database_of
+from backend.core.db import SAFE_METHODS, defer_write
 from backend.core.errors import request_id_of
 from backend.core.security import Principal
 from backend.models import AuditLog
@@ -64,14 +64,12 @@ def record(
         detail=detail,
     )
     if request is not None and request.method in SAFE_METHODS:
-        # a read: written at once, in its own short transaction (Core insert: cheap)
+        # a read: written right after the request's read transaction (Core insert: cheap)
         values = {
             c.key: getattr(entry, c.key)
             for c in AuditLog.__table__.columns
             if getattr(entry, c.key) is not None  # missing keys take the column defaults
         }
-        database = database_of(request)
-        with database.write_turn(), database.write_engine.begin() as conn:
-            conn.execute(insert(AuditLog.__table__), [values])
+        defer_write(db, lambda s: s.execute(insert(AuditLog.__table__), [values]))
     else:
         db.add(entry)

@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session
 
 from backend import audit
 from backend.auth import repository as repo
-from backend.core.db import SAFE_METHODS, database_of, independent_session
+from backend.core.db import SAFE_METHODS, defer_write
 from backend.core.errors import AuthenticationError, CSRFError, RateLimitedError
 from backend.core.security import (
     CSRF_COOKIE,
@@ -140,14 +140,9 @@ def _authenticate_api_key(request: Request, db: Session, key: str) -> Principal:
 
 
 def _side_write(request: Request, db: Session, fn: object) -> None:
-    """Run a small write in the request transaction (unsafe methods) or in an independent one
-    (safe methods; see :mod:`backend.core.db`)."""
+    """A small write beside the request (see :func:`backend.core.db.defer_write`)."""
     assert callable(fn)
-    if request.method in SAFE_METHODS:
-        with independent_session(database_of(request)) as s:
-            fn(s)
-    else:
-        fn(db)
+    defer_write(db, fn, after_commit=True)
 
 
 def authenticate_robot_token(db: Session, token: str) -> Robot:
