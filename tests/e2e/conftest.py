@@ -78,8 +78,14 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
     # loop overruns and a 200 ms heartbeat watchdog trips on scheduling hiccups, and either
     # protective-stops the robot in the middle of the UI flow. The console's own STOP path is
     # what this test checks; the watchdog and the overrun rule have their own tests
-    # (tests/backend/link, tests/controller). So: a 3 s heartbeat timeout, a 200 Hz loop.
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PNEUMARM_LINK_HEARTBEAT_TIMEOUT_S": "3.0"}
+    # (tests/backend/link, tests/controller). So: a 3 s heartbeat timeout, a 200 Hz loop, and
+    # the server declares the robot offline (aborting its session) after 6 s instead of 1 s.
+    env = {
+        **os.environ,
+        "PYTHONUNBUFFERED": "1",
+        "PNEUMARM_LINK_HEARTBEAT_TIMEOUT_S": "3.0",
+        "PNEUMARM_LINK_OFFLINE_TIMEOUT_S": "6.0",
+    }
     procs: list[subprocess.Popen[bytes]] = []
     try:
         server = _spawn(
@@ -179,6 +185,12 @@ def new_page(playwright_driver: Any) -> Iterator[Callable[..., Any]]:
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.js_errors = errors  # type: ignore[attr-defined]
+        csp: list[str] = []  # the CSP must allow everything the console does
+        page.on(
+            "console",
+            lambda m: csp.append(m.text) if "Content Security Policy" in m.text else None,
+        )
+        page.csp_errors = csp  # type: ignore[attr-defined]
         return page
 
     yield make

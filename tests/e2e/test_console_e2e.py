@@ -154,6 +154,8 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     page.get_by_label("Hand speed limit").fill("400")
     page.get_by_role("button", name="Save").click()
     expect(page.locator("[data-field=max_ee_speed_mm_s] .field-error")).to_be_visible()
+    page.locator("[data-field=max_ee_speed_mm_s]").scroll_into_view_if_needed()
+    shots.take(page, "03b-patient-server-error")
     page.get_by_label("Hand speed limit").fill("80")
     page.get_by_role("button", name="Save").click()
     expect(page.get_by_role("heading", name=re.compile("Marino Lucia"))).to_be_visible()
@@ -261,3 +263,4 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     expect(page.get_by_text(f"Circle 300 mm {mrn}: 3 per week")).to_be_visible()
     assert page.get_by_text("Stopped", exact=True).count() >= 3
     assert not page.js_errors, page.js_errors
+    assert not page.csp_errors, page.csp_errors
