@@ -48,8 +48,11 @@ typecheck: install
 contracts: install
 	$(BIN)/lint-imports
 
+# The browser suite runs in its own pytest process: Playwright's sync API owns an event loop in
+# the main thread, which must not leak into the asyncio tests that follow it.
 pytest: install
-	$(BIN)/pytest $(PYTEST_ARGS)
+	$(BIN)/pytest $(PYTEST_ARGS) --ignore=tests/e2e
+	$(BIN)/pytest $(PYTEST_ARGS) tests/e2e
 
 test: lint typecheck contracts frontend-test pytest
 
