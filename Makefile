@@ -62,11 +62,13 @@ bench: install
 bench-quick: install
 	$(BIN)/pneumarm bench all --quick
 
+# Long runs: the slow-marked durability tests (30 s network cut, kill -9 of server and
+# controller) with the long settings. The soak / chaos / attack suite of issue 9 joins here.
 verify: install
-	$(BIN)/python -m benchmarks.verify
+	PNEUMARM_LINK_CUT_S=30 $(BIN)/pytest -m slow tests
 
 verify-quick: install
-	$(BIN)/python -m benchmarks.verify --quick
+	$(BIN)/pytest -m slow tests -k "not 30_s"
 
 clean:
 	rm -rf $(VENV) .venv-peers .pytest_cache .mypy_cache .ruff_cache
