@@ -1,5 +1,5 @@
 // The console shell: login gate, header (navigation, language, user), the routed screen and
-// the STOP bar whenever a robot is in use.
+// the STOP bar (on every screen once logged in: components/StopBar.tsx).
 import { lazy, Suspense, type ReactNode } from "react";
 import { I18nProvider, useI18n } from "./i18n/context";
 import { ActiveRobotProvider, AuthProvider, useAuth } from "./lib/session";
@@ -84,6 +84,7 @@ function Shell() {
       <Suspense fallback={<p className="loading" role="status">{t("common.loading")}</p>}>
         <Screen />
       </Suspense>
+      <div className="stopbar-spacer" aria-hidden="true" />
       <StopBar />
     </>
   );

@@ -43,6 +43,11 @@ from e2e_kit import (
     wait_for,
 )
 
+#: systemd's ``Nice=-10`` of the controller service (docs/operations.md)
+CONTROLLER_NICE = -10
+#: the twin's control rate here (the product's default is 500 Hz: see ``system`` for why)
+E2E_RATE_HZ = 200
+
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if CHROMIUM.exists():
@@ -53,7 +58,16 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(skip)
 
 
-def _spawn(cmd: list[str], log: Path, env: dict[str, str]) -> subprocess.Popen[bytes]:
+def _spawn(
+    cmd: list[str], log: Path, env: dict[str, str], nice: int = 0
+) -> subprocess.Popen[bytes]:
+    def child() -> None:
+        # Ctrl-C semantics even when this pytest inherited an ignored SIGINT
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        if nice:
+            with contextlib.suppress(PermissionError):
+                os.nice(nice)
+
     with log.open("ab") as out:
         return subprocess.Popen(
             cmd,
@@ -62,8 +76,7 @@ def _spawn(cmd: list[str], log: Path, env: dict[str, str]) -> subprocess.Popen[b
             stderr=subprocess.STDOUT,
             start_new_session=True,
             env=env,
-            # Ctrl-C semantics even when this pytest inherited an ignored SIGINT
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+            preexec_fn=child,
         )
 
 
@@ -74,12 +87,20 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
     ensure_built()
     data = tmp_path_factory.mktemp("pneumarm-e2e")
     log = data / "run.log"
-    # This machine is shared (2 cores, other test suites): at the default 500 Hz the twin's
-    # loop overruns and a 200 ms heartbeat watchdog trips on scheduling hiccups, and either
-    # protective-stops the robot in the middle of the UI flow. The console's own STOP path is
-    # what this test checks; the watchdog and the overrun rule have their own tests
-    # (tests/backend/link, tests/controller). So: a 3 s heartbeat timeout, a 200 Hz loop, and
-    # the server declares the robot offline (aborting its session) after 6 s instead of 1 s.
+    # Not the product's defaults, on purpose. This machine is shared (2 cores, up to 8 test
+    # suites at once). Tried on 2026-12-13 with the defaults (500 Hz, 200 ms heartbeat, the
+    # server's own offline timeout) and the controller at the production priority
+    # (docs/operations.md: systemd ``Nice=-10``), load average 6.6: the twin's loop raised
+    # ``loop_overrun`` (controller/runtime/rules.py: 5 consecutive ticks starting more than
+    # 0.5 periods late, i.e. about 10 ms of degraded scheduling at 500 Hz) every 2-3 s and
+    # the 200 ms heartbeat tripped 4 times in 35 s (the server's side is starved too), so
+    # 3 of the 4 sessions were protective-stopped before or while the UI drove them and the
+    # flow failed. A bare 500 Hz loop measured here under 3 busy processes: 20 such trips in
+    # 20 s at nice 0, 2 at nice -10, 1 under SCHED_FIFO. Those rules are the product's safety
+    # policy and have their own tests (tests/backend/link, tests/controller); what this test
+    # checks is the console's own STOP path. So: a 200 Hz loop (the same 5-tick rule then
+    # tolerates 25 ms), a 3 s heartbeat timeout, and the server declares the robot offline
+    # (aborting its session) after 6 s instead of 1 s; the controller still at Nice=-10.
     env = {
         **os.environ,
         "PYTHONUNBUFFERED": "1",
@@ -114,8 +135,8 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
             _spawn(
                 [sys.executable, "-m", "pneumarm.cli", "controller", "--server",
                  url.replace("http://", "ws://"), "--robot-id", robot["id"], "--sim",
-                 "--rate", "200", "--spool", str(data / "robot.spool.db")],
-                log, {**env, "PNEUMARM_ROBOT_TOKEN": token},
+                 "--rate", str(E2E_RATE_HZ), "--spool", str(data / "robot.spool.db")],
+                log, {**env, "PNEUMARM_ROBOT_TOKEN": token}, nice=CONTROLLER_NICE,
             )
         )  # fmt: skip
         with closing(sysm.api()) as c:

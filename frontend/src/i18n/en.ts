@@ -81,6 +81,11 @@ export const en = {
   "stop.unconfirmed": "The robot has NOT confirmed the stop. If it still moves, press the red emergency button on the robot.",
   "stop.failed": "The stop could not be sent. Press the red emergency button on the robot NOW.",
   "stop.event_message": "STOP pressed in the console",
+  "stop.all_robots": "No robot in use on this screen: STOP stops every robot of the clinic",
+  "stop.all_hint": "Press STOP or Escape to stop every robot of the clinic.",
+  "stop.all_none": "This clinic has no robots.",
+  "stop.all_confirmed": "Stop sent to all {robots} robots of the clinic: {confirmed} confirmed, {offline} not connected.",
+  "stop.all_unconfirmed": "{n} robot(s) did NOT confirm the stop. If a robot still moves, press the red emergency button on it.",
 
   "dashboard.title": "Today",
   "dashboard.today": "Today's sessions",

@@ -82,6 +82,11 @@ export const it: Record<MessageKey, string> = {
   "stop.unconfirmed": "Il robot NON ha confermato l'arresto. Se si muove ancora, premere il pulsante rosso di emergenza sul robot.",
   "stop.failed": "Impossibile inviare l'arresto. Premere SUBITO il pulsante rosso di emergenza sul robot.",
   "stop.event_message": "STOP premuto nella console",
+  "stop.all_robots": "Nessun robot in uso in questa schermata: STOP ferma tutti i robot della clinica",
+  "stop.all_hint": "Premere STOP o Esc per fermare tutti i robot della clinica.",
+  "stop.all_none": "Questa clinica non ha robot.",
+  "stop.all_confirmed": "Arresto inviato a tutti i {robots} robot della clinica: {confirmed} confermati, {offline} non collegati.",
+  "stop.all_unconfirmed": "{n} robot NON hanno confermato l'arresto. Se un robot si muove ancora, premere il suo pulsante rosso di emergenza.",
 
   "dashboard.title": "Oggi",
   "dashboard.today": "Sedute di oggi",

@@ -109,3 +109,41 @@ export async function emergencyStop(robotId: string, sessionId: string | null, m
   }
   return { delivered, roundTripMs, error };
 }
+
+export interface StopAllOutcome {
+  /** Robots of the clinic the e-stop was sent to. */
+  robots: number;
+  /** Robots that confirmed it. */
+  confirmed: number;
+  /** Robots with no controller connected (nothing to stop there). */
+  offline: number;
+  /** Online robots that did not confirm (or whose request failed). */
+  unconfirmed: number;
+  /** The robot list could not be read, or an e-stop request failed on the way. */
+  error: unknown;
+}
+
+/** STOP with no robot in use here (the bar at rest, or after a page reload during a session):
+ * the robot-level e-stop to EVERY robot of the clinic, in parallel (never refused; a robot
+ * with no controller connected answers "offline"). */
+export async function emergencyStopAll(): Promise<StopAllOutcome> {
+  const out: StopAllOutcome = { robots: 0, confirmed: 0, offline: 0, unconfirmed: 0, error: null };
+  let ids: string[];
+  try {
+    ids = (await api.get("/api/v1/robots", { query: { limit: 200 } })).items.map((r) => r.id);
+  } catch (e) {
+    out.error = e;
+    return out;
+  }
+  out.robots = ids.length;
+  const answers = await Promise.allSettled(ids.map((id) => api.post("/api/v1/robots/{robot_id}/estop", { path: { robot_id: id } })));
+  for (const a of answers) {
+    if (a.status === "rejected") {
+      out.unconfirmed += 1;
+      out.error = out.error ?? a.reason;
+    } else if (a.value.delivered) out.confirmed += 1;
+    else if (a.value.status === "offline") out.offline += 1;
+    else out.unconfirmed += 1;
+  }
+  return out;
+}

@@ -28,6 +28,11 @@ describe("stopKeyVerdict", () => {
     // a read-only text field does not type: Space stops there
     expect(stopKeyVerdict({ key: " ", target: el("<input type=text readonly>") })).toBe("stop");
   });
+  it("with Space off (no robot in use) only Escape is a STOP key", () => {
+    expect(stopKeyVerdict({ key: " ", code: "Space", target: el("<button>Save</button>") }, false)).toBe("ignore");
+    expect(stopKeyVerdict({ key: " ", repeat: true, target: document.body }, false)).toBe("ignore");
+    expect(stopKeyVerdict({ key: "Escape", target: el("<input type=checkbox>") }, false)).toBe("stop");
+  });
   it("swallows auto-repeat without a second stop and ignores other keys", () => {
     expect(stopKeyVerdict({ key: "Escape", repeat: true, target: document.body })).toBe("swallow");
     expect(stopKeyVerdict({ key: " ", repeat: true, target: document.body })).toBe("swallow");

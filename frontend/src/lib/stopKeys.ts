@@ -1,13 +1,16 @@
-// The STOP keys of the session runner (and of the shell while a robot is in use).
+// The STOP keys of the console (installed by the STOP bar on every screen once logged in).
 //
 // - Escape ALWAYS stops: in any field, with any modifier, also while an IME composes.
-// - Space stops, EXCEPT while the focus is in a field where Space types a character (text-like
-//   <input>s, <textarea>, contenteditable); there it types the space, and Escape is the key.
+// - Space stops while a robot is in use (the STOP bar names it), EXCEPT while the focus is in
+//   a field where Space types a character (text-like <input>s, <textarea>, contenteditable);
+//   there it types the space, and Escape is the key.
 //   Everywhere else Space stops INSTEAD of doing its usual job: a focused button (say "Start")
 //   or checkbox is never activated by Space while STOP is armed, so a key meant as "stop" can
 //   never start or resume motion.
 // The listener runs in the capture phase on window, before any element's own handler, and
 // swallows the keys it acts on. Auto-repeat of a held key is swallowed without a second stop.
+// With no robot in use Space keeps its usual job (ticking a checkbox, pressing a button: the
+// keyboard user's only way to do that), and Escape with the STOP button stop every robot.
 import { useEffect, useRef } from "react";
 
 /** <input> types in which Space types a character. */
@@ -40,26 +43,27 @@ export interface KeyLike {
 }
 
 /** What a keydown means: "stop" (act), "swallow" (a repeat of a STOP key: eat it, do not act
- * again), "ignore" (not ours: let it through). */
-export function stopKeyVerdict(e: KeyLike): StopKeyVerdict {
+ * again), "ignore" (not ours: let it through). With `space` false only Escape is a STOP key. */
+export function stopKeyVerdict(e: KeyLike, space = true): StopKeyVerdict {
   const isEscape = e.key === "Escape" || e.key === "Esc" || e.code === "Escape";
   const isSpace = e.key === " " || e.key === "Spacebar" || e.code === "Space";
   if (isEscape) return e.repeat ? "swallow" : "stop";
   if (isSpace) {
-    if (isTextEntry(e.target) || e.isComposing) return "ignore";
+    if (!space || isTextEntry(e.target) || e.isComposing) return "ignore";
     return e.repeat ? "swallow" : "stop";
   }
   return "ignore";
 }
 
-/** Install the STOP keys while `enabled`; `onStop` is called once per key press. */
-export function useStopKeys(onStop: () => void, enabled = true): void {
+/** Install the STOP keys while `enabled`; `onStop` is called once per key press. `space`:
+ * whether Space is a STOP key too (Escape always is). */
+export function useStopKeys(onStop: () => void, enabled = true, space = true): void {
   const cb = useRef(onStop);
   cb.current = onStop;
   useEffect(() => {
     if (!enabled) return;
     const handler = (e: KeyboardEvent) => {
-      const verdict = stopKeyVerdict(e);
+      const verdict = stopKeyVerdict(e, space);
       if (verdict === "ignore") return;
       e.preventDefault();
       e.stopPropagation();
@@ -67,7 +71,7 @@ export function useStopKeys(onStop: () => void, enabled = true): void {
     };
     // keyup of Space would "click" a focused button in some browsers: swallow it too
     const up = (e: KeyboardEvent) => {
-      if ((e.key === " " || e.code === "Space") && !isTextEntry(e.target)) {
+      if (space && (e.key === " " || e.code === "Space") && !isTextEntry(e.target)) {
         e.preventDefault();
         e.stopPropagation();
       }
@@ -78,5 +82,5 @@ export function useStopKeys(onStop: () => void, enabled = true): void {
       window.removeEventListener("keydown", handler, { capture: true });
       window.removeEventListener("keyup", up, { capture: true });
     };
-  }, [enabled]);
+  }, [enabled, space]);
 }

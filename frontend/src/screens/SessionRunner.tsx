@@ -136,7 +136,7 @@ function AfterSession({ session, onSaved }: { session: Session; onSaved: (s: Ses
 
 export function SessionRunner({ sessionId, patientId, exerciseId, robotId: robotParam }: { sessionId: string | null; patientId: string | null; exerciseId: string | null; robotId?: string | null }) {
   const { t, locale } = useI18n();
-  const { setActive, active } = useActiveRobot();
+  const { setActive } = useActiveRobot();
   const [session, setSession] = useState<Session | null>(null);
   const [events, setEvents] = useState<SessionEvent[]>([]);
   const [alarms, setAlarms] = useState<Alarm[]>([]);
@@ -484,7 +484,6 @@ export function SessionRunner({ sessionId, patientId, exerciseId, robotId: robot
         </section>
       </div>
       <EventLog events={events} />
-      {active && <div className="stopbar-spacer" aria-hidden="true" />}
     </main>
   );
 }
