@@ -28,6 +28,7 @@ from backend.core.metrics import Metrics
 from backend.core.middleware import BODY_LIMIT_KEY, CoreMiddleware
 from backend.core.ratelimit import SlidingWindowLimiter
 from backend.core.security import make_password_hasher
+from backend.core.security_audit import install_security_audit
 from backend.core.settings import Settings, get_settings
 
 log = logging.getLogger("pneumarm.server")
@@ -102,6 +103,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics=app.state.metrics,
         route_limits=route_limits,
     )
+    install_security_audit(app)  # outermost: audits refusals (security.denied), issue 9
     from backend.spa import mount_spa
 
     if mount_spa(app, settings.static_dir):
