@@ -154,7 +154,25 @@ class SecurityAuditMiddleware:
 
         request = Request(scope)
         with independent_session(self.database) as db:
+            if principal is None and detail["status"] in (401, 403):
+                principal = _session_owner(db, request, detail)
             record(db, principal, ACTION, "request", None, request, detail)
+
+
+def _session_owner(db: Any, request: Request, detail: dict[str, Any]) -> Any:
+    """Who holds the refused request's session cookie (a CSRF failure, an ended session), so
+    the entry names the user; None for an unknown cookie."""
+    from backend.auth.repository import session_with_user
+    from backend.core.security import SESSION_COOKIE, Principal, hash_token
+
+    token = request.cookies.get(SESSION_COOKIE)
+    row = session_with_user(db, hash_token(token)) if token else None
+    if row is None:
+        return None
+    detail["credential"] = "session-cookie"
+    role = "admin" if row.role == "admin" else "therapist"
+    return Principal(kind="user", id=row.user_id, clinic_id=row.clinic_id, label=row.email,
+                     role=role)
 
 
 def _reason(body: bytes) -> str:
