@@ -23,6 +23,9 @@ BENCHMARKS: tuple[str, ...] = (
     "estop_controller",
     "viz",
     "report",
+    "soak",
+    "load20",
+    "chaos",
 )
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"

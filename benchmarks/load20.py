@@ -1,0 +1,17 @@
+"""Load of issue 5: 20 simulated robots at 500 Hz for 2 min plus 20 live viewers (soak harness).
+
+``benchmarks.soak`` with 20 robots, 2 minutes, 20 viewers and no console users: no sample lost
+(counted by sequence), the API answers of the session drivers, the loop rate reached.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from benchmarks.soak import soak
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    res = soak(2, 20.0, 0, 2, reps=1, rss_every=2.0) if quick else soak(20, 120.0, 0, 20, reps=3)
+    res["name"] = "load20"
+    return res
