@@ -66,9 +66,14 @@ bench-quick: install
 # controller) with the long settings. The soak / chaos / attack suite of issue 9 joins here.
 verify: install
 	PNEUMARM_LINK_CUT_S=30 $(BIN)/pytest -m slow tests
+	$(BIN)/python -m benchmarks.soak --name load20 --robots 20 --minutes 2 --users 0 --viewers 20 --reps 3 --check
+	$(BIN)/python -m benchmarks.soak --robots 20 --minutes 10 --users 50 --viewers 20 --check
+	$(BIN)/python -m benchmarks.chaos --robots 4 --faults 12 --check
 
 verify-quick: install
 	$(BIN)/pytest -m slow tests -k "not 30_s"
+	$(BIN)/python -m benchmarks.soak --name soak-short --robots 4 --minutes 1 --users 10 --viewers 4 --reps 2 --check
+	$(BIN)/python -m benchmarks.chaos --robots 2 --faults 4 --check
 
 clean:
 	rm -rf $(VENV) .venv-peers .pytest_cache .mypy_cache .ruff_cache
