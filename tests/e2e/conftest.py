@@ -180,13 +180,18 @@ def playwright_driver() -> Iterator[Any]:
 
 @pytest.fixture
 def new_page(playwright_driver: Any) -> Iterator[Callable[..., Any]]:
-    """``new_page(locale="en-GB", viewer3d=False)``: a page in a fresh browser profile (the 3D
-    view off unless asked for: it renders in software here)."""
+    """``new_page(locale="en-GB", viewer3d=False, bypass_csp=False)``: a page in a fresh browser
+    profile (the 3D view off unless asked for: it renders in software here; ``bypass_csp`` for
+    pages that inject a test script, such as the axe audit)."""
     contexts: list[Any] = []
     dirs: list[tempfile.TemporaryDirectory[str]] = []
 
     def make(
-        locale: str = "en-GB", width: int = 1440, height: int = 1000, viewer3d: bool = False
+        locale: str = "en-GB",
+        width: int = 1440,
+        height: int = 1000,
+        viewer3d: bool = False,
+        bypass_csp: bool = False,
     ) -> Any:
         d = tempfile.TemporaryDirectory(prefix="pneumarm-chromium-")
         dirs.append(d)
@@ -197,6 +202,7 @@ def new_page(playwright_driver: Any) -> Iterator[Callable[..., Any]]:
             headless=True,
             locale=locale,
             viewport={"width": width, "height": height},
+            bypass_csp=bypass_csp,
         )
         ctx.set_default_timeout(30_000)
         if not viewer3d:  # software WebGL would take a core of this shared machine

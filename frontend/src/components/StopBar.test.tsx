@@ -128,7 +128,7 @@ describe("STOP bar", () => {
     fireEvent.keyDown(document.body, { key: " ", code: "Space" });
     expect(f).not.toHaveBeenCalled(); // Space is a STOP key only while a robot is in use
     fireEvent.keyDown(document.body, { key: "Escape" });
-    await screen.findByText("Stop sent to all 1 robots of the clinic: 1 confirmed, 0 not connected.");
+    await screen.findByText("Stop sent to the clinic's robot: confirmed.");
     expect(f.mock.calls.map((c) => String(c[0])).some((u) => u.endsWith("/sessions/s1/estop"))).toBe(false);
   });
 });

@@ -87,7 +87,10 @@ export function StopBar() {
       status = t("stop.all_unconfirmed", { n: formatNumber(locale, allOutcome.unconfirmed, 0) });
       tone = "error";
     } else if (allOutcome.robots === 0) status = t("stop.all_none");
-    else {
+    else if (allOutcome.robots === 1) {
+      status = t(allOutcome.confirmed === 1 ? "stop.one_confirmed" : "stop.one_offline");
+      tone = "ok";
+    } else {
       status = t("stop.all_confirmed", {
         robots: formatNumber(locale, allOutcome.robots, 0),
         confirmed: formatNumber(locale, allOutcome.confirmed, 0),

@@ -199,7 +199,7 @@ export function DesignerCanvas({ workspace, shape, onShape, preview, selected }:
           <text x={view.x + 4 * scale} y={-g - 3 * scale} fontSize={11 * scale} fill="#444">{formatNumber(locale, g + 0)}</text>
         </g>
       ))}
-      <g aria-label={t("designer.shoulder")}>
+      <g role="img" aria-label={t("designer.shoulder")}>
         <circle cx={0} cy={0} r={8 * scale} fill="#1a1a1a" />
         <text x={12 * scale} y={-10 * scale} fontSize={13 * scale} fill="#1a1a1a">{t("designer.shoulder")}</text>
       </g>

@@ -85,6 +85,8 @@ export const en = {
   "stop.all_hint": "Press STOP or Escape to stop every robot of the clinic.",
   "stop.all_none": "This clinic has no robots.",
   "stop.all_confirmed": "Stop sent to all {robots} robots of the clinic: {confirmed} confirmed, {offline} not connected.",
+  "stop.one_confirmed": "Stop sent to the clinic's robot: confirmed.",
+  "stop.one_offline": "Stop sent to the clinic's robot: it is not connected.",
   "stop.all_unconfirmed": "{n} robot(s) did NOT confirm the stop. If a robot still moves, press the red emergency button on it.",
 
   "dashboard.title": "Today",
@@ -524,6 +526,7 @@ export const en = {
   "admin.name": "Name",
   "admin.token": "Controller token",
   "admin.token_since": "issued {when}",
+  "admin.no_keys": "No API keys yet.",
   "admin.no_token": "none",
   "admin.last_seen": "Last seen",
   "admin.new_token": "New token",

@@ -86,6 +86,8 @@ export const it: Record<MessageKey, string> = {
   "stop.all_hint": "Premere STOP o Esc per fermare tutti i robot della clinica.",
   "stop.all_none": "Questa clinica non ha robot.",
   "stop.all_confirmed": "Arresto inviato a tutti i {robots} robot della clinica: {confirmed} confermati, {offline} non collegati.",
+  "stop.one_confirmed": "Arresto inviato al robot della clinica: confermato.",
+  "stop.one_offline": "Arresto inviato al robot della clinica: non è collegato.",
   "stop.all_unconfirmed": "{n} robot NON hanno confermato l'arresto. Se un robot si muove ancora, premere il suo pulsante rosso di emergenza.",
 
   "dashboard.title": "Oggi",
@@ -525,6 +527,7 @@ export const it: Record<MessageKey, string> = {
   "admin.name": "Nome",
   "admin.token": "Token del controllore",
   "admin.token_since": "emesso {when}",
+  "admin.no_keys": "Ancora nessuna chiave API.",
   "admin.no_token": "nessuno",
   "admin.last_seen": "Ultimo contatto",
   "admin.new_token": "Nuovo token",

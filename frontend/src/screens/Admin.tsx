@@ -196,7 +196,8 @@ function Keys() {
     <>
       {secret && <OneTimeSecret label={t("admin.api_key")} secret={secret} onClose={() => setSecret(null)} />}
       <ProblemAlert error={keys.error} />
-      <table className="table">
+      {keys.data && keys.data.items.length === 0 && <p className="muted">{t("admin.no_keys")}</p>}
+      {(keys.data?.items.length ?? 0) > 0 && <table className="table">
         <thead><tr><th scope="col">{t("admin.name")}</th><th scope="col">{t("admin.key_id")}</th><th scope="col">{t("admin.scopes")}</th><th scope="col">{t("admin.last_used")}</th><th scope="col">{t("common.status")}</th><th scope="col"><span className="sr-only">{t("common.actions")}</span></th></tr></thead>
         <tbody>
           {(keys.data?.items ?? []).map((k) => (
@@ -210,7 +211,7 @@ function Keys() {
             </tr>
           ))}
         </tbody>
-      </table>
+      </table>}
       <form className="subpanel form" onSubmit={(e) => void create(e)} noValidate>
         <h3>{t("admin.new_key")}</h3>
         <ProblemAlert error={error} placed={["name", "scopes"]} />
