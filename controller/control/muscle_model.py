@@ -106,17 +106,45 @@ class JointMuscles:
         Pressures are capped at p_max, where the torque saturates (the third return value is
         then smaller than tau).
         """
-        af, ae = self.areas(q)
-        af = max(af, 1e-9)
-        ae = max(ae, 1e-9)
-        ef, ee = self.thresholds(q)
-        cap_f = max(self.p_max - ef, 0.0)
-        cap_e = max(self.p_max - ee, 0.0)
-        s = min(max(stiffness, 0.0), 1.0)
+        # areas(q) and thresholds(q) inlined on one contractions(q), and min/max written as
+        # conditionals (the builtins cost ~0.1 us a call): the same arithmetic and the same
+        # results as the helpers, NaN included (max(a, b) = b if b > a else a, min likewise).
+        x_max = self.x_max
+        kx = x_max / (self.q_max - self.q_min)
+        xf = (q - self.q_min) * kx
+        xf = 0.0 if xf < 0.0 else xf
+        xf = x_max if x_max < xf else xf
+        xe = (self.q_max - q) * kx
+        xe = 0.0 if xe < 0.0 else xe
+        xe = x_max if x_max < xe else xe
+        nr = self.n * self.r
+        sf = 1.0 - xf / x_max
+        se = 1.0 - xe / x_max
+        af = nr * (self.a0 * sf**self.gamma if sf > 0.0 else 0.0)
+        ae = nr * (self.a0 * se**self.gamma if se > 0.0 else 0.0)
+        af = 1e-9 if af < 1e-9 else af
+        ae = 1e-9 if ae < 1e-9 else ae
+        p_max = self.p_max
+        rf = xf / x_max
+        rf = 0.0 if rf < 0.0 else rf
+        rf = 1.0 if rf > 1.0 else rf
+        re = xe / x_max
+        re = 0.0 if re < 0.0 else re
+        re = 1.0 if re > 1.0 else re
+        ef = float(p_max * rf**self.k_el)
+        ee = float(p_max * re**self.k_el)
+        cap_f = p_max - ef
+        cap_f = 0.0 if cap_f < 0.0 else cap_f
+        cap_e = p_max - ee
+        cap_e = 0.0 if cap_e < 0.0 else cap_e
+        s = 0.0 if stiffness < 0.0 else stiffness
+        s = 1.0 if s > 1.0 else s
         # common mode per muscle: the floor plus a fraction of ITS OWN remaining range, so that a
         # muscle near its free contraction is not asked for an effective pressure it cannot make
-        bf = min(p_floor, cap_f) + s * 0.5 * max(cap_f - p_floor, 0.0)
-        be = min(p_floor, cap_e) + s * 0.5 * max(cap_e - p_floor, 0.0)
+        rest_f = cap_f - p_floor
+        rest_e = cap_e - p_floor
+        bf = (cap_f if cap_f < p_floor else p_floor) + s * 0.5 * (0.0 if rest_f < 0.0 else rest_f)
+        be = (cap_e if cap_e < p_floor else p_floor) + s * 0.5 * (0.0 if rest_e < 0.0 else rest_e)
         d = (tau - (af * bf - ae * be)) / (af + ae)
         pf, pe = bf + d, be - d
         raw_f, raw_e = pf, pe
@@ -128,19 +156,35 @@ class JointMuscles:
             pe = -tau / ae
         if pf > cap_f:
             pf = cap_f
-            pe = min(max((af * pf - tau) / ae, 0.0), cap_e)
+            pe = (af * pf - tau) / ae
+            pe = 0.0 if pe < 0.0 else pe
+            pe = cap_e if cap_e < pe else pe
         elif pe > cap_e:
             pe = cap_e
-            pf = min(max((tau + ae * pe) / af, 0.0), cap_f)
-        pf = min(max(pf, 0.0), cap_f)
-        pe = min(max(pe, 0.0), cap_e)
+            pf = (tau + ae * pe) / af
+            pf = 0.0 if pf < 0.0 else pf
+            pf = cap_f if cap_f < pf else pf
+        pf = 0.0 if pf < 0.0 else pf
+        pf = cap_f if cap_f < pf else pf
+        pe = 0.0 if pe < 0.0 else pe
+        pe = cap_e if cap_e < pe else pe
         ach = af * pf - ae * pe
         # An unloaded muscle goes below its threshold continuously (by how far its effective
         # pressure would have been negative), down to slack_fraction of the threshold: no jump
         # in the target when a muscle changes between loaded and unloaded.
-        p_f = ef + pf if pf > 0.0 else max(ef + min(raw_f, 0.0), self.slack_fraction * ef)
-        p_e = ee + pe if pe > 0.0 else max(ee + min(raw_e, 0.0), self.slack_fraction * ee)
-        return min(p_f, self.p_max), min(p_e, self.p_max), ach
+        if pf > 0.0:
+            p_f = ef + pf
+        else:
+            p_f = ef + (0.0 if raw_f > 0.0 else raw_f)
+            lo = self.slack_fraction * ef
+            p_f = lo if lo > p_f else p_f
+        if pe > 0.0:
+            p_e = ee + pe
+        else:
+            p_e = ee + (0.0 if raw_e > 0.0 else raw_e)
+            lo = self.slack_fraction * ee
+            p_e = lo if lo > p_e else p_e
+        return (p_max if p_max < p_f else p_f), (p_max if p_max < p_e else p_e), ach
 
     def stiffness_at(self, q: float, p_flex: float, p_ext: float) -> float:
         """Passive joint stiffness -d tau / d q at constant pressures, N m / rad (>= 0 when the

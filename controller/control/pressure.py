@@ -86,7 +86,8 @@ def _phi(r: float, b: float) -> float:
     if r >= 1.0:
         return 0.0
     z = (r - b) / (1.0 - b)
-    return math.sqrt(max(0.0, 1.0 - z * z))
+    w = 1.0 - z * z
+    return math.sqrt(w if w > 0.0 else 0.0)  # = max(0.0, w), without the builtin's call
 
 
 class _Pneumatics:

@@ -29,7 +29,15 @@ import numpy.typing as npt
 from controller.control.base import ControlInput, Controller, clip_commands
 from controller.control.feedforward import Feedforward
 from controller.control.muscle_model import ApproxMuscleModel
-from controller.control.pressure import PneumaticGuess, PressureObserver, _Pneumatics
+from controller.control.pressure import (
+    P_ATM,
+    R_AIR,
+    RHO0,
+    PneumaticGuess,
+    PressureObserver,
+    _phi,
+    _Pneumatics,
+)
 from controller.model.params import RobotModel
 from controller.model.patient import PatientProfile
 
@@ -79,7 +87,10 @@ class RateFormController(Controller):
         guess: PneumaticGuess | None = None,
         muscle_gamma: float = 1.0,
         muscle_k_el: float = 1.5,
+        damping: tuple[float, float] = (0.0, 0.0),
     ) -> None:
+        if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
+            raise ValueError(f"damping must be two finite numbers >= 0 Pa s/rad, got {damping}")
         for name, v, lo, hi in (
             ("lead", lead, 0.0, 2.0),
             ("t_q", t_q, 1e-3, 2.0),
@@ -102,12 +113,15 @@ class RateFormController(Controller):
         self.p_floor = p_floor
         self.min_duty = min_duty
         self.e_deadband = e_deadband
+        self.damping = (float(damping[0]), float(damping[1]))
         self.queue = np.zeros(4)
         self._p_ff_prev: FloatArray | None = None
+        self._ed_prev: tuple[float, float] | None = None
         self._u = np.zeros(4)
         self._started = False
         self.last_p_ff = np.zeros(4)
         self.last_u_fb = np.zeros(4)
+        self._prepare_fast()
 
     def reset(self, q: FloatArray) -> None:
         qa = np.asarray(q, dtype=np.float64)
@@ -118,6 +132,7 @@ class RateFormController(Controller):
             self.law.reset()
         self.queue = np.zeros(4)
         self._p_ff_prev = None
+        self._ed_prev = None
         self._u = np.zeros(4)
         self._started = False
 
@@ -130,7 +145,9 @@ class RateFormController(Controller):
         p, _ = self.muscles.pressures(q_ff, tau, inp.stiffness, self.p_floor)
         return p
 
-    def update(self, inp: ControlInput) -> FloatArray:
+    def update_reference(self, inp: ControlInput) -> FloatArray:
+        """The reference (array) form of :meth:`update`: same state, same result within
+        rounding (tests compare the two on random inputs)."""
         # present pressures: measured when available, else the (drifting) estimate
         if inp.pressure is not None and np.all(np.isfinite(inp.pressure)):
             p = np.asarray(inp.pressure, dtype=np.float64)
@@ -146,6 +163,17 @@ class RateFormController(Controller):
             if self._p_ff_prev is not None:
                 self.queue += p_ff - self._p_ff_prev
             self._p_ff_prev = p_ff
+            if self.damping != (0.0, 0.0):
+                ed = (
+                    float(inp.qd_ref[0] - inp.qd[0]),
+                    float(inp.qd_ref[1] - inp.qd[1]),
+                )
+                if self._ed_prev is not None:
+                    for j in (0, 1):
+                        inc = self.damping[j] * (ed[j] - self._ed_prev[j])
+                        self.queue[2 * j] += inc
+                        self.queue[2 * j + 1] -= inc
+                self._ed_prev = ed
             self.last_p_ff = p_ff
             u_ff = self._deliver(p, inp.q, inp.dt)
         u_fb = np.zeros(4)
@@ -165,6 +193,259 @@ class RateFormController(Controller):
         u = clip_commands(u_ff + u_fb)
         self._u = u
         return u
+
+    # ------------------------------------------------------------------ fast path
+    def _prepare_fast(self) -> None:
+        """Constants of the scalar tick (model-derived only; the tunables are read per tick)."""
+        g = self._pn.guess
+        m = self.model
+        self._f_ps = g.supply + P_ATM
+        self._f_crit = g.critical_ratio
+        self._f_cr = g.conductance * RHO0
+        self._f_nrt = g.polytropic * R_AIR * g.temperature
+        self._f_poly = g.polytropic
+        self._f_supply = g.supply
+        self._f_d0 = g.dead_duty
+        vol = []
+        for j, spec in enumerate((m.shoulder_muscle, m.elbow_muscle)):
+            jm = self._pn.muscles.joints[j]
+            vol.append(
+                (
+                    jm.q_min,
+                    jm.q_max,
+                    jm.x_max / (jm.q_max - jm.q_min),
+                    jm.x_max,
+                    spec.max_contraction,
+                    spec.length / spec.segments,
+                    float(spec.segments),
+                    spec.rest_diameter,
+                    spec.max_diameter - spec.rest_diameter,
+                    float(m.muscles_per_couple),
+                    g.dead_volume,
+                )
+            )
+        self._f_vol = vol
+        ff = self.ff
+        d = ff.dyn
+        self._f_g = (ff._g_prox, ff._g_distal)
+        self._f_m = (
+            d.ia + d.ib + d.ma * d.lca**2 + d.mb * (d.l1**2 + d.lcb**2) + d.mj2 * d.l1**2,
+            d.mb * 2.0 * d.l1 * d.lcb,
+            d.ib + d.mb * d.lcb**2,
+            d.mb * d.l1 * d.lcb,
+        )
+
+    def _volumes_fast(self, q0: float, q1: float) -> list[float]:
+        """couple_volumes in scalars: (4,) m^3 at the joint angles."""
+        out = []
+        sq = math.sqrt
+        for q, (lo, hi, k, xm, mc, hseg, nseg, d0, dd, n, dead) in zip(
+            (q0, q1), self._f_vol, strict=True
+        ):
+            d02 = d0 * d0
+            c = nseg * math.pi
+            for x in ((q - lo) * k, (hi - q) * k):
+                x = 0.0 if x < 0.0 else x
+                x = xm if xm < x else x
+                r = x / mc
+                r = 0.0 if r < 0.0 else r
+                r = 1.0 if r > 1.0 else r
+                dmax = d0 + dd * sq(r)
+                out.append(n * (c * (hseg - x / nseg) / 12.0 * (2.0 * dmax * dmax + d02)) + dead)
+        return out
+
+    def _rates_fast(self, p: float, v: float) -> tuple[float, float]:
+        """(fill, exhaust) full-open pressure rates, Pa/s (= _Pneumatics.full_rates)."""
+        ps = self._f_ps
+        pa = p + P_ATM
+        if pa < P_ATM:
+            pa = P_ATM
+        k = self._f_nrt / v
+        b = self._f_crit
+        cr = self._f_cr
+        q_in = cr * ps * _phi(pa / ps, b) if pa < ps else 0.0
+        q_out = cr * pa * _phi(P_ATM / pa, b)
+        return k * q_in, k * q_out
+
+    def update(self, inp: ControlInput) -> FloatArray:
+        """Couple commands (4,) for one tick: the scalar form of :meth:`update_reference`
+        (Python floats instead of 2- and 4-element arrays; ~5x cheaper per tick)."""
+        obs = self.observer
+        q0, q1 = inp.q.tolist()
+        meas = inp.pressure
+        if meas is not None and math.isfinite(float(meas[0] + meas[1] + meas[2] + meas[3])):
+            p = meas.tolist()
+            obs.p = np.array(p)
+        elif self._started:
+            p = self._predict_fast(q0, q1, inp.dt)
+        else:
+            p = obs.p.tolist()
+        self._started = True
+        u = [0.0, 0.0, 0.0, 0.0]
+        if self.use_ff:
+            pf = self._p_ff_fast(inp)
+            prev = self._p_ff_prev
+            queue = self.queue.tolist()
+            if prev is not None:
+                pv = prev.tolist()
+                for c in range(4):
+                    queue[c] += pf[c] - pv[c]
+            self._p_ff_prev = self.last_p_ff = np.array(pf)
+            k0, k1 = self.damping
+            if k0 != 0.0 or k1 != 0.0:
+                w0, w1 = inp.qd_ref.tolist()
+                d0, d1 = inp.qd.tolist()
+                ed = (w0 - d0, w1 - d1)
+                ep = self._ed_prev
+                if ep is not None:
+                    inc = k0 * (ed[0] - ep[0])
+                    queue[0] += inc
+                    queue[1] -= inc
+                    inc = k1 * (ed[1] - ep[1])
+                    queue[2] += inc
+                    queue[3] -= inc
+                self._ed_prev = ed
+            self._deliver_fast(p, q0, q1, inp.dt, u, queue)
+            self.queue = np.array(queue)
+        law = self.law
+        whole = law(inp).tolist() if isinstance(law, RateLaw) else None
+        r0, r1 = inp.q_ref.tolist()
+        md = self.min_duty
+        g0, g1 = self.gain
+        eb = self.e_deadband
+        if whole is not None:
+            v0 = g0 * whole[0]
+            v1 = g1 * whole[1]
+        else:
+            assert not isinstance(law, RateLaw)
+            w0, w1 = inp.qd_ref.tolist()
+            d0, d1 = inp.qd.tolist()
+            v0 = g0 * law(0, r0 - q0, w0 - d0)
+            v1 = g1 * law(1, r1 - q1, w1 - d1)
+        if v0 != 0.0 and abs(r0 - q0) > eb:
+            av = abs(v0)
+            v0 = math.copysign(md + (1.0 - md) * (1.0 if av > 1.0 else av), v0)
+        if v1 != 0.0 and abs(r1 - q1) > eb:
+            av = abs(v1)
+            v1 = math.copysign(md + (1.0 - md) * (1.0 if av > 1.0 else av), v1)
+        self.last_u_fb = np.array([v0, -v0, v1, -v1])
+        u[0] += v0
+        u[1] -= v0
+        u[2] += v1
+        u[3] -= v1
+        for c in range(4):
+            x = u[c]
+            if x > 1.0:
+                u[c] = 1.0 if x != math.inf else 0.0
+            elif x < -1.0:
+                u[c] = -1.0 if x != -math.inf else 0.0
+            elif x != x:
+                u[c] = 0.0
+        out = np.array(u)
+        self._u = out
+        return out
+
+    def _predict_fast(self, q0: float, q1: float, dt: float) -> list[float]:
+        """PressureObserver.predict in scalars; keeps the observer's state in step."""
+        obs = self.observer
+        v = self._volumes_fast(q0, q1)
+        vp = v if obs._v is None else obs._v.tolist()
+        n_sub = max(1, math.ceil(dt / 0.002))
+        h = dt / n_sub
+        d0 = self._f_d0
+        poly = self._f_poly
+        sup = self._f_supply
+        ps = self._f_ps
+        b = self._f_crit
+        cr = self._f_cr
+        nrt = self._f_nrt
+        uu = self._u.tolist()
+        p = obs.p.tolist()
+        for c in range(4):
+            pc = p[c]
+            uc = uu[c]
+            s = abs(uc) - d0
+            s = (s if s > 0.0 else 0.0) / (1.0 - d0)
+            vc = v[c]
+            dv = (vc - vp[c]) / n_sub
+            k = nrt / vc
+            for _ in range(n_sub):
+                # _Pneumatics.full_rates, inlined: only the direction the valve passes
+                pa = pc + P_ATM
+                if pa < P_ATM:
+                    pa = P_ATM
+                if uc > 0.0:
+                    rate = s * (k * (cr * ps * _phi(pa / ps, b)) if pa < ps else 0.0)
+                else:
+                    rate = s * -(k * (cr * pa * _phi(P_ATM / pa, b)))
+                pc += h * rate - poly * (pc + P_ATM) * dv / vc
+                pc = 0.0 if pc < 0.0 else pc
+                pc = sup if sup < pc else pc
+            p[c] = pc
+        obs.p = np.array(p)
+        obs._v = np.array(v)
+        return p
+
+    def _p_ff_fast(self, inp: ControlInput) -> list[float]:
+        """Feed-forward couple pressures (4,) for the reference ``lead`` s ahead (= _p_ff)."""
+        qr, qdr, qddr = inp.q_ref, inp.qd_ref, inp.qdd_ref
+        r0, r1 = float(qr[0]), float(qr[1])
+        v0, v1 = float(qdr[0]), float(qdr[1])
+        a0, a1 = float(qddr[0]), float(qddr[1])
+        lead = self.lead
+        if lead > 0.0:
+            r0 = r0 + lead * (v0 + 0.5 * lead * a0)
+            r1 = r1 + lead * (v1 + 0.5 * lead * a1)
+            v0 = v0 + lead * a0
+            v1 = v1 + lead * a1
+        g_prox, g_dist = self._f_g
+        t2 = g_dist * math.cos(r0 + r1)
+        t1 = g_prox * math.cos(r0) + t2
+        if self.ff.inertia:
+            c2 = math.cos(r1)
+            m_a, m_b, m22, h0 = self._f_m
+            m11 = m_a + m_b * c2
+            m12 = m22 + h0 * c2
+            h = h0 * math.sin(r1)
+            t1 = t1 + (m11 * a0 + m12 * a1) + -h * (2.0 * v0 * v1 + v1 * v1)
+            t2 = t2 + (m12 * a0 + m22 * a1) + h * v0 * v0
+        j0, j1 = self.muscles.joints
+        s = inp.stiffness
+        pf = self.p_floor
+        p0, p1, _ = j0.pressures_for_torque(r0, t1, s, pf)
+        p2, p3, _ = j1.pressures_for_torque(r1, t2, s, pf)
+        return [p0, p1, p2, p3]
+
+    def _deliver_fast(
+        self,
+        p: list[float],
+        q0: float,
+        q1: float,
+        dt: float,
+        out: list[float],
+        queue: list[float],
+    ) -> None:
+        """_deliver in scalars: sets the feed-forward duties in ``out``, empties ``queue``."""
+        vv = self.observer.volumes
+        v = vv.tolist() if vv is not None else self._volumes_fast(q0, q1)
+        d0 = self._f_d0
+        t_q = self.t_q
+        for c in range(4):
+            qc = queue[c]
+            if abs(qc) < 50.0:  # Pa: nothing worth a valve pulse
+                continue
+            fill, exhaust = self._rates_fast(p[c], v[c])
+            full = fill if qc > 0.0 else exhaust
+            full = 1.0 if full < 1.0 else full
+            aq = abs(qc)
+            s = aq / t_q / full
+            s = 1.0 if s > 1.0 else s
+            out[c] = math.copysign(d0 + (1.0 - d0) * s, qc)
+            delivered = s * full * dt
+            delivered = aq if aq < delivered else delivered
+            queue[c] = qc - math.copysign(delivered, qc)
+            if (qc > 0.0 and fill < 1.0) or (qc < 0.0 and exhaust < 1.0):
+                queue[c] = 0.0
 
     def _deliver(self, p: FloatArray, q: FloatArray, dt: float) -> FloatArray:
         """Feed-forward duties that deliver the queued pressure increments; empties the queue

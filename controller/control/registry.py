@@ -73,6 +73,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "rate_lead": 0.3,
         "t_q": 0.05,
         "min_duty": 0.0,
+        "rate_damping": (0.0, 0.0),
     },
     "pid": {
         "mode": "direct",
@@ -145,7 +146,15 @@ class AutoInner(Controller):
 
 
 def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    rate_keys = ("rate_gain", "rate_k_e", "rate_k_d", "rate_lead", "t_q", "min_duty")
+    rate_keys = (
+        "rate_gain",
+        "rate_k_e",
+        "rate_k_d",
+        "rate_lead",
+        "t_q",
+        "min_duty",
+        "rate_damping",
+    )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     inner = str(cas.pop("inner", "auto"))
@@ -181,6 +190,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         lead=float(p["rate_lead"]),
         t_q=float(p["t_q"]),
         min_duty=float(p["min_duty"]),
+        damping=_pair(p["rate_damping"]),
         **rate_opts,
     )
     return AutoInner("fuzzy-pd", inner, c, r)
