@@ -28,8 +28,9 @@ class LinkSettings(BaseSettings):
     # abuse: more than this many rejected messages within error_window_s closes the link
     max_errors: int = Field(default=50, ge=1)
     error_window_s: float = Field(default=10.0, gt=0)
-    # live telemetry to consoles, samples per second per robot
-    live_rate_hz: float = Field(default=30.0, gt=0, le=1000)
+    # live telemetry on the bus, samples per second per robot (the 3D view shows them all;
+    # the consoles' charts get PNEUMARM_LIVE_CHART_HZ of them, backend/live/router.py)
+    live_rate_hz: float = Field(default=50.0, gt=0, le=1000)
     # ingest: most samples written in one transaction (group commit of queued batches)
     ingest_group_samples: int = Field(default=50_000, ge=1)
     # stamp robots.last_seen_at at most this often
