@@ -280,7 +280,10 @@ def _unpack(data: bytes) -> Body:
 
 
 class RedisBus(LiveBus):
-    """Redis pub/sub (see the module doc). All of its work runs on the loop that started it."""
+    """Redis pub/sub (see the module doc). All of its work runs on the loop that started it
+    (its *home*: redis-py connections belong to one loop); a call from another loop (the 3D
+    view runs on its own thread) is handed over to the home loop, and a subscription made there
+    still delivers on the caller's loop."""
 
     kind = "redis"
 
@@ -296,6 +299,18 @@ class RedisBus(LiveBus):
         self._pending: dict[str, asyncio.Queue[Body]] = {}
         self._tasks: set[asyncio.Task[Any]] = set()
         self._reply_channel = f"{_PREFIX}:reply:{self.process_id}"
+        self._home: asyncio.AbstractEventLoop | None = None
+
+    async def _at_home(self, coro_fn: Callable[[], Awaitable[Any]]) -> Any:
+        """Run ``coro_fn()`` on the home loop (at once when already there, or not started)."""
+        home = self._home
+        if home is None or home.is_closed() or asyncio.get_running_loop() is home:
+            return await coro_fn()
+
+        async def _run() -> Any:
+            return await coro_fn()
+
+        return await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(_run(), home))
 
     def _cmd(self, robot_id: str) -> str:
         return f"{_PREFIX}:cmd:{robot_id}"
@@ -311,6 +326,7 @@ class RedisBus(LiveBus):
                 return
             import redis.asyncio as aioredis
 
+            self._home = asyncio.get_running_loop()
             client = aioredis.Redis.from_url(self.url, socket_connect_timeout=5)
             await client.ping()
             pubsub = client.pubsub(ignore_subscribe_messages=True)
@@ -427,6 +443,10 @@ class RedisBus(LiveBus):
         return robot_id in self._leases
 
     async def request(self, robot_id: str, body: Body, timeout: float) -> Body | None:
+        answer: Body | None = await self._at_home(lambda: self._request(robot_id, body, timeout))
+        return answer
+
+    async def _request(self, robot_id: str, body: Body, timeout: float) -> Body | None:
         await self.start()
         req_id = uuid.uuid4().hex
         queue: asyncio.Queue[Body] = asyncio.Queue()
@@ -460,20 +480,33 @@ class RedisBus(LiveBus):
             self._pending.pop(req_id, None)
 
     async def publish(self, robot_id: str, msg: Body) -> None:
+        await self._at_home(lambda: self._publish(robot_id, msg))
+
+    async def _publish(self, robot_id: str, msg: Body) -> None:
         await self.start()
         await self._client.publish(self._live(robot_id), _pack(msg))
 
     async def subscribe(self, robot_id: str) -> Subscription:
+        sub = Subscription(robot_id, self._unsubscribe)  # delivers on the caller's loop
+        await self._at_home(lambda: self._add(sub))
+        return sub
+
+    async def _add(self, sub: Subscription) -> None:
         await self.start()
-        sub = Subscription(robot_id, self._unsubscribe)
-        group = self._subs.setdefault(robot_id, set())
+        group = self._subs.setdefault(sub.robot_id, set())
         first = not group
         group.add(sub)
         if first:
-            await self._pubsub.subscribe(self._live(robot_id))
-        return sub
+            await self._pubsub.subscribe(self._live(sub.robot_id))
 
     def _unsubscribe(self, sub: Subscription) -> None:
+        home = self._home
+        if home is not None and not home.is_closed():
+            _call_soon(home, lambda: self._unsubscribe_here(sub))
+        else:
+            self._unsubscribe_here(sub)
+
+    def _unsubscribe_here(self, sub: Subscription) -> None:
         group = self._subs.get(sub.robot_id)
         if group is None:
             return

@@ -16,7 +16,10 @@ The server sends JSON text frames, one message each, as they come through the li
   stops, faults, limit hits, notes);
 - ``{"type": "session", "session_id", "status"}`` when the robot moved its session;
 - ``{"type": "telemetry", "session_id", "seq": [...], "t": [...], "channels": {name: [...]}}``
-  decimated to ``PNEUMARM_LINK_LIVE_RATE_HZ`` (30 Hz), SI units, ``null`` = not measured.
+  decimated to ``PNEUMARM_LIVE_CHART_HZ`` (:data:`CHART_HZ`, 30 samples/s on average) for the
+  charts, SI units, ``null`` = not measured. The bus itself carries
+  ``PNEUMARM_LINK_LIVE_RATE_HZ`` (50 Hz: the 3D view shows every bus sample); each socket
+  keeps the samples on a ``1 / CHART_HZ`` grid of the telemetry clock (:class:`ChartDecimator`).
 
 A slow viewer loses the oldest messages, never slows the robot. The login session is
 re-checked every :data:`RECHECK_S` seconds (a logout ends the stream, close 4401).
@@ -28,6 +31,7 @@ import asyncio
 import contextlib
 import json
 import math
+import os
 import uuid
 from typing import Any
 from urllib.parse import urlsplit
@@ -43,6 +47,60 @@ from backend.robots.repository import RobotRepository
 
 router = APIRouter(prefix="/live", tags=["live"])
 RECHECK_S = 30.0
+
+
+def _chart_hz() -> float:
+    try:
+        hz = float(os.environ.get("PNEUMARM_LIVE_CHART_HZ", "30"))
+    except ValueError:
+        return 30.0
+    return hz if math.isfinite(hz) and hz > 0 else 30.0
+
+
+CHART_HZ = _chart_hz()
+"""Telemetry samples per second sent to a console's charts (env ``PNEUMARM_LIVE_CHART_HZ``)."""
+
+
+class ChartDecimator:
+    """Keeps the telemetry samples of a bus message that fall on a ``1 / rate`` grid of the
+    telemetry clock (``t``): on average ``rate`` samples/s whatever the bus carries (a phase
+    accumulator, so 50 Hz in gives 30 Hz out, not 25); a clock going back (a new session) or
+    jumping restarts the grid. Messages faster than ``rate`` are thinned; slower ones pass."""
+
+    def __init__(self, rate: float) -> None:
+        self.period = 1.0 / rate
+        self.next_t: float | None = None
+
+    def __call__(self, msg: dict[str, Any]) -> dict[str, Any] | None:
+        t = msg.get("t")
+        if not isinstance(t, list) or not t:
+            return msg
+        keep: list[int] = []
+        for i, ti in enumerate(t):
+            if not isinstance(ti, int | float) or not math.isfinite(ti):
+                continue
+            nxt = self.next_t
+            if nxt is None or ti < nxt - 10.0 or ti - nxt > self.period:
+                nxt = ti  # first sample, a new clock, or a gap: restart the grid here
+            if ti >= nxt - 0.1 * self.period:  # rounding of t (4 decimals on the bus)
+                keep.append(i)
+                nxt += self.period
+            self.next_t = nxt
+        if len(keep) == len(t):
+            return msg
+        if not keep:
+            return None
+        out = dict(msg)
+        out["t"] = [t[i] for i in keep]
+        if isinstance(msg.get("seq"), list):
+            out["seq"] = [msg["seq"][i] for i in keep if i < len(msg["seq"])]
+        chans = msg.get("channels")
+        if isinstance(chans, dict):
+            out["channels"] = {
+                k: [v[i] for i in keep if i < len(v)] if isinstance(v, list) else v
+                for k, v in chans.items()
+            }
+        return out
 
 
 class _Denied(Exception):
@@ -168,7 +226,12 @@ async def live_robot(websocket: WebSocket, robot_id: str) -> None:
 
 
 async def _pump(ws: WebSocket, sub: Any) -> None:
+    thin = ChartDecimator(CHART_HZ)
     async for msg in sub:
+        if msg.get("type") == "telemetry":
+            msg = thin(msg)
+            if msg is None:
+                continue
         await ws.send_text(_json(msg))
 
 

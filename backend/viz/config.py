@@ -16,12 +16,14 @@ class VizSettings(BaseSettings):
 
     # the actual end-effector trail shows the last trail_s seconds of samples
     trail_s: float = Field(default=5.0, gt=0, le=120)
-    # the trail and the error text are re-sent at most this often (the pose goes at up to 60 Hz)
+    # the trail and the error text are re-sent at most this often (the pose goes at pose_hz)
     trail_hz: float = Field(default=10.0, gt=0, le=60)
     # the tracking-error text changes at most this often (text re-rasterises in the browser)
     error_hz: float = Field(default=2.0, gt=0, le=60)
-    # a pose is sent at most this often (viser itself windows its frames at 60 Hz)
-    max_pose_hz: float = Field(default=60.0, gt=0, le=240)
+    # pose frames per second per robot, at most (PNEUMARM_VIZ_POSE_HZ), on a fixed grid: each
+    # frame shows the newest due sample (older ones are coalesced into the trail, never
+    # queued). The bus carries PNEUMARM_LINK_LIVE_RATE_HZ (50) samples/s: the real ceiling.
+    pose_hz: float = Field(default=50.0, gt=0, le=120)
     # a telemetry batch whose samples span more than this is squeezed into it when paced out
     max_pace_span_s: float = Field(default=0.3, gt=0, le=5)
     # state reports move the arm only when no telemetry came for this long (idle robot)
@@ -36,5 +38,11 @@ class VizSettings(BaseSettings):
     recheck_s: float = Field(default=30.0, gt=0)
     # client -> server frames larger than this are dropped (GUI and camera messages are tiny)
     max_client_frame_bytes: int = Field(default=256 * 1024, ge=1024)
+    # viser -> browser frames the proxy buffers per viewer (about 3 s at viser's 60 frames/s)
+    # or bytes, whichever is reached first; a viewer that falls further behind is disconnected
+    # (close 1013: viser's client reconnects and gets the current scene) instead of growing a
+    # backlog in the console process
+    viewer_queue_frames: int = Field(default=180, ge=8)
+    viewer_queue_bytes: int = Field(default=32 * 1024 * 1024, ge=1024 * 1024)
     # playback ticks (ghost arm) per second while playing
     playback_hz: float = Field(default=30.0, gt=0, le=60)

@@ -1,22 +1,24 @@
 """Live poses from the bus (:class:`backend.live.bus.LiveBus`) into a robot's scene.
 
-The link publishes telemetry decimated to ``PNEUMARM_LINK_LIVE_RATE_HZ`` (30 Hz) in bursts:
-one bus message per controller ``TelemetryBatch`` (every 0.1 s by default, so 3 samples per
+The link publishes telemetry decimated to ``PNEUMARM_LINK_LIVE_RATE_HZ`` (50 Hz) in bursts:
+one bus message per controller ``TelemetryBatch`` (every 0.1 s by default, so 5 samples per
 message). Showing only the newest sample of each burst would move the arm at 10 Hz.
 :class:`Playout` paces each burst out at the samples' own spacing, starting at once: the first
-sample of a burst is shown when it arrives, the k-th ``t_k - t_0`` later. A burst arriving
-while the previous one is still being paced out (jitter) is merged behind its leftovers and
-the lot is spread over the new burst's span, so the lag never grows and samples are dropped
-(superseded: they still go into the trail) only when they would come faster than 60 Hz. The
-cost is a bounded extra delay for the later samples of a burst (its span, 67 ms at the
-defaults), measured by ``pneumarm bench viz``.
+sample of a burst is due when it arrives, the k-th ``t_k - t_0`` later. A burst arriving while
+the previous one is still being paced out (jitter) is merged behind its leftovers and the lot
+is spread over the new burst's span, so the lag never grows. The cost is a bounded extra delay
+for the later samples of a burst (its span, 80 ms at the defaults), measured by
+``pneumarm bench viz``.
 
-Coalescing: at most one pose per ``1 / max_pose_hz`` (60 Hz); samples that fall due together
-(a late tick on a busy machine, or telemetry faster than 60 Hz) are caught up at that rate
-rather than skipped, until the next burst supersedes them; viser's own 60 Hz windowing also
-coalesces per node. The trail is re-sent at most ``trail_hz`` and the error text ``error_hz``.
-Each tick's updates go in one ``server.atomic()`` block and are flushed at once (no wait for
-viser's window).
+Frames: at most ``pose_hz`` pose frames per second (``PNEUMARM_VIZ_POSE_HZ``, 50 by default)
+on a fixed grid (slots ``1 / pose_hz`` apart), so a late tick does not push the next frames
+back (the next one may follow it after ``0.5 / pose_hz``). A frame shows the *newest* due
+sample only: samples that fell due together (a late
+tick on a busy machine, or telemetry faster than ``pose_hz``) are coalesced (they still go into
+the trail, counted in ``superseded``), never queued as a backlog. A frame's updates (arm,
+target, badge, trail) go in one ``server.atomic()`` block and are flushed at once (no wait for
+viser's 60 Hz window). The trail is re-sent at most ``trail_hz`` and the error text
+``error_hz``.
 
 Other bus messages: ``state`` (badge, alarms; moves the arm from ``q`` only when no telemetry
 came for ``state_pose_after_s``: an idle robot), ``link`` (offline badge), ``session`` (a
@@ -48,6 +50,7 @@ __all__ = ["LiveFeed", "Playout", "Sample", "samples_of"]
 
 log = logging.getLogger("pneumarm.viz.feed")
 TRAIL_POINTS = 80  # the trail is drawn with at most this many points (oldest and newest kept)
+MIN_FRAME_GAP = 0.5  # a late frame is followed no sooner than MIN_FRAME_GAP / pose_hz
 RESTART_GAP_S = 1.0  # a sample this much before the last one starts a new clock (new session)
 
 
@@ -147,19 +150,22 @@ class Playout:
         )
         return superseded
 
-    def pop(self, now: float, gap: float = 0.0) -> Sample | None:
-        """The oldest sample due at ``now`` (None if none is due). Samples still queued are
-        re-timed to follow at least ``gap`` s apart: several samples due together (a late
-        tick) are caught up at ``1 / gap`` Hz instead of being skipped; the next burst
-        supersedes whatever is left, so the lag stays bounded."""
+    def pop(self, now: float) -> Sample | None:
+        """The oldest sample due at ``now`` (None if none is due)."""
         if not self._queue or self._queue[0][0] > now:
             return None
-        s = self._queue.popleft()[1]
-        t = now
-        for i, (due, x) in enumerate(self._queue):
-            t = max(due, t + gap)
-            self._queue[i] = (t, x)
-        return s
+        return self._queue.popleft()[1]
+
+    def pop_latest(self, now: float) -> tuple[Sample | None, list[Sample]]:
+        """The newest sample due at ``now`` (None if none is due) and the older due ones it
+        coalesces (not to be shown: they go into the trail). Nothing is kept as a backlog."""
+        older: list[Sample] = []
+        latest = None
+        while self._queue and self._queue[0][0] <= now:
+            if latest is not None:
+                older.append(latest)
+            latest = self._queue.popleft()[1]
+        return latest, older
 
     def next_due(self) -> float | None:
         return self._queue[0][0] if self._queue else None
@@ -189,7 +195,9 @@ class LiveFeed:
         self.clock = clock
         self._flush = flush or scene.server.flush
         self._atomic = scene.server.atomic
-        self.playout = Playout(self.s.max_pace_span_s, 1.0 / self.s.max_pose_hz)
+        self.frame_period = 1.0 / self.s.pose_hz
+        self.next_frame = -math.inf  # the next pose frame's slot on the pose_hz grid
+        self.playout = Playout(self.s.max_pace_span_s, 1.0 / self.s.pose_hz)
         self.trail: deque[tuple[float, float, float]] = deque()  # (t, x, y)
         self.session_id: str | None = None
         self.state: str | None = None
@@ -278,23 +286,28 @@ class LiveFeed:
         """When :meth:`tick` has something to do next (monotonic s), None if nothing queued."""
         nd = self.playout.next_due()
         if nd is not None:
-            nd = max(nd, self.last_pose + 1.0 / self.s.max_pose_hz)
+            nd = max(nd, self.next_frame)
         if self._trail_dirty:
             t = self.last_trail + 1.0 / self.s.trail_hz
             nd = t if nd is None else min(nd, t)
         return nd
 
     def tick(self, now: float) -> bool:
-        """Apply what is due at ``now`` (at most one pose); True if a pose was sent."""
-        gap = 1.0 / self.s.max_pose_hz
+        """Apply what is due at ``now`` (one frame: at most one pose, the newest due sample);
+        True if a pose was sent."""
         sent = False
         with self._atomic():
-            if now - self.last_pose >= gap - 1e-9:
-                s = self.playout.pop(now, gap)
+            if now >= self.next_frame - 1e-9:
+                s, older = self.playout.pop_latest(now)
+                for o in older:
+                    self.superseded += 1
+                    self._to_trail(o)
                 if s is not None:
                     self._to_trail(s)
                     self._apply(s)
                     self.last_pose = now
+                    p = self.frame_period
+                    self.next_frame = max(self.next_frame + p, now + MIN_FRAME_GAP * p)
                     sent = True
             if self._trail_dirty and now - self.last_trail >= 1.0 / self.s.trail_hz - 1e-9:
                 self._send_trail()

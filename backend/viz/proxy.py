@@ -22,6 +22,14 @@ Client -> server frames are decoded (plain msgpack maps with a ``type``, viser's
 to share.viser.studio: the share button is also hidden by the theme), file uploads, text
 frames, undecodable frames or frames over ``max_client_frame_bytes``. Server -> client frames
 pass untouched.
+
+The bridge is pure async streaming on the app's loop (which also serves the robot links): no
+decoding of viser's frames, no scene work. Viser -> browser frames go through a bounded
+per-viewer buffer (``viewer_queue_frames`` / ``viewer_queue_bytes``): a viewer that does not
+keep up (a stalled tab, a slow network) is disconnected with close 1013 ("try again later";
+viser's client reconnects and is sent the current scene) rather than backing frames up in
+the console process. Frames are never dropped one by one: viser's messages are incremental,
+so a gap would corrupt the viewer's scene.
 """
 
 from __future__ import annotations
@@ -203,18 +211,37 @@ async def _bridge(
     ws: WebSocket, upstream: Any, hub: VizHub, rv: RobotViz, token: str | None, robot_id: str
 ) -> None:
     closing: dict[str, Any] = {}
+    queue: asyncio.Queue[bytes | str | None] = asyncio.Queue()
+    queued = [0]  # bytes waiting in ``queue``
+    max_frames, max_bytes = hub.s.viewer_queue_frames, hub.s.viewer_queue_bytes
 
-    async def down() -> None:  # viser -> browser, untouched
+    async def down() -> None:  # viser -> buffer, untouched
         try:
             async for frame in upstream:
-                if isinstance(frame, bytes | bytearray | memoryview):
-                    await ws.send_bytes(bytes(frame))
-                else:
-                    await ws.send_text(frame)
+                data = bytes(frame) if isinstance(frame, bytearray | memoryview) else frame
+                if queue.qsize() >= max_frames or queued[0] + len(data) > max_bytes:
+                    hub.slow_viewers += 1
+                    log.info("viz: a viewer of %s fell behind; disconnected", rv.robot.serial)
+                    closing["code"], closing["reason"] = 1013, "viewer too slow; reconnect"
+                    return
+                queued[0] += len(data)
+                queue.put_nowait(data)
         except ConnectionClosed:
             pass
         if upstream.close_code is not None:
             closing["code"], closing["reason"] = upstream.close_code, upstream.close_reason or ""
+        queue.put_nowait(None)  # flush what is buffered, then end
+
+    async def send() -> None:  # buffer -> browser
+        while True:
+            data = await queue.get()
+            if data is None:
+                return
+            queued[0] -= len(data)
+            if isinstance(data, bytes):
+                await ws.send_bytes(data)
+            else:
+                await ws.send_text(data)
 
     async def up() -> None:  # browser -> viser, filtered
         limit = hub.s.max_client_frame_bytes
@@ -239,9 +266,13 @@ async def _bridge(
                 closing["code"], closing["reason"] = 4401, "the login session has ended"
                 return
 
-    tasks = [asyncio.create_task(c) for c in (down(), up(), recheck())]
+    reader = asyncio.create_task(down())
+    tasks = [reader] + [asyncio.create_task(c) for c in (send(), up(), recheck())]
     try:
-        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        if done == {reader} and closing.get("code") != 1013:
+            # viser closed: deliver what is buffered (bounded) before closing the viewer
+            await asyncio.wait(tasks[1:], return_when=asyncio.FIRST_COMPLETED)
     except WebSocketDisconnect:
         pass
     finally:

@@ -10,14 +10,12 @@
 - ``PUT .../viewer/patient``: draw a patient's arm and ROM (``null``: the session's patient).
 
 Logged-in users of the robot's clinic only (cookie + CSRF on unsafe methods; API keys 403).
-The router's lifespan binds the hub to the app's loop, runs the idle reaper and stops every
+The router's lifespan starts the hub's own loop thread (with the idle reaper) and stops every
 viser server at shutdown.
 """
 
 from __future__ import annotations
 
-import asyncio
-import contextlib
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -43,14 +41,10 @@ __all__ = ["router"]
 @asynccontextmanager
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     hub = get_viz(app)
-    hub.bind_loop(asyncio.get_running_loop())
-    reaper = asyncio.create_task(hub.run_reaper(), name="viz-reaper")
+    hub.start()  # the hub's own loop thread (not this loop, which serves the robot links)
     try:
         yield
     finally:
-        reaper.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await reaper
         await hub.close()
 
 

@@ -11,10 +11,13 @@ and no private API to learn which robot a client wants. Cost: one thread and one
 socket per robot with viewers; servers start on the first viewer (or preview / replay) and
 stop ``idle_stop_s`` after the last viewer left.
 
-Loops: every robot's feed and player run as tasks on the hub's loop (the app's loop, bound in
-the router's lifespan; a private daemon loop when no lifespan ran, e.g. in a TestClient).
-Viser's setters are thread-safe, so GUI callbacks (viser's thread pool) and REST handlers
-(worker threads) may touch the scene too.
+Loops: every robot's feed and player run as tasks on the hub's OWN loop, in a daemon thread
+(``viz-loop``), never on the app's loop: that loop also serves the robots' links (heartbeats,
+telemetry, e-stops), and the scene work (poses, trail, session loading, a new robot's server
+and scene) must not delay it. The app's loop only forwards bus messages (``call_soon_threadsafe``
+into the hub's loop) and bridges viewer sockets (:mod:`backend.viz.proxy`). Viser runs each
+server on its own thread and loop as it does by default. Viser's setters are thread-safe, so
+GUI callbacks (viser's thread pool) and REST handlers (worker threads) may touch the scene too.
 """
 
 from __future__ import annotations
@@ -196,14 +199,17 @@ class VizHub:
         self._thread: threading.Thread | None = None
         self._guard = threading.Lock()
         self.blocked: Counter[str] = Counter()  # client messages the proxy dropped, by type
+        self.slow_viewers = 0  # viewers disconnected by the proxy for not keeping up
+        self._reaper: Any = None
 
     # --- loops ------------------------------------------------------------------------------
 
-    def bind_loop(self, loop: asyncio.AbstractEventLoop) -> None:
-        """Run the robots' tasks on ``loop`` (the app's, from the lifespan)."""
+    def start(self) -> None:
+        """Start the hub's loop thread and its idle reaper (the router's lifespan)."""
+        loop = self._hub_loop()
         with self._guard:
-            if self.loop is None:
-                self.loop = loop
+            if self._reaper is None or self._reaper.done():
+                self._reaper = asyncio.run_coroutine_threadsafe(self.run_reaper(), loop)
 
     def _hub_loop(self) -> asyncio.AbstractEventLoop:
         with self._guard:
@@ -303,7 +309,10 @@ class VizHub:
                 log.exception("viz: reaper failed")
 
     async def close(self) -> None:
-        """Stop every server (and the private loop, if one was started)."""
+        """Stop the reaper, every server and the hub's loop thread."""
+        if self._reaper is not None:
+            self._reaper.cancel()
+            self._reaper = None
         if self.loop is not None and not self.loop.is_closed():
             await self._on_hub(self._close())
         thread, loop = self._thread, self.loop

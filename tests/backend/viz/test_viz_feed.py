@@ -1,5 +1,6 @@
 """The live feed with a fake clock: bursts paced out at the samples' spacing (30 Hz from 0.1 s
-bursts), superseded samples kept for the trail, coalescing at max_pose_hz, the trail window,
+bursts, 50 Hz from the link's default), the newest due sample per frame (coalesced, never a
+backlog) and superseded samples kept for the trail, frames capped at pose_hz, the trail window,
 the tracking error, badge states from telemetry, state reports and the link, sessions."""
 
 from __future__ import annotations
@@ -35,14 +36,14 @@ def test_playout_paces_a_burst_from_its_arrival() -> None:
     assert p.pop(10.2) is not None and len(p) == 0
 
 
-def test_playout_catches_up_late_samples() -> None:
+def test_playout_coalesces_late_samples() -> None:
     p = Playout()
     p.push(0.0, [_s(0.0), _s(0.01), _s(0.02)])
-    late = 0.5  # a tick half a second late: all three are due
-    assert p.pop(late, gap=1 / 60).t == 0.0
-    assert p.next_due() == pytest.approx(late + 1 / 60)  # the rest follow 1/60 s apart
-    assert p.pop(late + 1 / 60 - 1e-6, gap=1 / 60) is None
-    assert p.pop(late + 1 / 60, gap=1 / 60).t == 0.01
+    late = 0.5  # a tick half a second late: all three are due; only the newest is shown
+    latest, older = p.pop_latest(late)
+    assert latest is not None and latest.t == 0.02
+    assert [s.t for s in older] == [0.0, 0.01] and len(p) == 0  # no backlog left
+    assert p.pop_latest(late + 1.0) == (None, [])
 
 
 def test_playout_early_burst_merges_without_lag() -> None:
@@ -171,14 +172,33 @@ def test_feed_shows_every_sample_at_30hz(rig: tuple[Any, ...]) -> None:
     assert 25 <= trail.shape[0] + 1 <= 32  # the last 1 s (trail_s) at 30 Hz
 
 
-def test_feed_coalesces_above_max_pose_hz(rig: tuple[Any, ...]) -> None:
+def test_feed_shows_every_sample_at_50hz(rig: tuple[Any, ...]) -> None:
     feed, _, clock, poses, _ = rig
-    # 200 Hz samples in 0.1 s bursts: at most 60 poses per second (max_pose_hz); each new
-    # burst supersedes the rest of the previous one; the last one plays out to its end
+    # the link's default: 50 samples/s in 0.1 s bursts of 5; pose_hz 50 shows each of them
+    _run(feed, clock, 102.0, _bursts(100.0, 20, per=5, rate=50.0))
+    assert len(poses) == 100 and feed.superseded == 0
+    assert np.diff([t for t, _ in poses]).max() == pytest.approx(1 / 50, abs=1e-9)
+
+
+def test_a_late_tick_coalesces_to_the_newest_sample(rig: tuple[Any, ...]) -> None:
+    feed, _, clock, poses, _ = rig
+    feed.handle(_bursts(100.0, 1, per=5, rate=50.0)[100.0], clock.t)
+    feed.tick(clock.t)
+    clock.t += 0.07  # the loop was busy for 70 ms: three more samples are due
+    feed.tick(clock.t)
+    assert [q for _, q in poses] == pytest.approx([-1.0, -1.0 + 0.003])  # newest, no backlog
+    assert feed.superseded == 2 and len(feed.trail) == 4  # the skipped ones made the trail
+    assert feed.next_wake() == pytest.approx(clock.t + 0.5 / 50)  # the last one follows soon
+
+
+def test_feed_coalesces_above_pose_hz(rig: tuple[Any, ...]) -> None:
+    feed, _, clock, poses, _ = rig
+    # 200 Hz samples in 0.1 s bursts: at most 50 poses per second (pose_hz); each frame shows
+    # the newest due sample; the last burst plays out to its end
     _run(feed, clock, 101.5, _bursts(100.0, 10, per=20, rate=200.0))
     during = [t for t, _ in poses if t < 101.0]
-    assert 50 <= len(during) <= 61
-    assert min(np.diff([t for t, _ in poses])) >= 1 / 60 - 1e-9
+    assert 45 <= len(during) <= 51
+    assert min(np.diff([t for t, _ in poses])) >= 0.5 / 50 - 1e-9
     assert poses[-1][1] == pytest.approx(-1.0 + 0.001 * 199)  # the newest sample shown last
     assert len(feed.trail) >= 150  # superseded samples still made the 1 s trail
     trail = np.asarray(feed.scene.nodes[NODES["trail"]].points)
