@@ -235,10 +235,17 @@ async def _on_http(request: Request, exc: Exception) -> JSONResponse:
     detail = exc.detail if isinstance(exc.detail, str) else json.dumps(exc.detail)
     if detail == title:
         detail = None
+    if exc.status_code == 400 and detail == _BODY_PARSE_ERROR:  # bad UTF-8, nesting too deep
+        return problem_response(MalformedJSONError(
+            "the request body could not be parsed as JSON (invalid UTF-8 or nested too deeply)",
+            field="body"), request)
     err = ProblemError(
         detail, status=exc.status_code, slug=slug, title=title, headers=exc.headers or {}
     )
     return problem_response(err, request)
+
+
+_BODY_PARSE_ERROR = "There was an error parsing the body"  # FastAPI's 400 when json.loads fails
 
 
 async def _on_integrity(request: Request, exc: Exception) -> JSONResponse:

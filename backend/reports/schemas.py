@@ -143,14 +143,14 @@ class RomAssessmentRead(BaseModel):
 class EndpointCreate(InputSchema):
     url: Url
     events: Annotated[list[Event], Field(min_length=1, max_length=2)]
-    description: Annotated[str, Field(max_length=500)] = ""
+    description: Annotated[Text, Field(max_length=500)] = ""
     active: bool = True
 
 
 class EndpointUpdate(InputSchema):
     url: Url | None = None
     events: Annotated[list[Event], Field(min_length=1, max_length=2)] | None = None
-    description: Annotated[str, Field(max_length=500)] | None = None
+    description: Annotated[Text, Field(max_length=500)] | None = None
     active: bool | None = None
 
 
