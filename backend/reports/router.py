@@ -14,12 +14,14 @@ patient data is audited.
 
 from __future__ import annotations
 
+import asyncio
 import datetime as dt
 import uuid
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Query, Request, Response, status
+from fastapi import APIRouter, Depends, FastAPI, Query, Request, Response, status
 from fastapi.responses import HTMLResponse, JSONResponse, StreamingResponse
 
 from backend.core.db import database_of, independent_session
@@ -29,6 +31,7 @@ from backend.core.pagination import Page, Pagination, sort_param
 from backend.core.security import Principal
 from backend.reports import interop, service
 from backend.reports.analysis import ANALYSIS_VERSION
+from backend.reports.analysis_queue import AnalysisQueue, shutdown_pool
 from backend.reports.exports import (
     FilenameError,
     csv_stream,
@@ -52,7 +55,22 @@ from backend.reports.schemas import (
 )
 from backend.telemetry.channels import DATA_CHANNELS
 
-router = APIRouter(tags=["reports"], responses=problem_responses(401, 403, 422))
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    # session analyses computed in the background when a session ends (analysis_queue)
+    queue = AnalysisQueue(app.state.db)
+    await queue.start()
+    app.state.analysis_queue = queue
+    try:
+        yield
+    finally:
+        await queue.stop()
+        await asyncio.to_thread(shutdown_pool)
+
+
+router = APIRouter(tags=["reports"], responses=problem_responses(401, 403, 422),
+                   lifespan=_lifespan)
 webhooks_router = APIRouter(prefix="/webhooks", tags=["webhooks"],
                             responses=problem_responses(401, 403, 422))
 

@@ -1,9 +1,11 @@
 """Report use cases: stored, versioned session analyses; session and progress reports; FHIR
 export; the ROM assessment from a session. Services never commit.
 
-Analyses of finished sessions (completed, stopped, aborted) are stored per analysis version;
-one is recomputed when the session received telemetry since (``telemetry_samples`` differs)
-or on request (``POST /sessions/{id}/analyse``). A GET request stores what it computed through
+Analyses of finished sessions (completed, stopped, aborted) are stored per analysis version,
+computed in the background when the session ends (``backend.reports.analysis_queue``); one is
+recomputed when the session received telemetry since (``telemetry_samples`` differs) or on
+request (``POST /sessions/{id}/analyse``). A report computes the missing ones (in parallel on
+a process pool when there are several). A GET request stores what it computed through
 ``independent_session`` (its own transaction is read-only on SQLite); storing a new analysis
 queues ``report.ready`` for the clinic's webhooks.
 """
@@ -28,6 +30,7 @@ from backend.models.base import utcnow
 from backend.models.clinical import ExerciseVersion, Patient, TherapySession
 from backend.models.reports import SessionAnalysis
 from backend.reports.analysis import ANALYSIS_VERSION, SessionContext, StopEvent, analyse_block
+from backend.reports.analysis_queue import FINISHED, PARALLEL_MIN, AnalysisJob, compute_many
 from backend.reports.definitions import METRIC_BY_KEY, METRICS, to_display
 from backend.reports.progress import PlanRow, SessionRow, build_progress
 from backend.reports.repository import AnalysisRepository, ReportRepository
@@ -48,7 +51,6 @@ __all__ = [
     "session_report",
 ]
 
-FINISHED = frozenset({"completed", "stopped", "aborted"})
 Writer = Callable[[], contextlib.AbstractContextManager[Session]]
 
 
@@ -76,16 +78,61 @@ def patient_header(p: Patient) -> dict[str, Any]:
             "affected_side": p.affected_side, "diagnosis": p.diagnosis}
 
 
+def context_for(s: TherapySession, v: ExerciseVersion, p: Patient,
+                events: Sequence[Any]) -> SessionContext:
+    """The analysis context of a session (exercise, robot model, patient envelope, stops)."""
+    model = model_for()
+    return SessionContext(mode=v.mode, spec=v.spec, model=model, envelope=envelope_of(p, model),
+                          events=[StopEvent(e.t, e.kind, e.data) for e in events])
+
+
 def _compute(
     db: Session, clinic_id: uuid.UUID, s: TherapySession, v: ExerciseVersion, p: Patient,
     events: Sequence[Any], block: SampleBlock | None = None,
 ) -> tuple[dict[str, Any], SampleBlock]:
-    model = model_for()
-    ctx = SessionContext(mode=v.mode, spec=v.spec, model=model, envelope=envelope_of(p, model),
-                         events=[StopEvent(e.t, e.kind, e.data) for e in events])
+    ctx = context_for(s, v, p, events)
     if block is None:
         block = load_block(db, clinic_id, s.id)
     return analyse_block(block, ctx), block
+
+
+def _job(db: Session, clinic_id: uuid.UUID, s: TherapySession, v: ExerciseVersion, p: Patient,
+         events: Sequence[Any]) -> AnalysisJob:
+    from backend.telemetry.repository import ChunkRepository
+
+    blobs = tuple(bytes(r[4]) for r in ChunkRepository(db, clinic_id).in_window(s.id, None, None))
+    return AnalysisJob(clinic_id, s.id, int(s.telemetry_samples or 0), blobs,
+                       context_for(s, v, p, events))
+
+
+def prepare_job(db: Session, clinic_id: uuid.UUID, session_id: uuid.UUID) -> AnalysisJob | None:
+    """The analysis job of a finished session whose stored analysis (this version) is missing
+    or stale; None if it is fresh, unfinished or not found (the background queue)."""
+    s = db.get(TherapySession, session_id)
+    if s is None or s.clinic_id != clinic_id or s.status not in FINISHED or s.started_at is None:
+        return None
+    row = AnalysisRepository(db, clinic_id).of(s.id, ANALYSIS_VERSION)
+    if row is not None and row.telemetry_samples == s.telemetry_samples:
+        return None
+    rr = ReportRepository(db, clinic_id)
+    v = rr.versions([s.exercise_version_id]).get(s.exercise_version_id)
+    p = rr.patient(s.patient_id)
+    if v is None or p is None:
+        return None
+    return _job(db, clinic_id, s, v, p, rr.events_of([s.id])[s.id])
+
+
+def store_result(db: Session, job: AnalysisJob, result: dict[str, Any]) -> bool:
+    """Store a background result unless the session changed since it was read (new telemetry:
+    another job follows); True if stored."""
+    s = db.get(TherapySession, job.session_id)
+    if s is None or s.status not in FINISHED or int(s.telemetry_samples or 0) != job.samples:
+        return False
+    try:
+        with db.begin_nested():
+            return _store(db, job.clinic_id, s, result, job.samples)
+    except IntegrityError:  # a report request stored it at the same moment
+        return False
 
 
 def _ready_payload(s: TherapySession, result: dict[str, Any]) -> dict[str, Any]:
@@ -98,10 +145,14 @@ def _ready_payload(s: TherapySession, result: dict[str, Any]) -> dict[str, Any]:
 
 
 def _store(db: Session, clinic_id: uuid.UUID, s: TherapySession, result: dict[str, Any],
-           samples: int) -> None:
-    """Insert or replace the stored analysis of ``s`` (this version) and queue report.ready."""
+           samples: int, force: bool = False) -> bool:
+    """Insert or replace the stored analysis of ``s`` (this version) and queue report.ready;
+    an analysis stored meanwhile at the same sample count is kept unless ``force`` (the
+    background queue and a report request may both have computed it). True if stored."""
     repo = AnalysisRepository(db, clinic_id)
     row = repo.of(s.id, ANALYSIS_VERSION)
+    if row is not None and not force and row.telemetry_samples == samples:
+        return False
     if row is None:
         repo.add(SessionAnalysis(session_id=s.id, analysis_version=ANALYSIS_VERSION,
                                  telemetry_samples=samples, result=result))
@@ -109,6 +160,7 @@ def _store(db: Session, clinic_id: uuid.UUID, s: TherapySession, result: dict[st
         row.result, row.telemetry_samples, row.computed_at = result, samples, utcnow()
         db.flush()
     enqueue(db, clinic_id, "report.ready", _ready_payload(s, result))
+    return True
 
 
 @dataclass
@@ -141,20 +193,24 @@ def analyses_for(
         force or s.id not in stored or stored[s.id].telemetry_samples != s.telemetry_samples)]
     events = rr.events_of([s.id for s in todo]) if todo else {}
     out: dict[uuid.UUID, SessionBundle] = {}
-    to_store: list[tuple[TherapySession, dict[str, Any]]] = []
-    for s in todo:
-        result, block = _compute(db, clinic_id, s, versions[s.exercise_version_id], patient,
-                                 events.get(s.id, []))
-        out[s.id] = SessionBundle(s, versions[s.exercise_version_id], result,
-                                  block if keep_blocks else None)
-        if s.status in FINISHED:
-            to_store.append((s, result))
+    if keep_blocks or len(todo) < PARALLEL_MIN:
+        for s in todo:
+            result, block = _compute(db, clinic_id, s, versions[s.exercise_version_id], patient,
+                                     events.get(s.id, []))
+            out[s.id] = SessionBundle(s, versions[s.exercise_version_id], result,
+                                      block if keep_blocks else None)
+    else:  # the fallback for many missing analyses: in parallel on the process pool
+        jobs = [_job(db, clinic_id, s, versions[s.exercise_version_id], patient,
+                     events.get(s.id, [])) for s in todo]
+        for s, result in zip(todo, compute_many(jobs), strict=True):
+            out[s.id] = SessionBundle(s, versions[s.exercise_version_id], result)
+    to_store = [(s, out[s.id].result or {}) for s in todo if s.status in FINISHED]
     if to_store:
         with writer() if writer is not None else contextlib.nullcontext(db) as w:
             for s, result in to_store:
                 try:
                     with w.begin_nested():
-                        _store(w, clinic_id, s, result, int(s.telemetry_samples or 0))
+                        _store(w, clinic_id, s, result, int(s.telemetry_samples or 0), force)
                 except IntegrityError:  # another request stored it at the same moment
                     continue
     return [out.get(s.id) or SessionBundle(

@@ -183,6 +183,10 @@ def _on_commit(session: Session) -> None:
         return
     bind = session.get_bind()
     if isinstance(bind, Engine):
+        from backend.reports.analysis_queue import queue_for
+
+        if queue_for(bind) is not None:  # the server's analysis queue analyses every finished
+            completed = []  # session (its store queues report.ready and wakes this dispatcher)
         dispatcher_for(bind).submit(completed)
 
 
