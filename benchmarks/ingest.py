@@ -11,10 +11,13 @@ from the first frame to the last ack. The samples are :func:`backend.telemetry.s
 narrowed to float32 like the wire.
 
 Metrics: ``samples_per_s``; ``bytes_per_sample`` = stored chunk bytes / stored samples (the
-encoded blobs; ``db_bytes_per_sample`` adds SQLite's pages, indexes and free space); ``lost`` =
-samples sent - samples stored (must be 0); ``fetch_30min_ms`` = median time of
-``query_window`` over a 30 min 500 Hz session (900,000 samples), 4 plot channels, 2000 points
-each (LTTB). No peer: no other open project ingests this robot's telemetry.
+encoded blobs plus their plotting summaries; ``db_bytes_per_sample`` adds SQLite's pages,
+indexes and free space); ``lost`` = samples sent - samples stored (must be 0);
+``fetch_30min_ms`` = median time of ``query_window`` over a 30 min 500 Hz session (900,000
+samples), 4 plot channels, 2000 points each: a window that long is read from the chunks'
+per-bucket min/max summaries (``backend.telemetry.summary``, written at ingest) and reduced by
+LTTB; only the two end chunks are decoded. No peer: no other open project ingests this robot's
+telemetry.
 """
 
 from __future__ import annotations
@@ -203,7 +206,8 @@ def run(quick: bool = False) -> dict[str, Any]:
             samples, blob = db.execute(
                 select(
                     func.coalesce(func.sum(TelemetryChunk.n), 0),
-                    func.coalesce(func.sum(func.length(TelemetryChunk.blob)), 0),
+                    func.coalesce(func.sum(func.length(TelemetryChunk.blob)), 0)
+                    + func.coalesce(func.sum(func.length(TelemetryChunk.summary)), 0),
                 )
             ).one()
         database.dispose()
@@ -231,7 +235,9 @@ def run(quick: bool = False) -> dict[str, Any]:
         " after the commit); SQLite WAL, synchronous=NORMAL; the WebSocket transport is not"
         " included",
         f"fetch: {fetch['fetch_samples']:.0f} samples ({fetch_minutes:g} min at 500 Hz), 4 plot"
-        " channels, 2000 points each by LTTB, median of the warm runs",
+        " channels, 2000 points each (per-bucket min/max summaries stored at ingest, then LTTB;"
+        " windows under 128 x max_points samples decode the full-rate data), median of the"
+        " warm runs",
         "goals: samples_per_s >= 50,000, bytes_per_sample <= 24, lost = 0, fetch_30min_ms < 300",
         "no peer: no other open project ingests this robot's telemetry format",
     ]

@@ -249,6 +249,8 @@ class TelemetryChunk(UUIDPk, TenantMixin, Base):
     codec: Mapped[int] = mapped_column(Integer)
     channels: Mapped[int] = mapped_column(BigInteger)
     blob: Mapped[bytes] = mapped_column(LargeBinary)
+    # per-bucket min/max for plotting (backend.telemetry.summary); None: stored before 0004
+    summary: Mapped[bytes | None] = mapped_column(LargeBinary, default=None)
 
 
 class Assessment(UUIDPk, Timestamps, TenantMixin, Base):

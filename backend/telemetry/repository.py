@@ -56,6 +56,43 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
             stmt = stmt.where(TelemetryChunk.t_start <= t_to)
         return self.db.execute(stmt.order_by(TelemetryChunk.seq_start)).all()
 
+    def window_meta(
+        self, session_id: uuid.UUID, t_from: float | None, t_to: float | None
+    ) -> Sequence[tuple[uuid.UUID, float, float, int, bytes | None]]:
+        """(id, t_start, t_end, n, summary) of the chunks intersecting the time window, by
+        seq_start (no blob; summaries are small)."""
+        stmt = select(
+            TelemetryChunk.id,
+            TelemetryChunk.t_start,
+            TelemetryChunk.t_end,
+            TelemetryChunk.n,
+            TelemetryChunk.summary,
+        ).where(TelemetryChunk.clinic_id == self.clinic_id, TelemetryChunk.session_id == session_id)
+        if t_from is not None:
+            stmt = stmt.where(TelemetryChunk.t_end >= t_from)
+        if t_to is not None:
+            stmt = stmt.where(TelemetryChunk.t_start <= t_to)
+        return self.db.execute(stmt.order_by(TelemetryChunk.seq_start)).all()
+
+    def columns_of(
+        self, session_id: uuid.UUID, ids: Sequence[uuid.UUID], column: str
+    ) -> dict[uuid.UUID, bytes | None]:
+        """``blob`` or ``summary`` of the chunks ``ids`` of a session (id -> bytes; a chunk
+        stored before summaries existed maps to None)."""
+        if not ids:
+            return {}
+        col = TelemetryChunk.blob if column == "blob" else TelemetryChunk.summary
+        out: dict[uuid.UUID, bytes | None] = {}
+        step = 500  # bound the IN list
+        for k in range(0, len(ids), step):
+            stmt = select(TelemetryChunk.id, col).where(
+                TelemetryChunk.clinic_id == self.clinic_id,
+                TelemetryChunk.session_id == session_id,
+                TelemetryChunk.id.in_(list(ids[k : k + step])),
+            )
+            out.update({i: b for i, b in self.db.execute(stmt)})
+        return out
+
     def ranges(self, session_id: uuid.UUID) -> list[tuple[int, int]]:
         """(seq_start, seq_end) of every chunk of a session, by seq_start."""
         stmt = (
@@ -69,14 +106,15 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
         return [(int(a), int(b)) for a, b in self.db.execute(stmt)]
 
     def stats(self, session_id: uuid.UUID) -> tuple[int, int, float | None, float | None, int]:
-        """(chunks, samples, t_first, t_last, blob bytes) of a session."""
+        """(chunks, samples, t_first, t_last, stored bytes: blobs and summaries) of a session."""
         row = self.db.execute(
             select(
                 func.count(),
                 func.coalesce(func.sum(TelemetryChunk.n), 0),
                 func.min(TelemetryChunk.t_start),
                 func.max(TelemetryChunk.t_end),
-                func.coalesce(func.sum(func.length(TelemetryChunk.blob)), 0),
+                func.coalesce(func.sum(func.length(TelemetryChunk.blob)), 0)
+                + func.coalesce(func.sum(func.length(TelemetryChunk.summary)), 0),
             ).where(
                 TelemetryChunk.clinic_id == self.clinic_id,
                 TelemetryChunk.session_id == session_id,

@@ -34,6 +34,15 @@ from backend.telemetry.codec import CODEC_VERSION, SampleBlock, decode_chunk, en
 from backend.telemetry.lttb import lttb_indices
 from backend.telemetry.metrics import session_summary
 from backend.telemetry.repository import ChunkRepository
+from backend.telemetry.summary import (
+    BUCKET,
+    ChunkSummary,
+    decode_summaries,
+    decode_summary,
+    encode_summary,
+    points,
+)
+from backend.telemetry.summary import summarise as summarise_block
 
 __all__ = [
     "CHUNK_MAX",
@@ -111,6 +120,7 @@ def _write_chunk(repo: ChunkRepository, session_id: uuid.UUID, block: SampleBloc
             codec=CODEC_VERSION,
             channels=_mask(list(block.values)),
             blob=encode_chunk(block),
+            summary=encode_summary(block),
         )
     )
 
@@ -165,6 +175,7 @@ def store_batch(
                 prev.t_end = float(merged.t.max())
                 prev.n = merged.n
                 prev.blob = encode_chunk(merged)
+                prev.summary = encode_summary(merged)
                 extended += 1
                 part = part.select(np.arange(part.n) >= room)
             for k in range(0, part.n, CHUNK_MAX):
@@ -258,8 +269,8 @@ def _series(name: str, t: np.ndarray, v: np.ndarray, idx: np.ndarray | None) -> 
     return ChannelSeries(
         name=name,
         unit=CHANNEL_BY_NAME[name].unit,
-        t=[round(float(x), 6) for x in tt],
-        v=[float(x) for x in vv],
+        t=np.round(tt, 6).tolist(),
+        v=np.asarray(vv, dtype=np.float64).tolist(),
         min=float(finite.min()) if finite.size else None,
         max=float(finite.max()) if finite.size else None,
         downsampled=idx is not None,
@@ -277,7 +288,16 @@ def query_window(
     max_points: int = 1000,
 ) -> Window:
     """Samples of ``channels`` in ``[t_from, t_to]`` s, each downsampled by LTTB to at most
-    ``max_points`` points (first and last kept; NaN samples skipped)."""
+    ``max_points`` points (first and last kept; NaN samples skipped).
+
+    A window of more than ``BUCKET * max_points`` samples is read from the chunks' stored
+    summaries (:mod:`backend.telemetry.summary`: every bucket's min and max with their times)
+    instead of the full-rate data, then reduced by LTTB: only the chunks at the window's ends
+    (and any stored before summaries existed) are decoded. ``min``/``max`` stay exact."""
+    meta = ChunkRepository(db, clinic_id).window_meta(session_id, t_from, t_to)
+    if sum(int(m[3]) for m in meta) > BUCKET * max_points:
+        return _query_summaries(db, clinic_id, session_id, meta, channels, t_from, t_to,
+                                max_points)  # fmt: skip
     block = load_block(db, clinic_id, session_id, channels, t_from, t_to)
     out: list[ChannelSeries] = []
     t = block.t
@@ -292,12 +312,114 @@ def query_window(
     return Window(t_from, t_to, block.n, max_points, out)
 
 
+def _in_window(block: SampleBlock, t_from: float | None, t_to: float | None) -> SampleBlock:
+    keep = np.ones(block.n, dtype=bool)
+    if t_from is not None:
+        keep &= block.t >= t_from
+    if t_to is not None:
+        keep &= block.t <= t_to
+    return block if bool(keep.all()) else block.select(keep)
+
+
+_Point = tuple[float, float] | None
+
+
+def _ends(block: SampleBlock, name: str) -> tuple[_Point, _Point]:
+    """(t, v) of the first and of the last measured sample of a channel in a block."""
+    v = block.values.get(name)
+    if v is None:
+        return None, None
+    ok = np.flatnonzero(np.isfinite(v))
+    if ok.size == 0:
+        return None, None
+    i, j = int(ok[0]), int(ok[-1])
+    return (float(block.t[i]), float(v[i])), (float(block.t[j]), float(v[j]))
+
+
+def _query_summaries(
+    db: Any,
+    clinic_id: uuid.UUID,
+    session_id: uuid.UUID,
+    meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]],
+    channels: Sequence[str],
+    t_from: float | None,
+    t_to: float | None,
+    max_points: int,
+) -> Window:
+    """:func:`query_window` from the chunks' summaries (see there)."""
+    repo = ChunkRepository(db, clinic_id)
+    names = [c for c in channels if c in CHANNEL_BY_NAME]
+    ids = [m[0] for m in meta]
+    partial = {
+        m[0]
+        for m in meta
+        if (t_from is not None and m[1] < t_from) or (t_to is not None and m[2] > t_to)
+    }
+    partial |= {ids[0], ids[-1]}  # the window's first and last samples are kept exactly
+    decode_ids = [m[0] for m in meta if m[0] in partial or m[4] is None]
+    blobs = repo.columns_of(session_id, decode_ids, "blob")
+    stored = decode_summaries([m[4] for m in meta if m[0] not in blobs and m[4] is not None], names)
+    parts: list[ChunkSummary] = []
+    ends: list[SampleBlock | None] = []  # the decoded block of a part (None: stored summary)
+    samples = 0
+    k = 0
+    for m in meta:
+        blob = blobs.get(m[0])
+        if blob is None:
+            parts.append(stored[k])
+            k += 1
+            ends.append(None)
+            samples += int(m[3])
+            continue
+        block = _in_window(decode_chunk(blob, names), t_from, t_to)
+        if block.n == 0:
+            continue
+        samples += block.n
+        parts.append(summarise_block(block).select(names))
+        ends.append(block)
+    first: dict[str, _Point] = {}
+    last: dict[str, _Point] = {}
+    if ends and ends[0] is not None and ends[-1] is not None:
+        for name in names:
+            first[name] = _ends(ends[0], name)[0]
+            last[name] = _ends(ends[-1], name)[1]
+    out: list[ChannelSeries] = []
+    for name in names:
+        got = points(name, parts)
+        if got is None:
+            continue
+        tt, vv, lo, hi = got
+        a, b = first.get(name), last.get(name)
+        if a is not None and b is not None:
+            tt = np.concatenate(([a[0]], tt, [b[0]]))
+            vv = np.concatenate(([a[1]], vv, [b[1]]))
+            dup = np.concatenate(([False], np.diff(tt) == 0))  # an end sample was an extreme
+            if bool(dup.any()):
+                tt, vv = tt[~dup], vv[~dup]
+        if tt.shape[0] > max_points:
+            idx = lttb_indices(tt, vv, max_points)
+            tt, vv = tt[idx], vv[idx]
+        out.append(
+            ChannelSeries(
+                name=name,
+                unit=CHANNEL_BY_NAME[name].unit,
+                t=np.round(tt, 6).tolist(),
+                v=vv.tolist(),
+                min=lo,
+                max=hi,
+                downsampled=True,
+            )
+        )
+    return Window(t_from, t_to, samples, max_points, out)
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the decode and LTTB kernels, so that the first
     telemetry query of a server does not pay for it."""
     n = 16
     block = SampleBlock(np.arange(n), np.arange(n) / 500.0, {"q_shoulder": np.zeros(n)})
     decode_chunk(encode_chunk(block))
+    decode_summary(encode_summary(block))
     lttb_indices(block.t, block.values["q_shoulder"], 4)
 
 
