@@ -3,26 +3,34 @@
 
 Setup: the console server (``create_app``, SQLite, one uvicorn worker) runs in a subprocess;
 in it a publisher puts live telemetry on the app's :class:`backend.live.bus.LiveBus` exactly as
-the robot link does with its defaults (30 Hz decimated samples, one bus message per 0.1 s
-controller batch, so 3 samples per message). The viewers are Python WebSocket clients in the
+the robot link does with its defaults (50 Hz decimated samples, one bus message per 0.1 s
+controller batch, so 5 samples per message). The viewers are Python WebSocket clients in the
 parent process speaking viser's protocol (subprotocol ``viser-v1.1.1``, a first
 ``ViewerCameraMessage``, zstd + msgpack frames) THROUGH the console's authenticated proxy
 (``/api/v1/robots/{id}/viewer``, session cookie), like a browser would.
 
 Metrics (``rate_hz``, ``median_delay_ms`` ... for the 4-robot case, ``*_1robot`` for 1 robot):
 - ``rate_hz``: shoulder pose messages received per second per viewer, (n - 1) / (last - first
-  receipt) (mean over viewers; ``min_rate_hz`` the slowest viewer); the telemetry carries 30
-  samples/s; ``samples_shown``: the fraction of published samples that reached every viewer
+  receipt) (mean over viewers; ``min_rate_hz`` the slowest viewer); the telemetry carries 50
+  samples/s and the view's pose frames are capped at ``PNEUMARM_VIZ_POSE_HZ`` (50);
+  ``samples_shown``: the fraction of published samples that reached every viewer
   as their own pose (the rest were coalesced);
 - ``median_delay_ms`` / ``p95_delay_ms``: per pose, from the publisher's ``bus.publish`` call
   to viser putting the frame on the socket (its frame ``timestampSec``; same process, same
-  clock) -- the k-th sample of a burst is paced ``k/30`` s after the burst arrives, so this
+  clock) -- the k-th sample of a burst is paced ``k/50`` s after the burst arrives, so this
   includes the pacing (:mod:`backend.viz.feed`); ``median_first_delay_ms`` is the first sample
   of each burst only (processing alone); ``median_recv_delay_ms`` is to receipt by the viewer
   process (CLOCK_MONOTONIC, shared by both processes on Linux), through the proxy;
 - ``cpu_pct``: CPU time of the server process (all threads) / wall time during the window, % of
   one core; ``cpu_pct_unviewed`` the same load published for robots nobody views (bus + link
   publisher only), so the view's own cost is the difference;
+- ``main_loop_cpu_pct``: CPU of the thread running the server's event loop (the one serving the
+  robot links and the viewer proxy), ``viz_loop_cpu_pct`` of the 3D view's own loop thread
+  (feeds, scene updates); the rest of ``cpu_pct`` is viser's threads and worker threads;
+- ``main_loop_lag_p99_ms`` / ``main_loop_lag_max_ms``: how late the server's event loop ran a
+  10 ms timer during the window (what a robot link's heartbeat would feel);
+  ``join_lag_max_ms`` the same while the case's viewers connected (each robot's view server
+  and scene starting, the replays of the scene sent through the proxy);
 - ``kb_s_per_viewer``: bytes received per viewer per second.
 
 No peer: no other open project serves a live 3D view of this robot (peers: none).
@@ -38,14 +46,16 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
 NAME = "viz"
 PREFIX = "@@BENCH "
-RATE = 30.0  # live samples per second (PNEUMARM_LINK_LIVE_RATE_HZ)
-PER_BURST = 3  # samples per bus message (0.1 s controller batches)
+RATE = 50.0  # live samples per second on the bus (PNEUMARM_LINK_LIVE_RATE_HZ)
+PER_BURST = 5  # samples per bus message (0.1 s controller batches)
+LAGS: list[float] = []  # the server loop's timer lateness since the last command (s)
 VIEWERS = 3
 EMAIL, PASSWORD = "viz.bench@bench.example", "viz-bench-password-123"
 
@@ -95,7 +105,33 @@ def _seed(url: str, robots: int) -> list[str]:
     return ids
 
 
+def _thread_cpu_s(native_id: int) -> float:
+    """CPU time (user + system, s) of one thread of this process (Linux /proc)."""
+    try:
+        fields = Path(f"/proc/self/task/{native_id}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+async def _lag_probe(lags: list[float], stop: asyncio.Event, period: float = 0.01) -> None:
+    """How late the server's event loop (the one serving the robot links) runs a 10 ms timer."""
+    loop = asyncio.get_running_loop()
+    while not stop.is_set():
+        t0 = loop.time()
+        await asyncio.sleep(period)
+        lags.append(max(0.0, loop.time() - t0 - period))
+
+
 async def _publish(app: Any, robot_ids: list[str], seconds: float) -> dict[str, Any]:
+    joining = list(LAGS)  # since the last command: the viewers connecting, servers starting
+    LAGS.clear()
+    out = await _publish_window(app, robot_ids, seconds)
+    out["join_lags"] = joining
+    return out
+
+
+async def _publish_window(app: Any, robot_ids: list[str], seconds: float) -> dict[str, Any]:
     """Publish the link's pattern for ``robot_ids`` for ``seconds``; publish times per sample
     (perf_counter) and the process's CPU over the window."""
     import uuid
@@ -119,7 +155,15 @@ async def _publish(app: Any, robot_ids: list[str], seconds: float) -> dict[str, 
     period = PER_BURST / RATE
     bursts = round(seconds / period)
     published: dict[str, dict[int, float]] = {rid: {} for rid in robot_ids}
+    main_tid = threading.get_native_id()
+    viz_thread = getattr(hub, "_thread", None)
+    viz_tid = getattr(viz_thread, "native_id", None)
+    lags: list[float] = []
+    stop = asyncio.Event()
+    probe = asyncio.create_task(_lag_probe(lags, stop))
     cpu0, wall0 = time.process_time(), time.perf_counter()
+    main0 = _thread_cpu_s(main_tid)
+    viz0 = _thread_cpu_s(viz_tid) if viz_tid else float("nan")
     t_next = wall0
     for b in range(bursts):
         delay = t_next - time.perf_counter()
@@ -136,15 +180,54 @@ async def _publish(app: Any, robot_ids: list[str], seconds: float) -> dict[str, 
         t_next += period
     await asyncio.sleep(0.3)  # let the last burst pace out
     cpu1, wall1 = time.process_time(), time.perf_counter()
+    main1 = _thread_cpu_s(main_tid)
+    viz1 = _thread_cpu_s(viz_tid) if viz_tid else float("nan")
+    stop.set()
+    await probe
     after = counters()
     return {
         "applied": {r: after[r][0] - before[r][0] for r in robot_ids},
         "superseded": {r: after[r][1] - before[r][1] for r in robot_ids},
         "published": {rid: {str(k): v for k, v in p.items()} for rid, p in published.items()},
         "cpu_s": cpu1 - cpu0,
+        "main_cpu_s": main1 - main0,
+        "viz_cpu_s": viz1 - viz0,
+        "lags": lags,
         "wall_s": wall1 - wall0,
         "samples": bursts * PER_BURST,
     }
+
+
+def _start_sampler(native_id: int, ident: int) -> None:
+    """Sample the event loop thread's Python stack every 2 ms; on exit, print the most common
+    innermost frames outside the idle ``select`` to stderr (PNEUMARM_VIZ_BENCH_SAMPLE=1)."""
+    import atexit
+    import collections
+    import traceback
+
+    counts: collections.Counter[str] = collections.Counter()
+    total = [0]
+
+    def run() -> None:
+        while True:
+            time.sleep(0.002)
+            frame = sys._current_frames().get(ident)
+            if frame is None:
+                continue
+            stack = traceback.extract_stack(frame)
+            total[0] += 1
+            if stack and stack[-1].name == "select":
+                continue
+            key = " < ".join(f"{Path(f.filename).name}:{f.lineno}:{f.name}" for f in stack[-4:])
+            counts[key] += 1
+
+    def report() -> None:
+        sys.stderr.write(f"sampler: {total[0]} samples of the loop thread\n")
+        for key, n in counts.most_common(25):
+            sys.stderr.write(f"{n:6d} {key}\n")
+
+    atexit.register(report)
+    threading.Thread(target=run, daemon=True, name="bench-sampler").start()
 
 
 async def _serve(db_url: str, robots: int) -> None:
@@ -167,6 +250,10 @@ async def _serve(db_url: str, robots: int) -> None:
     while not server.started:
         await asyncio.sleep(0.02)
     port = server.servers[0].sockets[0].getsockname()[1]
+    if os.environ.get("PNEUMARM_VIZ_BENCH_SAMPLE"):  # diagnosis: where the loop thread is
+        _start_sampler(threading.get_native_id(), threading.get_ident())
+    never = asyncio.Event()
+    lag_task = asyncio.create_task(_lag_probe(LAGS, never))
     _emit({"port": port, "robots": ids})
     loop = asyncio.get_running_loop()
     while True:
@@ -175,6 +262,7 @@ async def _serve(db_url: str, robots: int) -> None:
             break
         cmd = json.loads(line)
         _emit(await _publish(app, cmd["robots"], float(cmd["seconds"])))
+    lag_task.cancel()
     server.should_exit = True
     await serving
 
@@ -264,6 +352,11 @@ def _case(
         "median_first_delay_ms": statistics.median(firsts),
         "median_recv_delay_ms": statistics.median(recv),
         "cpu_pct": 100.0 * out["cpu_s"] / window,
+        "main_loop_cpu_pct": 100.0 * out["main_cpu_s"] / window,
+        "main_loop_lag_p99_ms": _pct(out["lags"], 99) * 1e3,
+        "main_loop_lag_max_ms": max(out["lags"], default=float("nan")) * 1e3,
+        "join_lag_max_ms": max(out["join_lags"], default=float("nan")) * 1e3,
+        "viz_loop_cpu_pct": 100.0 * out["viz_cpu_s"] / window,
         "kb_s_per_viewer": statistics.fmean(kb),
         "samples_per_robot": out["samples"],
         "applied_fraction": statistics.fmean(out["applied"][r] / out["samples"] for r in robots),
@@ -287,19 +380,20 @@ def _command(proc: subprocess.Popen[str], robots: list[str], seconds: float) -> 
     return _read(proc)
 
 
-def run(quick: bool = False) -> dict[str, Any]:
+def _once(seconds: float) -> dict[str, Any]:
+    """One run: a fresh server process, the 1-robot and 4-robot cases and the unviewed one."""
     import httpx
 
     from backend.core.security import SESSION_COOKIE
 
-    seconds = 2.0 if quick else 10.0
     with tempfile.TemporaryDirectory(prefix="viz-bench-") as tmp:
         url = f"sqlite:///{Path(tmp) / 'viz.db'}"
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         proc = subprocess.Popen(
             [sys.executable, "-m", "benchmarks.viz", "serve", url, "9"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             text=True, env=env, cwd=Path(__file__).resolve().parents[1],
+            stderr=None if env.get("PNEUMARM_VIZ_BENCH_SAMPLE") else subprocess.DEVNULL,
         )  # fmt: skip
         try:
             hello = _read(proc)
@@ -323,24 +417,47 @@ def run(quick: bool = False) -> dict[str, Any]:
                 proc.wait(30)
             except subprocess.TimeoutExpired:
                 proc.kill()
-    metrics: dict[str, Any] = {
-        k: round(v, 3) if isinstance(v, float) else v for k, v in four.items()
-    }
-    metrics["cpu_pct_unviewed"] = round(100.0 * unviewed["cpu_s"] / unviewed["wall_s"], 3)
+    metrics: dict[str, Any] = dict(four)
+    metrics["cpu_pct_unviewed"] = 100.0 * unviewed["cpu_s"] / unviewed["wall_s"]
     for k, v in one.items():
-        metrics[f"{k}_1robot"] = round(v, 3) if isinstance(v, float) else v
+        metrics[f"{k}_1robot"] = v
+    return metrics
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """``runs`` (3; 1 in quick mode) independent runs; every metric is the median over runs."""
+    seconds = 2.0 if quick else 10.0
+    runs = 1 if quick else 3
+    load0 = os.getloadavg()[0]
+    results = [_once(seconds) for _ in range(runs)]
+    load1 = os.getloadavg()[0]
+    metrics: dict[str, Any] = {}
+    for k in results[0]:
+        vals = [r[k] for r in results]
+        v = statistics.median(vals)
+        metrics[k] = round(v, 3) if isinstance(v, float) else v
     metrics["robots"], metrics["viewers_per_robot"], metrics["window_s"] = 4, VIEWERS, seconds
+    metrics["runs"] = runs
+    per_run = ", ".join(
+        f"{r['rate_hz']:.1f} Hz / {r['median_delay_ms']:.1f} ms" for r in results
+    )
     notes = [
         "peers: none (no other open project serves a live 3D view of this robot)",
+        f"medians of {runs} runs (a fresh server process each); 4-robot rate_hz / median_delay_ms"
+        f" per run: {per_run}",
         f"telemetry: {RATE:g} samples/s per robot in bursts of {PER_BURST} (the link's defaults:"
-        " PNEUMARM_LINK_LIVE_RATE_HZ=30, 0.1 s controller batches); the view paces each burst"
-        " out at the samples' spacing, so median_delay_ms includes up to 67 ms of pacing and"
-        " median_first_delay_ms is the processing delay alone",
+        " PNEUMARM_LINK_LIVE_RATE_HZ=50, 0.1 s controller batches); the view paces each burst"
+        " out at the samples' spacing (pose frames capped at PNEUMARM_VIZ_POSE_HZ=50), so"
+        " median_delay_ms includes up to 80 ms of pacing and median_first_delay_ms is the"
+        " processing delay alone",
         "viewers are Python clients through the console's proxy (not browsers): server-to-wire"
         " figures, not browser frame rates",
         "cpu_pct: the console server process (uvicorn, bus, publisher, 1 viser server per robot);"
-        " cpu_pct_unviewed: the same publishing for 4 robots nobody views",
-        "2 shared cores; other engineers' jobs ran at the same time (noisy)",
+        " cpu_pct_unviewed: the same publishing for 4 robots nobody views; main_loop_cpu_pct:"
+        " its event-loop thread only (robot links, proxy), viz_loop_cpu_pct: the view's own loop"
+        " thread; the rest is viser's threads",
+        f"2 shared cores; other engineers' jobs ran at the same time (noisy): load average"
+        f" (1 min) {load0:.1f} at the start, {load1:.1f} at the end",
     ]
     return {"name": NAME, "metrics": metrics, "peers": {}, "notes": notes}
 
