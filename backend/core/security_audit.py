@@ -104,7 +104,13 @@ class SecurityAuditMiddleware:
         self.throttle = throttle or DenialThrottle()
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or not str(scope.get("path", "")).startswith("/api/"):
+        if not str(scope.get("path", "")).startswith("/api/"):
+            await self.app(scope, receive, send)
+            return
+        if scope["type"] == "websocket":
+            await self._websocket(scope, receive, send)
+            return
+        if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
         status = [0]
@@ -124,6 +130,29 @@ class SecurityAuditMiddleware:
             if status[0] in AUDITED:
                 await self._audit(scope, status[0], bytes(peek))
 
+    async def _websocket(self, scope: Scope, receive: Receive, send: Send) -> None:
+        """A refused WebSocket: a denial response before the handshake (its HTTP status) or a
+        close code 4400-4499 (the robot link's and viewers' refusals: 4401 unauthenticated,
+        4403 not this robot, 4429 too many bad messages, ...)."""
+        refused: list[tuple[int, str]] = []
+
+        async def send_wrapper(message: Message) -> None:
+            kind = message["type"]
+            if kind == "websocket.http.response.start" and message["status"] in AUDITED:
+                refused.append((int(message["status"]), ""))
+            elif kind == "websocket.close" and 4400 <= int(message.get("code", 1000)) < 4500:
+                code = int(message["code"])
+                refused.append((code - 4000, f"close {code}: {message.get('reason', '')}"))
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_wrapper)
+        finally:
+            if refused:
+                status, reason = refused[0]
+                await self._audit(scope, status, json.dumps(
+                    {"type": _TYPE_PREFIX + (reason[:60] or "websocket-denied")}).encode())
+
     async def _audit(self, scope: Scope, status: int, body: bytes) -> None:
         try:
             state = scope.get("state") or {}
@@ -131,11 +160,12 @@ class SecurityAuditMiddleware:
             route = route_of(scope)
             client = scope.get("client")
             who = str(principal.id) if principal is not None else (client[0] if client else "?")
-            suppressed = self.throttle.admit((who, scope.get("method", ""), route, str(status)))
+            method = str(scope.get("method", "WEBSOCKET"))
+            suppressed = self.throttle.admit((who, method, route, str(status)))
             if suppressed is None:
                 return
             detail: dict[str, Any] = {
-                "method": scope.get("method", ""),
+                "method": scope.get("method", "WEBSOCKET"),
                 "route": route,
                 "path": str(scope.get("path", ""))[:200],
                 "status": status,
@@ -152,7 +182,9 @@ class SecurityAuditMiddleware:
     def _write(self, scope: Scope, principal: Any, detail: dict[str, Any]) -> None:
         from backend.audit.service import record
 
-        request = Request(scope)
+        # a WebSocket scope has no method; a plain Request over a copy names it
+        request = Request(scope if "method" in scope else {**scope, "type": "http",
+                                                          "method": "WEBSOCKET"})
         with independent_session(self.database) as db:
             if principal is None and detail["status"] in (401, 403):
                 principal = _session_owner(db, request, detail)
