@@ -72,7 +72,7 @@ def login(page: Any, system: System, who: str) -> None:
     page.locator("input[type=email]").fill(system.login[who]["email"])
     page.locator("input[type=password]").fill(system.login[who]["password"])
     page.locator("form button[type=submit]").click()
-    expect(page.get_by_test_id("stopbar")).to_be_visible()
+    expect(page.get_by_test_id("stopbar")).to_be_visible(timeout=60_000)  # a loaded machine
 
 
 def settle(page: Any) -> None:

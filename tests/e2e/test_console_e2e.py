@@ -2,9 +2,9 @@
 simulated robot (``pneumarm run``): log in, create a patient, design the 300 mm circle, see it
 rejected where it leaves the patient's range of motion and why, fix it, run it, watch live data
 arrive, press STOP (the button, then Space on a focused button, then Escape on a focused
-select), see the stopped state and the event, and open the session report; at rest the STOP bar is still
-there and stops every robot of the clinic (button, Escape; Space keeps its usual job).
-Screenshots of each screen go to test-artifacts/e2e/."""
+select), see the stopped state and the event, and open the session report; at rest the STOP
+bar is still there and stops every robot of the clinic (button, Escape; Space keeps its usual
+job). Screenshots of each screen go to test-artifacts/e2e/."""
 
 from __future__ import annotations
 

@@ -28,14 +28,14 @@ describe("problem+json mapping", () => {
     expect(stripLocation("query.sort")).toBe("sort");
     expect(stripLocation("body")).toBe("");
     expect(stripLocation("items.0.exercise_id")).toBe("items.0.exercise_id");
-    expect(fieldErrors(problem)).toEqual({ "rom.shoulder_max_deg": "must exceed shoulder_min_deg", body_mass_kg: "at most 250", sort: "unknown sort field" });
+    expect(fieldErrors(problem)).toEqual({ "rom.shoulder_max_deg": "must exceed shoulder_min_deg", body_mass_kg: "Must be at most 250.", sort: "unknown sort field" }); // worded by type
   });
   it("uses `field` with the detail when errors do not name it", () => {
     expect(fieldErrors({ ...problem, errors: [], field: "body.robot_id", detail: "robot of another clinic" })).toEqual({ robot_id: "robot of another clinic" });
   });
   it("lists what a form cannot place", () => {
     const e = new ApiError(422, problem);
-    expect(e.fieldMessage("body_mass_kg")).toBe("at most 250");
+    expect(e.fieldMessage("body_mass_kg")).toBe("Must be at most 250.");
     expect(e.unplaced(["body_mass_kg", "rom.shoulder_max_deg"])).toEqual(["sort: unknown sort field"]);
     expect(e.message).toBe("2 invalid fields");
   });
@@ -86,5 +86,28 @@ describe("requests", () => {
     expect(queryString({ a: "", b: undefined, c: 0 })).toBe("?c=0");
     expect(readCookie("b", "a=1; b=two%20words; c=3")).toBe("two words");
     expect(readCookie("zz", "a=1")).toBeNull();
+  });
+});
+
+describe("problems in the console's language", () => {
+  it("word pydantic field errors by type with their bound, and known problem types", async () => {
+    const { ApiError, fieldText, setProblemLocale } = await import("./problem");
+    expect(fieldText("it", { type: "greater_than_equal", message: "Input should be greater than or equal to 0.5" })).toBe("Deve essere almeno 0,5.");
+    expect(fieldText("it", { type: "string_too_long", message: "String should have at most 200 characters" })).toBe("Troppo lungo: al massimo 200 caratteri.");
+    expect(fieldText("it", { type: "missing", message: "Field required" })).toBe("Obbligatorio.");
+    expect(fieldText("it", { type: "value_error", message: "Value error, the end must follow the start" })).toBe("Value error, the end must follow the start");
+    const e = new ApiError(409, {
+      type: "https://pneumarm.example/problems/robot-offline", title: "Robot Offline", status: 409,
+      detail: "robot offline: cannot arm (no controller is connected for this robot)", field: "robot_id",
+      errors: [{ loc: "body.speed", message: "Input should be less than 100", type: "less_than" }],
+    });
+    setProblemLocale("it");
+    try {
+      expect(e.detail).toBe("Il robot non è collegato: nessun controllore è connesso.");
+      expect(e.fields).toEqual({ speed: "Deve essere minore di 100.", robot_id: "Il robot non è collegato: nessun controllore è connesso." });
+    } finally {
+      setProblemLocale("en");
+    }
+    expect(e.fieldMessage("speed")).toBe("Must be less than 100.");
   });
 });

@@ -5,11 +5,12 @@ import { useI18n } from "../i18n/context";
 import { isMessageKey, type MessageKey } from "../i18n";
 import { bannerAlarms, type Alarm } from "../lib/alarms";
 import { formatTime } from "../lib/units";
+import { eventText, type EventLike } from "../lib/eventText";
 
 const ICON = { high: "!!!", medium: "!!", low: "!", info: "i" } as const;
 
 export function alarmText(t: (k: MessageKey, v?: Record<string, string | number>) => string, a: Alarm): string {
-  if (a.message) return a.message;
+  if (a.message) return eventText(t, { kind: a.code as EventLike["kind"], message: a.message, data: a.data ?? null });
   const key = `alarm.rules.${a.code}`;
   return isMessageKey(key) ? t(key) : t("alarm.rule", { rule: a.code });
 }

@@ -191,8 +191,9 @@ export function ProblemAlert({ error, placed = [] }: { error: unknown; placed?: 
   if (error instanceof ApiError) {
     const key = `error.http.${error.status}`;
     title = isMessageKey(key) ? t(key) : t("error.generic");
-    if (error.problem.detail) lines.push(error.problem.detail);
-    const rest = error.unplaced(placed).filter((m) => m !== error.problem.detail);
+    const detail = error.detail;
+    if (detail) lines.push(detail);
+    const rest = error.unplaced(placed).filter((m) => m !== detail);
     lines.push(...rest);
     if (error.problem.request_id && error.status >= 500) lines.push(t("error.request_id", { id: error.problem.request_id }));
   } else if (error instanceof Error) {

@@ -1,5 +1,6 @@
 import { createContext, useCallback, useContext, useMemo, useState, type ReactNode } from "react";
 import { detectLocale, translate, type Locale, type MessageKey, type Vars } from "./index";
+import { setProblemLocale } from "../api/problem";
 
 const STORAGE_KEY = "pneumarm.locale";
 
@@ -37,6 +38,7 @@ export function I18nProvider({ children, locale: fixed }: { children: ReactNode;
     [locale, setLocale],
   );
   if (typeof document !== "undefined") document.documentElement.lang = locale;
+  setProblemLocale(locale);
   return <I18nContext.Provider value={value}>{children}</I18nContext.Provider>;
 }
 

@@ -11,6 +11,8 @@ export interface Alarm {
   /** Rule or event kind ("tracking_error", "estop", ...). */
   code: string;
   message: string;
+  /** The event's data (what the message means: see lib/eventText), when it came from one. */
+  data?: Record<string, unknown> | null;
   /** ms since epoch. */
   at: number;
   /** Still active on the robot (state alarms), as opposed to a past event. */

@@ -1,7 +1,7 @@
 import { describe, expect, it } from "vitest";
 import type { Violation } from "../api/types";
-import { translate } from "../i18n";
-import { displayValue, explainViolation, groupTimes, groupViolations, pathRuns, violationsPerSample, worstSample } from "./feasibility";
+import { translate, type MessageKey, type Vars } from "../i18n";
+import { displayValue, explainViolation, groupTimes, groupViolations, noteText, pathRuns, violationsPerSample, worstSample } from "./feasibility";
 import { degToRad } from "./units";
 
 const v = (over: Partial<Violation>): Violation => ({
@@ -69,5 +69,17 @@ describe("violations in words", () => {
     expect(displayValue("en", 0.05, "m/s")).toBe("50 mm/s");
     expect(displayValue("en", degToRad(30), "rad/s")).toBe("30.0 deg/s");
     expect(displayValue("en", 12.34, "N m")).toBe("12.3 N·m");
+  });
+});
+
+describe("preview notes", () => {
+  const itT = (k: MessageKey, v?: Vars) => translate("it", k, v);
+  it("word the planner's known notes from their numbers, and keep unknown ones", () => {
+    expect(noteText(itT, "it", "duration lengthened from 3.00 s to 5.25 s to stay within the speed, acceleration and jerk limits")).toBe(
+      "La durata è stata allungata da 3,00 s a 5,25 s per restare nei limiti di velocità, accelerazione e jerk.",
+    );
+    expect(noteText(itT, "it", "checked the first 2 of 40 repetitions (the others repeat them)")).toMatch(/^Controllate le prime 2 di 40/);
+    expect(noteText(itT, "it", "The path turns tightly (radius 4.5 mm); the whole movement is slowed so that the acceleration there stays within its limit.")).toMatch(/raggio 4,5 mm/);
+    expect(noteText(itT, "it", "a brand new note")).toBe("a brand new note");
   });
 });

@@ -186,3 +186,17 @@ export function groupTimes(locale: Locale, violations: readonly Violation[], g: 
   const shown = spans.slice(0, max).join(", ");
   return spans.length > max ? `${shown} ${and(spans.length - max)}` : shown;
 }
+
+/** One of the preview's notes in the therapist's language. The server passes on the planner's
+ * English notes as text; the ones it is known to write are worded from their numbers, any
+ * other note is shown as it came. */
+export function noteText(t: T, locale: Locale, note: string): string {
+  const num = (s: string, d: number) => formatNumber(locale, Number(s), d);
+  let m = /^checked the first (\d+) of (\d+) repetitions/.exec(note);
+  if (m) return t("feas.note.reps_checked", { n: num(m[1] as string, 0), total: num(m[2] as string, 0) });
+  m = /^duration lengthened from ([\d.]+) s to ([\d.]+) s/.exec(note);
+  if (m) return t("feas.note.lengthened", { from: num(m[1] as string, 2), to: num(m[2] as string, 2) });
+  m = /^The path turns tightly \(radius ([\d.]+) (mm|mrad)\)/.exec(note);
+  if (m) return t("feas.note.tight_turn", { radius: `${num(m[1] as string, 1)} ${m[2] as string}` });
+  return note;
+}

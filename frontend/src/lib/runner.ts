@@ -50,8 +50,8 @@ export function armReadiness(opts: {
 }
 
 /** Session events that belong in the alarm banner (past alarms; info notes do not). */
-export function eventAlarm(e: Pick<SessionEvent, "id" | "kind" | "priority" | "message" | "at">): Alarm | null {
+export function eventAlarm(e: Pick<SessionEvent, "id" | "kind" | "priority" | "message" | "at"> & { data?: SessionEvent["data"] }): Alarm | null {
   if (e.priority === "info") return null;
   if (!["alarm", "fault", "limit_hit", "estop", "stop"].includes(e.kind)) return null;
-  return { id: e.id, priority: e.priority, code: e.kind, message: e.message, at: Date.parse(e.at), active: false };
+  return { id: e.id, priority: e.priority, code: e.kind, message: e.message, data: e.data ?? null, at: Date.parse(e.at), active: false };
 }

@@ -9,6 +9,7 @@ import { useLoad } from "../lib/useLoad";
 import { formatClock, formatTime, formatDateTime } from "../lib/units";
 import { ProblemAlert } from "../components/forms";
 import { SessionBadge, StatusBadge } from "../components/RobotBadge";
+import { alarmText } from "../components/AlarmBanner";
 import { rulePriority, sortAlarms, type Alarm } from "../lib/alarms";
 import { isMessageKey, type MessageKey } from "../i18n";
 
@@ -59,7 +60,7 @@ export function Dashboard() {
         signal,
       });
       for (const e of r.items as SessionEvent[]) {
-        out.push({ id: e.id, priority: e.priority, code: e.kind, message: e.message, at: Date.parse(e.at), active: false });
+        out.push({ id: e.id, priority: e.priority, code: e.kind, message: e.message, data: e.data, at: Date.parse(e.at), active: false });
       }
     }
     return sortAlarms(out);
@@ -134,7 +135,7 @@ export function Dashboard() {
             <ul className="alarm-list">
               {alarms.data.map((a) => (
                 <li key={a.id} className={`alarm-item prio-${a.priority}`}>
-                  <strong>{t(`prio.${a.priority}` as MessageKey)}</strong> {formatTime(locale, new Date(a.at).toISOString())} · {a.message}
+                  <strong>{t(`prio.${a.priority}` as MessageKey)}</strong> {formatTime(locale, new Date(a.at).toISOString())} · {alarmText(t, a)}
                 </li>
               ))}
             </ul>

@@ -8,7 +8,7 @@ import { useI18n } from "../i18n/context";
 import type { MessageKey } from "../i18n";
 import { DesignerCanvas } from "../designer/Canvas";
 import { NumInput, ShapeFields } from "../designer/ShapeFields";
-import { explainViolation, groupTimes, groupViolations } from "../lib/feasibility";
+import { explainViolation, groupTimes, groupViolations, noteText } from "../lib/feasibility";
 import { patientName, useLookups } from "../lib/lookups";
 import { navigate, Link } from "../lib/router";
 import { DEFAULT_TIMING, rangeCentre, defaultShape, pathToShape, SHAPE_KINDS, timingFromSpec, toSpec, type Shape, type ShapeKind, type TimingForm } from "../lib/shapes";
@@ -37,7 +37,7 @@ function Feasibility({ preview, error, busy, selected, onSelect }: { preview: Pr
       {specError && (
         <div className="verdict verdict-bad" role="alert">
           <strong>{t("designer.invalid")}</strong>
-          <ul>{Object.values((error as ApiError).fields).concat((error as ApiError).problem.detail ?? []).filter((v, i, a) => a.indexOf(v) === i).map((m, i) => <li key={i}>{m}</li>)}</ul>
+          <ul>{Object.values((error as ApiError).fields).concat((error as ApiError).detail ?? []).filter((v, i, a) => a.indexOf(v) === i).map((m, i) => <li key={i}>{m}</li>)}</ul>
         </div>
       )}
       {error !== null && !specError && <ProblemAlert error={error} />}
@@ -78,7 +78,7 @@ function Feasibility({ preview, error, busy, selected, onSelect }: { preview: Pr
               })}
             </ol>
           )}
-          {preview.notes.length > 0 && <ul className="muted">{preview.notes.map((n, i) => <li key={i}>{n}</li>)}</ul>}
+          {preview.notes.length > 0 && <ul className="muted">{preview.notes.map((n, i) => <li key={i}>{noteText(t, locale, n)}</li>)}</ul>}
           <p className="muted small">{t("designer.checked", { n: preview.samples_checked, hz: formatNumber(locale, preview.check_rate_hz, 0), s: formatSeconds(locale, preview.duration_s) })}</p>
         </>
       )}
@@ -174,7 +174,7 @@ export function Designer({ patientId: initialPatient, exerciseId }: { patientId:
       });
       setViewerNote(r.feasible ? t("designer.viewer_loaded") : t("designer.viewer_loaded_bad", { n: r.violations }));
     } catch (e) {
-      setViewerNote(e instanceof ApiError ? e.message : t("error.generic"));
+      setViewerNote(e instanceof ApiError ? (e.detail ?? e.message) : t("error.generic"));
     }
   };
 

@@ -8,6 +8,7 @@ import { ApiError } from "../api/problem";
 import { useI18n } from "../i18n/context";
 import type { MessageKey } from "../i18n";
 import { patientName, useLookups } from "../lib/lookups";
+import { eventText } from "../lib/eventText";
 import { Link } from "../lib/router";
 import { alignSeries } from "../lib/series";
 import { useLoad } from "../lib/useLoad";
@@ -55,7 +56,7 @@ export function SessionDetail({ id }: { id: string }) {
       await api.post("/api/v1/robots/{robot_id}/viewer/replay", { path: { robot_id: s.robot_id }, body: { session_id: id, speed: Number(speed) as 1 | 2 | 4, autoplay: true } });
       setReplayNote(t("detail.replay_loaded"));
     } catch (e) {
-      setReplayNote(e instanceof ApiError ? e.message : t("error.generic"));
+      setReplayNote(e instanceof ApiError ? (e.detail ?? e.message) : t("error.generic"));
     }
   };
 
@@ -149,7 +150,7 @@ export function SessionDetail({ id }: { id: string }) {
               <span className="ev-time">{formatTime(locale, e.at)}</span>
               <span className="ev-kind">{t(`event.kind.${e.kind}` as MessageKey)}</span>
               {e.priority !== "info" && <span className="ev-prio">{t(`prio.${e.priority}` as MessageKey)}</span>}
-              <span className="ev-msg">{e.message}</span>
+              <span className="ev-msg">{eventText(t, e)}</span>
             </li>
           ))}
         </ol>

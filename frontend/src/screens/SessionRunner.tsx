@@ -14,6 +14,7 @@ import { liveStatus, TelemetryBuffer, useLiveRobot, type LiveMessage } from "../
 import { patientName, useLookups } from "../lib/lookups";
 import { Link, navigate } from "../lib/router";
 import { armReadiness, CHECKLIST, eventAlarm, phaseOf, type CheckItem } from "../lib/runner";
+import { eventText } from "../lib/eventText";
 import { useActiveRobot } from "../lib/session";
 import { useLoad } from "../lib/useLoad";
 import { formatAngle, formatClock, formatDuration, formatNumber, radToDeg, formatTime } from "../lib/units";
@@ -83,7 +84,7 @@ function EventLog({ events }: { events: SessionEvent[] }) {
               <span className="ev-time">{formatTime(locale, e.at)}</span>
               <span className="ev-kind">{t(`event.kind.${e.kind}` as MessageKey)}</span>
               {e.priority !== "info" && <span className="ev-prio">{t(`prio.${e.priority}` as MessageKey)}</span>}
-              <span className="ev-msg">{e.message}</span>
+              <span className="ev-msg">{eventText(t, e)}</span>
             </li>
           ))}
         </ol>
