@@ -25,7 +25,7 @@ __all__ = [
     "Mode",
 ]
 
-Mode = Literal["passive", "active-constrained", "active-assistive"]
+Mode = Literal["passive", "active-constrained", "active-assistive", "rom-assessment"]
 ControllerName = Literal["paper-fuzzy", "fuzzy-pd", "pid", "gpc"]
 
 

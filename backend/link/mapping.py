@@ -70,13 +70,15 @@ def _robot_status(state: str | None) -> str:
     return "idle"
 
 
-def robot_online(database: Database, robot: RobotRef) -> None:
+def robot_online(database: Database, robot: RobotRef, software_version: str | None = None) -> None:
     with database.writer() as db:
         r = repo.robot_by_id(db, robot.id, for_update=True)
         if r is not None:
             if r.status != "maintenance":
                 r.status = "idle"
             r.last_seen_at = utcnow()
+            if software_version is not None:  # Hello.software_version (the FHIR Device's)
+                r.reported_software_version = software_version[:64]
         db.commit()
 
 

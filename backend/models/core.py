@@ -71,6 +71,8 @@ class Robot(UUIDPk, Timestamps, TenantMixin, Base):
     config_version: Mapped[str] = mapped_column(String(100), default="pneumarm-2022")
     # Hello.robot_config_version of the last link attempt (accepted or refused)
     reported_config_version: Mapped[str | None] = mapped_column(String(100), default=None)
+    # Hello.software_version of the last accepted link (the controller's software; FHIR Device)
+    reported_software_version: Mapped[str | None] = mapped_column(String(64), default=None)
     calibration: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     status: Mapped[str] = mapped_column(String(20), default="offline")
     token_hash: Mapped[str | None] = mapped_column(String(64), default=None)

@@ -14,7 +14,10 @@ Flow:
    CPU work (:func:`run_job`: decode + :func:`~backend.reports.analysis.analyse_block`) in a
    single worker thread, then stores the result under the analysis version in one short write
    transaction (``independent_session``: the SQLite write turn), which also queues
-   ``report.ready`` for the clinic's webhooks. A full queue drops the session (logged): the
+   ``report.ready`` for the clinic's webhooks. A ROM-assessment session (exercise mode
+   ``rom-assessment``) also gets its envelope recorded as a PROPOSED assessment
+   (``interop.propose_rom``; the patient's ROM changes only on the therapist's
+   ``apply-rom``). A full queue drops the session (logged): the
    report computes it on demand.
 3. Reports read stored analyses; the sessions still missing one (never analysed, a new
    :data:`~backend.reports.analysis.ANALYSIS_VERSION`, telemetry received since) are computed
@@ -266,17 +269,20 @@ def analyse_and_store(database: Any, clinic_id: uuid.UUID, session_id: uuid.UUID
     """Analyse a finished session and store it if its stored analysis is missing or stale;
     True if stored. Reads in a reader session, computes with no transaction open, writes in
     one short write transaction."""
-    from backend.reports import service
+    from backend.core.db import independent_session
+    from backend.reports import interop, service
 
     with database.reader() as db:
         job = service.prepare_job(db, clinic_id, session_id)
-    if job is None:
+        rom = interop.needs_rom_proposal(db, clinic_id, session_id)
+    if job is None and not rom:
         return False
-    result = run_job(job)
-    from backend.core.db import independent_session
-
+    result = run_job(job) if job is not None else None
     with independent_session(database) as w:
-        return service.store_result(w, job, result)
+        stored = job is not None and result is not None and service.store_result(w, job, result)
+        if rom:  # a ROM-assessment session: its envelope, proposed for the therapist to confirm
+            interop.propose_rom(w, clinic_id, session_id)
+        return stored
 
 
 # --------------------------------------------------------------------------- registry, ORM hooks

@@ -27,7 +27,7 @@ __all__ = [
 
 CODE_SYSTEM_URL = "https://pneumarm.org/fhir/CodeSystem/pneumarm-metrics"
 CODE_SYSTEM_NAME = "PneumarmRobotMetrics"
-CODE_SYSTEM_VERSION = "1.0.0"
+CODE_SYSTEM_VERSION = "1.1.0"  # 1.1.0: mode-rom-assessment
 
 Kind = Literal["angle", "length", "speed", "time", "count", "ratio"]
 

@@ -2,10 +2,12 @@
 CodeSystem of robot metrics.
 
 :func:`build_bundle` makes a ``collection`` Bundle: Patient, a Device per robot used (serial,
-software and configuration versions), an Encounter and a Procedure per started session, an
-Observation of robot metrics per analysed session (components, local codes), range-of-motion
-Observations (SNOMED 364564000, bodySite + laterality, method robot-measured, UCUM deg) per
-session and per robot-measured assessment, and a QuestionnaireResponse per FMA-UE assessment.
+the controller software version the robot reported in its hello, and its configuration
+version; the console's own release is the Bundle's ``meta.source``), an Encounter and a
+Procedure per started session, an Observation of robot metrics per analysed session
+(components, local codes), range-of-motion Observations (SNOMED 364564000, bodySite +
+laterality, method robot-measured, UCUM deg) per session and per robot-measured assessment,
+and a QuestionnaireResponse per FMA-UE assessment.
 
 ``fhir.resources`` checks structure and types only (it accepts ``Observation(status="bogus")``,
 clinical.md section 5), so :func:`check_bundle` adds our own rules: required codes, statuses
@@ -68,6 +70,9 @@ EXTRA_CONCEPTS: tuple[tuple[str, str, str], ...] = (
      "The patient moves; the robot keeps the arm in a tunnel around the path."),
     ("mode-active-assistive", "Robot therapy, active-assistive",
      "The patient moves; the robot assists when progress stalls or lags."),
+    ("mode-rom-assessment", "Robot ROM assessment",
+     "The patient moves freely; the robot follows with minimal stiffness and records the "
+     "range of motion reached."),
 )
 _LOCAL_CODES = {m.code for m in METRICS} | {c for c, _, _ in EXTRA_CONCEPTS}
 
@@ -159,6 +164,28 @@ def _rom_obs(rid: str, patient_ref: dict[str, str], side: str, joint: str, lo: f
     }
 
 
+#: Device.version types: the robot controller's software (as the robot reports it in its
+#: hello) and the robot configuration (the one it reported, else the one the console expects)
+FIRMWARE, CONFIGURATION = "firmware", "configuration"
+UNREPORTED = "not reported"
+
+
+def device_versions(robot: Any) -> list[dict[str, Any]]:
+    """The Device.version entries of a robot: its controller software as last reported in
+    its hello (``robots.reported_software_version``; "not reported" if it never linked since
+    the version was recorded) and its configuration. The console's release is NOT a device
+    version (it is the Bundle's ``meta.source``)."""
+    fw = getattr(robot, "reported_software_version", None) or UNREPORTED
+    cfg = getattr(robot, "reported_config_version", None) or robot.config_version
+    return [{"type": {"text": FIRMWARE}, "value": str(fw)},
+            {"type": {"text": CONFIGURATION}, "value": str(cfg)}]
+
+
+def release_uri(software_version: str) -> str:
+    """``urn:pneumarm:release:<version>`` of the console software that made the bundle."""
+    return "urn:pneumarm:release:" + software_version.removeprefix("pneumarm ").replace(" ", "-")
+
+
 def build_bundle(patient: Any, sessions: Sequence[FhirSession], assessments: Sequence[Any],
                  software_version: str, now: dt.datetime | None = None) -> dict[str, Any]:
     """The Bundle as a JSON dict (see the module doc); nothing is validated here."""
@@ -181,15 +208,13 @@ def build_bundle(patient: Any, sessions: Sequence[FhirSession], assessments: Seq
         r = fs.robot
         if r is None or r.id in devices:
             continue
-        sw = str((r.calibration or {}).get("software_version") or software_version)
         devices[r.id] = add({
             "resourceType": "Device", "id": _id("Device", r.id), "status": "active",
             "identifier": [{"system": "urn:pneumarm:robot-id", "value": str(r.id)}],
             "manufacturer": "Pneumarm (open hardware)", "serialNumber": r.serial,
             "deviceName": [{"name": r.name or r.serial, "type": "user-friendly-name"}],
             "type": {"text": "2-DOF pneumatic-muscle upper-limb rehabilitation robot"},
-            "version": [{"type": {"text": "software"}, "value": sw},
-                        {"type": {"text": "configuration"}, "value": r.config_version}],
+            "version": device_versions(r),
         })
     for fs in sessions:
         s, v = fs.session, fs.version
@@ -258,6 +283,7 @@ def build_bundle(patient: Any, sessions: Sequence[FhirSession], assessments: Seq
                  "questionnaire": FMA_QUESTIONNAIRE, "status": "completed", "subject": pat,
                  "authored": _iso(a.assessed_at), "item": items})
     return {"resourceType": "Bundle", "id": _id("Bundle", f"{patient.id}/{_iso(now)}"),
+            "meta": {"source": release_uri(software_version)},
             "type": "collection", "timestamp": _iso(now or dt.datetime.now(dt.UTC)),
             "entry": entries}
 
@@ -305,9 +331,16 @@ def check_bundle(bundle: dict[str, Any]) -> list[str]:
                 problems.append(f"{where} {key}: reference {ref} does not resolve in the bundle")
         if kind == "Patient" and not r.get("identifier"):
             problems.append(f"{where} identifier: required")
-        if kind == "Device" and not (r.get("serialNumber") and any(
-                (v.get("type") or {}).get("text") == "software" for v in r.get("version") or [])):
-            problems.append(f"{where}: serialNumber and a software version are required")
+        if kind == "Device":
+            vers = {(v.get("type") or {}).get("text"): v.get("value")
+                    for v in r.get("version") or []}
+            if not (r.get("serialNumber") and vers.get(FIRMWARE) and vers.get(CONFIGURATION)):
+                problems.append(f"{where}: serialNumber, a firmware and a configuration "
+                                "version are required")
+            release = ((bundle.get("meta") or {}).get("source") or "").rsplit(":", 1)[-1]
+            if release and release in {str(v) for v in vers.values()}:
+                problems.append(f"{where} version: the console's release {release!r} is not "
+                                "the device's version")
         if kind == "Encounter" and not r.get("class"):
             problems.append(f"{where} class: required")
         if kind == "Procedure":

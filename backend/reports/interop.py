@@ -18,7 +18,7 @@ from backend.core.errors import ConflictError, ProblemError, ValidationProblem
 from backend.core.pagination import PageParams, SortSpec
 from backend.core.security import Principal
 from backend.models.base import utcnow
-from backend.models.clinical import Assessment
+from backend.models.clinical import Assessment, TherapySession
 from backend.models.reports import WebhookDelivery, WebhookEndpoint
 from backend.reports.fhir import FhirExportError, FhirSession, build_bundle, validated_bundle
 from backend.reports.repository import DeliveryRepository, EndpointRepository, ReportRepository
@@ -78,16 +78,11 @@ def fhir_export(db: Session, principal: Principal, patient_id: uuid.UUID, reques
     return out
 
 
-def rom_assessment(db: Session, principal: Principal, session_id: uuid.UUID, notes: str,
-                   request: Request | None) -> tuple[Assessment, RomEnvelope]:
-    """Record the ROM envelope of a session as an assessment, NOT applied to the patient (that
-    needs ``POST /assessments/{id}/apply-rom``)."""
-    from backend.sessions.repository import SessionRepository
+ROM_MODE = "rom-assessment"
+ROM_NOTES = "Robot ROM assessment (envelope of the running state)"
 
-    cid = principal.clinic_id
-    s = SessionRepository(db, cid).get_or_404(session_id)
-    if s.started_at is None:
-        raise ConflictError("the session has not started: no movement to measure", field="status")
+
+def _rom_of(db: Session, cid: uuid.UUID, s: Any) -> tuple[dict[str, float], RomEnvelope]:
     env = rom_envelope(load_block(db, cid, s.id, ["state", "q_shoulder", "q_elbow"]))
     if env is None:
         raise ConflictError("the session has too few measured joint angles in the running "
@@ -100,14 +95,86 @@ def rom_assessment(db: Session, principal: Principal, session_id: uuid.UUID, not
     if rom["shoulder_max"] <= rom["shoulder_min"] or rom["elbow_max"] <= rom["elbow_min"]:
         raise ConflictError("the measured range is empty inside the machine limits",
                             field="telemetry")
+    return rom, env
+
+
+def _proposal(db: Session, cid: uuid.UUID, session_id: uuid.UUID) -> Assessment | None:
+    """The robot ROM proposal already recorded from this session (not yet applied)."""
+    from sqlalchemy import select
+
+    return db.scalars(select(Assessment).where(
+        Assessment.clinic_id == cid, Assessment.session_id == session_id,
+        Assessment.rom.is_not(None), Assessment.rom_applied_at.is_(None),
+    ).order_by(Assessment.assessed_at.desc()).limit(1)).first()
+
+
+def _session_mode(db: Session, cid: uuid.UUID, s: Any) -> str | None:
+    v = ReportRepository(db, cid).versions([s.exercise_version_id]).get(s.exercise_version_id)
+    return v.mode if v is not None else None
+
+
+def rom_assessment(db: Session, principal: Principal, session_id: uuid.UUID, notes: str,
+                   request: Request | None) -> tuple[Assessment, RomEnvelope]:
+    """Record the ROM envelope of a ROM-assessment session (exercise mode ``rom-assessment``:
+    the patient moved in the robot's low-stiffness mode) as an assessment, NOT applied to the
+    patient (that needs ``POST /assessments/{id}/apply-rom``). The proposal made when the
+    session ended (:func:`propose_rom`) is returned instead of a second one."""
+    from backend.sessions.repository import SessionRepository
+
+    cid = principal.clinic_id
+    s = SessionRepository(db, cid).get_or_404(session_id)
+    if s.started_at is None:
+        raise ConflictError("the session has not started: no movement to measure", field="status")
+    mode = _session_mode(db, cid, s)
+    if mode != ROM_MODE:
+        raise ConflictError(f"the session's exercise mode is {mode!r}: a ROM assessment needs "
+                            f"a {ROM_MODE!r} session (the robot follows the patient with minimal "
+                            "stiffness)", field="mode")
+    rom, env = _rom_of(db, cid, s)
+    a = _proposal(db, cid, s.id)
+    if a is not None:
+        if notes:
+            a.notes = notes
+        return a, env
     a = Assessment(patient_id=s.patient_id, session_id=s.id,
                    assessor_id=principal.id if principal.kind == "user" else None,
-                   assessed_at=s.ended_at or utcnow(), rom=rom,
-                   notes=notes or "Robot ROM assessment (envelope of the running state)")
+                   assessed_at=s.ended_at or utcnow(), rom=rom, notes=notes or ROM_NOTES)
     AssessmentRepository(db, cid).add(a)
     record(db, principal, "assessment.create", "assessment", a.id, request,
            {"patient_id": str(s.patient_id), "from_session": str(s.id), "kind": "robot-rom"})
     return a, env
+
+
+def needs_rom_proposal(db: Session, clinic_id: uuid.UUID, session_id: uuid.UUID) -> bool:
+    """A finished ROM-assessment session without a proposal yet."""
+    s = db.get(TherapySession, session_id)
+    return (s is not None and s.clinic_id == clinic_id and s.started_at is not None
+            and s.status in ("completed", "stopped")
+            and _session_mode(db, clinic_id, s) == ROM_MODE
+            and _proposal(db, clinic_id, s.id) is None)
+
+
+def propose_rom(db: Session, clinic_id: uuid.UUID, session_id: uuid.UUID) -> Assessment | None:
+    """When a ROM-assessment session ends (the background analysis queue): record its envelope
+    as a proposed assessment for the therapist to confirm; None if the session is of another
+    mode, already has a proposal, or has too little telemetry. Never applies it."""
+    s = db.get(TherapySession, session_id)
+    if s is None or s.clinic_id != clinic_id or s.started_at is None:
+        return None
+    if _session_mode(db, clinic_id, s) != ROM_MODE or _proposal(db, clinic_id, s.id) is not None:
+        return None
+    try:
+        rom, _ = _rom_of(db, clinic_id, s)
+    except ConflictError:
+        return None
+    a = Assessment(patient_id=s.patient_id, session_id=s.id, assessor_id=None,
+                   assessed_at=s.ended_at or utcnow(), rom=rom,
+                   notes=ROM_NOTES + ", proposed when the session ended")
+    AssessmentRepository(db, clinic_id).add(a)
+    record(db, None, "assessment.create", "assessment", a.id, None,
+           {"patient_id": str(s.patient_id), "from_session": str(s.id), "kind": "robot-rom"},
+           clinic_id=clinic_id, actor_type="system", actor_label="ROM assessment")
+    return a
 
 
 # --------------------------------------------------------------------------- webhooks

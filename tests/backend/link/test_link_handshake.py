@@ -21,6 +21,13 @@ def test_handshake_ok_marks_online_and_then_offline(lw: Any) -> None:
     assert isinstance(f.welcome, Welcome)
     assert f.welcome.heartbeat_interval_s == pytest.approx(0.1)
     assert lw.robot_status(r) == "idle"
+    import uuid
+
+    from backend.models import Robot
+
+    with lw.app.state.db.reader() as s:  # the hello's software version (the FHIR Device's)
+        row = s.get(Robot, uuid.UUID(r.id))
+        assert row is not None and row.reported_software_version == "fake-0"
     # by serial too
     f.close()
     wait_until(lambda: lw.robot_status(r) == "offline", what="offline after close")

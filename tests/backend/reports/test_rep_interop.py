@@ -31,8 +31,17 @@ def _by_type(bundle: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
 
 
 def test_fhir_bundle_content_and_checks(app: FastAPI, world: Any, clients: Any) -> None:
+    import uuid
+
+    from backend.models import Robot
+
     c = clients.a_therapist
     sc = scenario(app, c, world.a.id, family_name="Fhirfamily", affected_side="left")
+    with app.state.db.writer() as s:  # what the robot's hello reported (backend.link)
+        robot = s.get(Robot, uuid.UUID(sc.robot_id))
+        assert robot is not None
+        robot.reported_software_version = "controller-7.3.1"
+        s.commit()
     for k in range(2):
         run_session(app, c, sc, world.a.id, seconds=12.0, seed=20 + k)
     ok(c.post("/api/v1/assessments", json={
@@ -47,7 +56,21 @@ def test_fhir_bundle_content_and_checks(app: FastAPI, world: Any, clients: Any) 
     assert len(res["Patient"]) == 1 and res["Patient"][0]["name"][0]["family"] == "Fhirfamily"
     (dev,) = res["Device"]
     assert dev["serialNumber"].startswith("PA-")
-    assert {v["type"]["text"] for v in dev["version"]} == {"software", "configuration"}
+    # the device's versions are the robot's (its controller software, its configuration),
+    # never the console's release, which is the bundle's source
+    vers = {v["type"]["text"]: v["value"] for v in dev["version"]}
+    assert vers == {"firmware": "controller-7.3.1", "configuration": "pneumarm-2022"}, vers
+    from importlib.metadata import version
+
+    assert b["meta"]["source"] == f"urn:pneumarm:release:{version('pneumarm')}"
+    assert version("pneumarm") not in vers.values()
+    broken = copy.deepcopy(b)
+    for e in broken["entry"]:
+        if e["resource"]["resourceType"] == "Device":
+            e["resource"]["version"] = [{"type": {"text": "software"},
+                                         "value": version("pneumarm")}]
+    assert any("firmware" in p for p in check_bundle(broken))
+    assert any("release" in p for p in check_bundle(broken))
     assert len(res["Encounter"]) == 2 and {e["status"] for e in res["Encounter"]} == {"finished"}
     procs = res["Procedure"]
     assert len(procs) == 2 and all(p["status"] == "completed" for p in procs)
@@ -170,7 +193,12 @@ def test_telemetry_csv_and_parquet_exports(app: FastAPI, world: Any, clients: An
 def test_rom_assessment_needs_explicit_confirmation(app: FastAPI, world: Any,
                                                    clients: Any) -> None:
     c = clients.a_therapist
-    sc = scenario(app, c, world.a.id, mode="active-constrained")
+    # only a ROM-assessment session (the robot's low-stiffness mode) measures a ROM
+    other = scenario(app, c, world.a.id, mode="active-constrained")
+    osid = run_session(app, c, other, world.a.id, seconds=6.0, seed=41)
+    r409 = c.post(f"/api/v1/sessions/{osid}/rom-assessment", json={})
+    assert r409.status_code == 409 and r409.json()["field"] == "mode", r409.text
+    sc = scenario(app, c, world.a.id, mode="rom-assessment")
     sid = run_session(app, c, sc, world.a.id, seconds=15.0, seed=40)
     before = ok(c.get(f"/api/v1/patients/{sc.patient['id']}"))["rom"]
     r = ok(c.post(f"/api/v1/sessions/{sid}/rom-assessment", json={"notes": "low stiffness"}), 201)

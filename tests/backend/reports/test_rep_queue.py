@@ -1,6 +1,7 @@
 """Session analyses computed in the background when a session ends (completed, stopped), stored
-under the analysis version before any report asks; a rolled-back ending queues nothing; the
-parallel fallback gives the same results as the inline computation."""
+under the analysis version before any report asks; a rolled-back ending queues nothing; a
+ROM-assessment session's envelope is proposed (never applied) when it ends; the parallel
+fallback gives the same results as the inline computation."""
 
 from __future__ import annotations
 
@@ -76,6 +77,35 @@ def test_sessions_are_analysed_in_the_background_when_they_end(
         time.sleep(0.3)  # a queued analysis of the rolled-back ending would have run by now
         assert _rows(app, running) == []
     assert app.state.analysis_queue.loop is not None
+
+
+def test_a_rom_assessment_session_proposes_its_envelope_when_it_ends(
+    app: FastAPI, world: Any, clients: Any
+) -> None:
+    from backend.models.clinical import Assessment
+
+    c = clients.a_therapist
+    with TestClient(app):
+        sc = scenario(app, c, world.a.id, mode="rom-assessment")
+        before = ok(c.get(f"/api/v1/patients/{sc.patient['id']}"))["rom"]
+        sid = run_session(app, c, sc, world.a.id, seconds=12.0, seed=7)
+        deadline = time.monotonic() + 60.0
+        while True:
+            with app.state.db.reader() as s:
+                props = list(s.scalars(select(Assessment).where(
+                    Assessment.session_id == uuid.UUID(sid))))
+            if props or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+        assert len(props) == 1 and props[0].rom_applied_at is None and props[0].rom
+        assert props[0].assessor_id is None  # proposed by the system, for the therapist
+        # the patient is unchanged until the therapist confirms
+        assert ok(c.get(f"/api/v1/patients/{sc.patient['id']}"))["rom"] == before
+        # asking for the assessment returns that proposal, not a second one
+        r = ok(c.post(f"/api/v1/sessions/{sid}/rom-assessment", json={}), 201)
+        assert r["assessment"]["id"] == str(props[0].id) and r["applied"] is False
+        ok(c.post(f"/api/v1/assessments/{props[0].id}/apply-rom", json={"confirm": True}))
+        assert ok(c.get(f"/api/v1/patients/{sc.patient['id']}"))["rom"] != before
 
 
 def test_parallel_fallback_equals_inline() -> None:
