@@ -376,7 +376,7 @@ async def serve_robot(link: LinkService, ws: WebSocket) -> None:
         conn.close_soon(4000, "replaced by a newer link of the same robot")
 
     lease = await link.bus.hold_robot(conn.key, conn.handle, _taken_over)
-    await link.run_db(mapping.robot_online, link.database, robot)
+    await link.run_db(mapping.robot_online, link.database, robot, hello.software_version)
     await lk.publish({"type": "link", "robot_id": str(robot.id), "online": True})
     log.info(
         "robot %s online (protocol v%d, %s)",
