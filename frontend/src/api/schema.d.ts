@@ -1816,7 +1816,7 @@ export interface components {
              * @default passive
              * @enum {string}
              */
-            mode?: "passive" | "active-constrained" | "active-assistive";
+            mode?: "passive" | "active-constrained" | "active-assistive" | "rom-assessment";
             /** Name */
             name: string;
             spec: components["schemas"]["ExerciseSpec"];
@@ -1890,7 +1890,7 @@ export interface components {
             /** Description */
             description?: string | null;
             /** Mode */
-            mode?: ("passive" | "active-constrained" | "active-assistive") | null;
+            mode?: ("passive" | "active-constrained" | "active-assistive" | "rom-assessment") | null;
             /** Name */
             name?: string | null;
             spec?: components["schemas"]["ExerciseSpec"] | null;
@@ -1923,7 +1923,7 @@ export interface components {
              * Mode
              * @enum {string}
              */
-            mode: "passive" | "active-constrained" | "active-assistive";
+            mode: "passive" | "active-constrained" | "active-assistive" | "rom-assessment";
             /** Name */
             name: string;
             spec: components["schemas"]["ExerciseSpec"];
@@ -3008,6 +3008,7 @@ export interface components {
         RobotCreate: {
             /**
              * Config Version
+             * @description The robot file's config_version its controller reports in its hello
              * @default pneumarm-2022
              */
             config_version?: string;
@@ -4917,7 +4918,7 @@ export interface operations {
             query?: {
                 /** @description Search in the name */
                 q?: string | null;
-                mode?: ("passive" | "active-constrained" | "active-assistive") | null;
+                mode?: ("passive" | "active-constrained" | "active-assistive" | "rom-assessment") | null;
                 controller?: ("paper-fuzzy" | "fuzzy-pd" | "pid" | "gpc") | null;
                 include_archived?: boolean;
                 /** @description Page size (max 200) */

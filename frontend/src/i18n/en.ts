@@ -303,6 +303,8 @@ export const en = {
   "mode.passive.hint": "The robot moves the arm; the patient relaxes.",
   "mode.active-constrained.hint": "The patient moves; the robot keeps the hand in a tunnel around the path.",
   "mode.active-assistive.hint": "The patient moves; the robot helps when the patient falls behind.",
+  "mode.rom-assessment": "Range-of-motion assessment",
+  "mode.rom-assessment.hint": "The patient moves freely; the robot records how far each joint goes.",
   "controller.paper-fuzzy": "Fuzzy (as in the paper)",
   "controller.fuzzy-pd": "Fuzzy PD (improved)",
   "controller.pid": "PID",

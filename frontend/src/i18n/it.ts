@@ -304,6 +304,8 @@ export const it: Record<MessageKey, string> = {
   "mode.passive.hint": "Il robot muove il braccio; il paziente resta rilassato.",
   "mode.active-constrained.hint": "Il paziente si muove; il robot tiene la mano in un tunnel attorno al percorso.",
   "mode.active-assistive.hint": "Il paziente si muove; il robot aiuta quando il paziente resta indietro.",
+  "mode.rom-assessment": "Valutazione del range di movimento",
+  "mode.rom-assessment.hint": "Il paziente si muove liberamente; il robot registra fin dove arriva ogni articolazione.",
   "controller.paper-fuzzy": "Fuzzy (come nell'articolo)",
   "controller.fuzzy-pd": "Fuzzy PD (migliorato)",
   "controller.pid": "PID",
