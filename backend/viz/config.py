@@ -44,5 +44,8 @@ class VizSettings(BaseSettings):
     # backlog in the console process
     viewer_queue_frames: int = Field(default=180, ge=8)
     viewer_queue_bytes: int = Field(default=32 * 1024 * 1024, ge=1024 * 1024)
+    # pay the view's first-use costs (a throwaway viser server, scene, viewer, feed tick) once
+    # per process at start-up, before any robot link connects (PNEUMARM_VIZ_PREWARM)
+    prewarm: bool = True
     # playback ticks (ghost arm) per second while playing
     playback_hz: float = Field(default=30.0, gt=0, le=60)

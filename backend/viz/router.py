@@ -10,12 +10,14 @@
 - ``PUT .../viewer/patient``: draw a patient's arm and ROM (``null``: the session's patient).
 
 Logged-in users of the robot's clinic only (cookie + CSRF on unsafe methods; API keys 403).
-The router's lifespan starts the hub's own loop thread (with the idle reaper) and stops every
-viser server at shutdown.
+The router's lifespan pays the view's first-use costs once per process before the app serves
+(:func:`backend.viz.server.prewarm`), starts the hub's own loop thread (with the idle reaper)
+and stops every viser server at shutdown.
 """
 
 from __future__ import annotations
 
+import asyncio
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -33,7 +35,7 @@ from backend.viz.data import patient_arm, robot_ref
 from backend.viz.playback import PlaybackError
 from backend.viz.preview import run_preview
 from backend.viz.replay import load_replay
-from backend.viz.server import RobotViz, get_viz
+from backend.viz.server import RobotViz, get_viz, prewarm
 
 __all__ = ["router"]
 
@@ -41,6 +43,8 @@ __all__ = ["router"]
 @asynccontextmanager
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     hub = get_viz(app)
+    if hub.s.prewarm:  # before the app serves: no robot link is connected yet
+        await asyncio.to_thread(prewarm, hub.s)
     hub.start()  # the hub's own loop thread (not this loop, which serves the robot links)
     try:
         yield

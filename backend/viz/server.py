@@ -32,6 +32,7 @@ from collections.abc import Coroutine
 from typing import Any, TypeVar
 
 import viser
+from websockets.typing import Subprotocol
 
 from backend.core.db import Database
 from backend.core.errors import ServiceUnavailableError
@@ -43,11 +44,65 @@ from backend.viz.playback import Player
 from backend.viz.scene import ArmScene, PatientArm
 from controller.model import units
 
-__all__ = ["RobotViz", "VizHub", "get_viz"]
+__all__ = ["RobotViz", "VizHub", "get_viz", "prewarm"]
 
 log = logging.getLogger("pneumarm.viz")
 T = TypeVar("T")
 STATUS_TIMEOUT_S = 2.0
+
+
+_WARM = threading.Lock()
+_warmed = False
+
+
+def prewarm(settings: VizSettings) -> float | None:
+    """Pay the 3D view's one-off first-use costs once per process, at start-up, before any
+    robot link is connected (the router's lifespan), instead of on the first viewer during a
+    session: lazy imports and caches behind the first viser server (31 ms against 3 ms for the
+    next one, measured alone), scene build, viewer connection and feed tick. Best effort (a
+    failure is logged); returns the seconds spent, None when already done."""
+    global _warmed
+    with _WARM:
+        if _warmed:
+            return None
+        _warmed = True
+        t0 = time.perf_counter()
+        try:
+            _warm_up(settings)
+        except Exception as exc:  # the view still works, only colder
+            log.warning("viz: warm-up failed: %s", exc)
+        return time.perf_counter() - t0
+
+
+def _warm_up(settings: VizSettings) -> None:
+    from websockets.sync.client import connect as sync_connect
+
+    from backend.viz.wire import camera_message, encode_client_message, live_telemetry
+    from controller.model.params import DEFAULT_ROBOT_FILE
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        scene = ArmScene(server, robot_model(DEFAULT_ROBOT_FILE.stem), title="warm-up")
+        scene.build(units.deg(settings.workspace_step_deg))
+        with server.gui.add_folder("warm-up", expand_by_default=False):
+            server.gui.add_checkbox("warm-up", initial_value=True)
+        feed = LiveFeed(scene, settings)
+        msg = live_telemetry("warm-up", "warm-up", [0, 1], [0.0, 0.02], [(0.1, 0.2), (0.2, 0.3)])
+        with sync_connect(
+            f"ws://127.0.0.1:{server.get_port()}/",
+            subprotocols=[Subprotocol(f"viser-v{viser.__version__}")],
+            max_size=None,
+            compression=None,
+            open_timeout=5,
+        ) as ws:
+            ws.send(encode_client_message(camera_message()))
+            ws.recv(timeout=5)
+            now = time.monotonic()
+            feed.handle(msg, now)
+            feed.tick(now)
+            ws.recv(timeout=5)
+    finally:
+        server.stop()
 
 
 class RobotViz:
@@ -205,7 +260,8 @@ class VizHub:
     # --- loops ------------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Start the hub's loop thread and its idle reaper (the router's lifespan)."""
+        """Start the hub's loop thread and its idle reaper (the router's lifespan; call
+        :func:`prewarm` before it)."""
         loop = self._hub_loop()
         with self._guard:
             if self._reaper is None or self._reaper.done():
