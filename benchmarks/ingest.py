@@ -8,7 +8,7 @@ Path measured: msgpack frame -> ``controller.protocol.decode`` -> ``backend.link
 telemetry in batches of :data:`BATCH` samples as fast as the path accepts them; the clock runs
 from the first frame to the last ack. The samples are :func:`backend.telemetry.synthetic
 .synthetic_session` (realistic noise: 14-bit angles, pressure transducer noise, loop jitter)
-narrowed to float32 like the wire.
+in the wire's dtypes (``t`` float64, the other channels float32; protocol v2).
 
 Metrics: ``samples_per_s``; ``bytes_per_sample`` = stored chunk bytes / stored samples (the
 encoded blobs plus their plotting summaries; ``db_bytes_per_sample`` adds SQLite's pages,
@@ -92,7 +92,7 @@ def _setup(url: str, robots: int) -> tuple[Any, list[tuple[Any, uuid.UUID]]]:
 
 def _frames(session_id: uuid.UUID, seconds: float, seed: int) -> tuple[list[bytes], int]:
     from backend.telemetry.synthetic import synthetic_session
-    from controller.protocol import TELEMETRY_CHANNELS, TelemetryBatch, encode
+    from controller.protocol import TELEMETRY_CHANNELS, TELEMETRY_DTYPES, TelemetryBatch, encode
 
     block = synthetic_session(seconds, RATE, seed=seed)
     cols = {"t": block.t, **block.values}
@@ -100,7 +100,7 @@ def _frames(session_id: uuid.UUID, seconds: float, seed: int) -> tuple[list[byte
     for k in range(0, block.n, BATCH):
         n = min(BATCH, block.n - k)
         ch = {
-            name: np.ascontiguousarray(cols[name][k : k + n], dtype="<f4").tobytes()
+            name: np.ascontiguousarray(cols[name][k : k + n], TELEMETRY_DTYPES[name]).tobytes()
             for name in TELEMETRY_CHANNELS
         }
         frames.append(

@@ -6,8 +6,10 @@ Handshake (refusals send an ``ErrorMsg`` with the reason, then close with the co
    token; the protocol carries no credentials) -> else ``unauthenticated``, close 4401;
 2. the first message, within ``hello_timeout_s``, must be a binary ``Hello`` -> else 4400;
    ``check_compatible`` -> ``incompatible``, close 4426; ``Hello.robot_id`` must name the
-   token's robot (its UUID or its serial) -> else ``unauthenticated``, close 4403; the robot's
-   config version must equal the console's record -> else ``rejected``, close 4409;
+   token's robot (its UUID or its serial) -> else ``unauthenticated``, close 4403; the config
+   version the robot reports (its robot file's ``config_version``, e.g. ``pneumarm-2022``) is
+   stored on its row (``reported_config_version``) and must equal the record's
+   ``config_version`` -> else ``rejected`` naming both, close 4409;
 3. ``Welcome`` with the heartbeat interval and timeout; the robot is online.
 
 Then every frame is validated: binary only, at most ``max_frame_bytes``, decoded by
@@ -43,6 +45,7 @@ from backend.link.ingest import Ingestor
 from backend.link.mapping import RobotRef
 from controller.protocol import (
     PROTOCOL_VERSION,
+    TELEMETRY_DTYPES,
     Ack,
     ErrorMsg,
     Event,
@@ -245,7 +248,7 @@ class _Link:
 
     async def _live_telemetry(self, b: TelemetryBatch) -> None:
         """Decimate to ``live_rate_hz`` and fan out (NaN -> None, JSON-friendly)."""
-        t = np.frombuffer(b.channels["t"], dtype="<f4").astype(np.float64)
+        t = np.frombuffer(b.channels["t"], dtype=TELEMETRY_DTYPES["t"]).astype(np.float64)
         period = 1.0 / self.s.live_rate_hz
         if self._live_next_t > float(t[-1]) + 10.0:  # a new session restarts its clock
             self._live_next_t = -1.0
@@ -330,15 +333,35 @@ async def _handshake(link: LinkService, ws: WebSocket) -> tuple[RobotRef, Hello]
             f"this token belongs to robot {robot.serial} ({robot.id}), not {hello.robot_id!r}",
             4403,
         )
-    want = robot.config_version
-    if want and hello.robot_config_version != want:
+    reported = hello.robot_config_version
+    want = await link.run_db(_record_config, link, robot, reported)
+    if want and reported != want:
         raise Refused(
             "rejected",
-            f"robot config version {hello.robot_config_version!r} differs from the console's"
-            f" record {want!r}: update the robot's record or its config file",
+            f"robot config version mismatch: the controller of robot {robot.serial} runs config"
+            f" {reported!r}, the console's record expects {want!r}. If the robot was rebuilt,"
+            f" set the record's config_version (PATCH /api/v1/robots/{robot.id}); otherwise"
+            f" start the controller with the robot file of {want!r}",
             4409,
         )
     return robot, hello
+
+
+def _record_config(link: LinkService, robot: RobotRef, reported: str) -> str:
+    """Store the config version the robot reported on its row (``reported_config_version``,
+    accepted or not) and return the one its record expects (read now: a PATCH since the token
+    check counts)."""
+    from backend.link.repository import robot_by_id
+
+    with link.database.writer() as db:
+        r = robot_by_id(db, robot.id, for_update=True)
+        if r is None:
+            return robot.config_version
+        want = r.config_version
+        if r.reported_config_version != reported:
+            r.reported_config_version = reported[:100]
+            db.commit()
+        return want
 
 
 async def serve_robot(link: LinkService, ws: WebSocket) -> None:

@@ -39,7 +39,14 @@ from backend.link.mapping import RobotRef
 from backend.sessions.repository import SessionRepository
 from backend.telemetry.codec import CodecError, SampleBlock
 from backend.telemetry.service import store_batch
-from controller.protocol import TELEMETRY_CHANNELS, Ack, ErrorMsg, Message, TelemetryBatch
+from controller.protocol import (
+    TELEMETRY_CHANNELS,
+    TELEMETRY_DTYPES,
+    Ack,
+    ErrorMsg,
+    Message,
+    TelemetryBatch,
+)
 
 __all__ = ["Coverage", "Ingestor", "batch_to_block", "store_group"]
 
@@ -50,11 +57,11 @@ _DATA = tuple(c for c in TELEMETRY_CHANNELS if c != "t")
 
 
 def batch_to_block(batch: TelemetryBatch) -> SampleBlock:
-    """A wire batch as a :class:`SampleBlock`: seq = seq_start .. seq_start + n - 1, float32
-    channels widened to float64 (SI units unchanged)."""
+    """A wire batch as a :class:`SampleBlock`: seq = seq_start .. seq_start + n - 1, ``t``
+    float64 as sent (protocol v2), float32 channels widened to float64 (SI units unchanged)."""
     seq = np.arange(batch.seq_start, batch.seq_start + batch.n, dtype=np.int64)
     ch = batch.channels
-    t = np.frombuffer(ch["t"], dtype="<f4").astype(np.float64)
+    t = np.frombuffer(ch["t"], dtype=TELEMETRY_DTYPES["t"]).astype(np.float64)
     values = {k: np.frombuffer(ch[k], dtype="<f4").astype(np.float64) for k in _DATA}
     return SampleBlock(seq, t, values)
 

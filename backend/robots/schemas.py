@@ -11,13 +11,16 @@ from pydantic import Field
 from backend.core.schemas import InputSchema, ReadSchema
 
 RobotStatus = Literal["offline", "idle", "running", "fault", "maintenance"]
+#: The packaged robot description's identifier (its file's ``config_version``, also the file's
+#: name): the default of a robot record, what a controller on the packaged file reports.
+DEFAULT_CONFIG_VERSION = "pneumarm-2022"
 SERIAL_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._\-]{0,99}$"
 
 
 class RobotCreate(InputSchema):
     serial: str = Field(pattern=SERIAL_PATTERN, description="Letters, digits, . _ -")
     name: str = Field(default="", max_length=200, pattern=r"^[^\x00-\x1f\x7f]*$")
-    config_version: str = Field(default="pneumarm-2022", pattern=r"^[A-Za-z0-9._\-]{1,100}$")
+    config_version: str = Field(default=DEFAULT_CONFIG_VERSION, pattern=r"^[A-Za-z0-9._\-]{1,100}$")
 
 
 class RobotUpdate(InputSchema):

@@ -218,7 +218,7 @@ class Agent:
             protocol_version=PROTOCOL_VERSION,
             software_version=cfg.software_version,
             robot_id=cfg.robot_id,
-            robot_config_version=cfg.robot_config_version,
+            robot_config_version=cfg.robot_config_version or self.rt.model.config_version,
             capabilities=self.capabilities,
             spool=spool,
         )

@@ -9,7 +9,7 @@ the kind).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,8 +45,8 @@ def default_spool_path(robot_id: str) -> Path:
 class ControllerOptions:
     """Everything ``pneumarm controller`` takes (see its --help). ``hardware`` is "sim" or
     "nidaq"; ``rig_file`` is the nidaq rig file; ``robot_file`` the robot description (default
-    the packaged pneumarm-2022.toml); ``config_version`` what Hello reports (default: the robot
-    file's name, which the console's robot record holds)."""
+    the packaged pneumarm-2022.toml). Hello reports the robot file's ``config_version`` unless
+    ``link.robot_config_version`` overrides it."""
 
     link: LinkConfig
     hardware: str = "sim"
@@ -67,6 +67,9 @@ def build_agent(opts: ControllerOptions) -> Agent:
 
     Raises ValueError / ConfigError / HardwareUnavailable naming what is wrong."""
     model = load_robot(opts.robot_file) if opts.robot_file else load_robot(DEFAULT_ROBOT_FILE)
+    link = opts.link
+    if link.robot_config_version is None:  # one truth: the file's config_version
+        link = replace(link, robot_config_version=model.config_version)
     hw_config: dict[str, Any]
     if opts.hardware == "nidaq":
         if opts.rig_file is None:
@@ -90,7 +93,7 @@ def build_agent(opts: ControllerOptions) -> Agent:
         controller_names=CONTROLLERS,
         clock=WallClock(),
     )
-    spool = Spool(opts.spool or default_spool_path(opts.link.robot_id))
+    spool = Spool(opts.spool or default_spool_path(link.robot_id))
     capabilities = Capabilities(
         hardware="nidaq" if caps.kind == "nidaq" else "sim",
         has_pressure_sensors=caps.has_pressure_sensors,
@@ -99,4 +102,4 @@ def build_agent(opts: ControllerOptions) -> Agent:
         modes=MODES,
     )
     truth: TruthSource | None = getattr(hw, "true_angles", None)
-    return Agent(runtime, spool, opts.link, capabilities, truth=truth, prepare=controllers.prepare)
+    return Agent(runtime, spool, link, capabilities, truth=truth, prepare=controllers.prepare)

@@ -46,7 +46,10 @@ class LinkConfig:
     server: the server URL (see :func:`link_url`); robot_id: the robot's serial or UUID as the
     console knows it; token: the per-robot token sent as ``Authorization: Bearer`` on the
     WebSocket upgrade; ca_file: PEM bundle to verify a ``wss://`` server with (None: the
-    system's trust store; verification is always on).
+    system's trust store; verification is always on). robot_config_version: what Hello
+    reports; None (the default) reports the ``config_version`` of the robot file the controller
+    runs on, the one identifier the console's robot record holds (``pneumarm-2022`` for the
+    packaged description). Set it only to override the file.
 
     backoff_initial / backoff_max: reconnect delays (exponential, full jitter, forever).
     open_timeout: TCP + TLS + WebSocket + Hello/Welcome handshake budget per attempt.
@@ -63,7 +66,7 @@ class LinkConfig:
     robot_id: str
     token: str
     ca_file: str | None = None
-    robot_config_version: str = "pneumarm-2022"
+    robot_config_version: str | None = None
     software_version: str = "0.1.0"
     backoff_initial: float = 0.1
     backoff_max: float = 5.0

@@ -15,7 +15,8 @@ Sessions: a job names the console's session. Recording of a session begins on th
 without it (back in ``idle``: the job is dropped; that tick is recorded too). Holding, EStopped,
 Paused, Armed after a re-arm, Fault: all recorded. Each sample gets the next sequence number of
 its session (from 0, or from where an earlier recording of the same session stopped), and its
-``t`` is seconds since the session's first running tick.
+``t`` is seconds since the session's first running tick, kept in float64 from the tick to the
+wire (protocol v2; float32 would step by 122 us at 30 min).
 
 Channels are :data:`controller.protocol.TELEMETRY_CHANNELS`. ``q_*`` is the raw measured angle,
 ``qd_*`` the estimate, ``u_*`` the couple command actually WRITTEN (supply duty minus exhaust
@@ -63,11 +64,13 @@ assert (_C["q_ref_elbow"], _C["p_el_ext"], _C["u_el_ext"]) == (_QREF + 1, _P + 3
 @dataclass(frozen=True, slots=True)
 class Segment:
     """Consecutive samples of one session: ``data`` (n, N_CHANNELS) float32 in the order of
-    TELEMETRY_CHANNELS, sequence numbers ``seq_start .. seq_start + n - 1``."""
+    TELEMETRY_CHANNELS, sequence numbers ``seq_start .. seq_start + n - 1``; ``t`` (n,) the
+    exact float64 times (None: the float32 ``t`` column of ``data``)."""
 
     session_id: str
     seq_start: int
     data: npt.NDArray[np.float32]
+    t: FloatArray | None = None
 
     @property
     def n(self) -> int:
@@ -82,6 +85,7 @@ class TelemetryRing:
             raise ValueError(f"telemetry ring capacity must be >= 16, got {capacity}")
         self.capacity = capacity
         self._data = np.full((capacity, N_CHANNELS), np.nan, dtype=np.float32)
+        self._t = np.zeros(capacity, dtype=np.float64)  # exact times (the data column is f32)
         self._seq = np.zeros(capacity, dtype=np.int64)
         self._slot = np.zeros(capacity, dtype=np.int32)
         self._truth = truth
@@ -137,7 +141,9 @@ class TelemetryRing:
         ending = rec.state == "idle" or rec.job_id != self._active_job
         i = self.head % self.capacity
         row = self._data[i]
-        row[_T] = rec.t - self._t0
+        t = rec.t - self._t0
+        self._t[i] = t
+        row[_T] = t
         row[_QREF : _QREF + 2] = rec.q_ref
         row[_Q : _Q + 2] = rec.q_meas
         row[_QD : _QD + 2] = rec.qd
@@ -193,12 +199,13 @@ class TelemetryRing:
             return []
         idx = np.arange(tail, head) % cap
         data = self._data[idx]  # fancy indexing copies
+        times = self._t[idx]
         seq = self._seq[idx]
         slot = self._slot[idx]
         if self.head - tail > cap:  # the producer lapped us while we copied
             lost = self.head - tail - cap
             self.overruns += lost
-            data, seq, slot = data[lost:], seq[lost:], slot[lost:]
+            data, times, seq, slot = data[lost:], times[lost:], seq[lost:], slot[lost:]
         self.tail = head
         if data.shape[0] == 0:
             return []
@@ -207,7 +214,7 @@ class TelemetryRing:
         out: list[Segment] = []
         for a, b in zip(np.r_[0, brk], np.r_[brk, data.shape[0]], strict=True):
             sid = self._sessions[int(slot[a])]
-            out.append(Segment(sid, int(seq[a]), data[a:b]))
+            out.append(Segment(sid, int(seq[a]), data[a:b], times[a:b]))
         return out
 
 
@@ -217,18 +224,20 @@ def make_batches(
     """TelemetryBatch messages of at most ``max_samples`` samples for ``segments``.
 
     Infinite values become NaN (the server stores NaN as "not measured" and rejects infinity,
-    which would stall the session's acknowledgements)."""
+    which would stall the session's acknowledgements). ``t`` goes as float64 (protocol v2)."""
     out: list[TelemetryBatch] = []
     for seg in segments:
         data = seg.data
         bad = np.isinf(data)
         if bad.any():
             data = np.where(bad, np.float32(np.nan), data)
+        times = seg.t if seg.t is not None else data[:, _T].astype(np.float64)
         for a in range(0, seg.n, max_samples):
             part = data[a : a + max_samples]
             n = int(part.shape[0])
             cols = np.ascontiguousarray(part.T, dtype="<f4")
             channels = {name: cols[k].tobytes() for k, name in enumerate(TELEMETRY_CHANNELS)}
+            channels["t"] = np.ascontiguousarray(times[a : a + max_samples], dtype="<f8").tobytes()
             out.append(
                 TelemetryBatch(
                     id=next_id(),

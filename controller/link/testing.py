@@ -43,6 +43,7 @@ from websockets.exceptions import ConnectionClosed
 from controller.link.agent import Agent
 from controller.protocol import (
     PROTOCOL_VERSION,
+    TELEMETRY_DTYPES,
     Ack,
     Command,
     ErrorMsg,
@@ -86,7 +87,7 @@ class SampleStore:
         self.lock = threading.Lock()
 
     def store(self, b: TelemetryBatch) -> None:
-        t = np.frombuffer(b.channels["t"], dtype="<f4").astype(float)
+        t = np.frombuffer(b.channels["t"], dtype=TELEMETRY_DTYPES["t"]).astype(float)
         st = np.frombuffer(b.channels["state"], dtype="<f4").astype(float)
         u0 = np.frombuffer(b.channels["u_sh_flex"], dtype="<f4").astype(float)
         rows = [

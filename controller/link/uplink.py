@@ -35,7 +35,7 @@ import msgpack
 
 from controller.link.client import Connection
 from controller.link.telemetry import TelemetryRing, make_batches
-from controller.protocol import Ack, ErrorMsg, encode
+from controller.protocol import Ack, ErrorMsg, encode, upgrade_spooled
 from controller.runtime.spool import Spool, SpoolError
 
 __all__ = ["TelemetryUplink", "UplinkStats"]
@@ -235,7 +235,11 @@ class TelemetryUplink:
             self._sent_max[sid] = end
 
     def _page(self, sid: str, after: int) -> list[tuple[str, int, int, bytes]]:
-        return list(self.spool.pending(sid, after=after, limit=_PAGE))
+        # frames spooled by an older controller (protocol v1) are sent in today's format
+        return [
+            (s, a, n, upgrade_spooled(p))
+            for s, a, n, p in self.spool.pending(sid, after=after, limit=_PAGE)
+        ]
 
     async def _replay(self, conn: Connection, upto: dict[str, int] | None) -> int:
         """Send the spool's unacknowledged batches (``upto``: only these sessions, up to that

@@ -8,11 +8,13 @@ from controller.protocol.codec import (
     encode,
     pack_channels,
     unpack_channels,
+    upgrade_spooled,
 )
 from controller.protocol.messages import (
     COMMAND_TYPES,
     PROTOCOL_VERSION,
     TELEMETRY_CHANNELS,
+    TELEMETRY_DTYPES,
     Ack,
     Capabilities,
     Command,
@@ -35,6 +37,7 @@ __all__ = [
     "MAX_MESSAGE_BYTES",
     "PROTOCOL_VERSION",
     "TELEMETRY_CHANNELS",
+    "TELEMETRY_DTYPES",
     "Ack",
     "Capabilities",
     "Command",
@@ -56,4 +59,5 @@ __all__ = [
     "encode",
     "pack_channels",
     "unpack_channels",
+    "upgrade_spooled",
 ]

@@ -31,6 +31,7 @@ __all__ = [
     "encode",
     "pack_channels",
     "unpack_channels",
+    "upgrade_spooled",
 ]
 
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
@@ -91,19 +92,45 @@ def check_compatible(hello: Hello, local_version: int = PROTOCOL_VERSION) -> Non
         )
 
 
+def _fmt(name: str, n: int) -> str:
+    return f"<{n}d" if name == "t" else f"<{n}f"
+
+
 def pack_channels(columns: dict[str, Sequence[float]]) -> dict[str, bytes]:
-    """Channel name -> little-endian float32 bytes; every channel of TELEMETRY_CHANNELS."""
+    """Channel name -> little-endian bytes of the channel's TELEMETRY_DTYPES (``t`` float64,
+    the others float32); every channel of TELEMETRY_CHANNELS."""
     out: dict[str, bytes] = {}
     n = len(columns["t"])
     for name in TELEMETRY_CHANNELS:
         col = columns[name]
         if len(col) != n:
             raise ValueError(f"channel {name} has {len(col)} samples, expected {n}")
-        out[name] = struct.pack(f"<{n}f", *col)
+        out[name] = struct.pack(_fmt(name, n), *col)
     return out
 
 
 def unpack_channels(batch: TelemetryBatch) -> dict[str, tuple[float, ...]]:
     """Inverse of :func:`pack_channels` for a validated batch."""
-    fmt = f"<{batch.n}f"
-    return {name: struct.unpack(fmt, data) for name, data in batch.channels.items()}
+    n = batch.n
+    return {name: struct.unpack(_fmt(name, n), data) for name, data in batch.channels.items()}
+
+
+def upgrade_spooled(payload: bytes) -> bytes:
+    """A spooled telemetry frame in the current protocol: a v1 frame (``t`` as float32, written
+    before an upgrade and not yet acknowledged) gets its ``t`` widened to float64 (the values
+    are kept as they were: the precision float32 lost is not recovered). Anything else,
+    including undecodable bytes, is returned unchanged (the server judges it)."""
+    try:
+        obj: Any = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+        if obj.get("type") != "telemetry" or not isinstance(obj.get("channels"), dict):
+            return payload
+        chans: dict[str, Any] = obj["channels"]
+        n = int(obj["n"])
+        t = chans.get("t")
+        if not isinstance(t, bytes) or n < 1 or len(t) != 4 * n:
+            return payload
+        chans["t"] = struct.pack(f"<{n}d", *struct.unpack(f"<{n}f", t))
+        out: bytes = msgpack.packb(obj, use_bin_type=True)
+        return out
+    except Exception:  # not ours to judge here
+        return payload

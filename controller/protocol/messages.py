@@ -5,7 +5,13 @@ server and the controller share it without sharing anything else. Every message 
 ``type`` (the discriminator) and ``id`` (a per-sender, strictly increasing message number).
 
 Units are SI (rad, m, s, Pa), like everywhere else. Telemetry travels columnar: one
-little-endian float32 array (as bytes) per channel of :data:`TELEMETRY_CHANNELS`.
+little-endian array (as bytes) per channel of :data:`TELEMETRY_CHANNELS`, of the channel's
+:data:`TELEMETRY_DTYPES`: float64 for the time ``t`` (exact to far below a microsecond over any
+session; float32 has a 122 us step at 30 min, comparable to the 2 ms tick), float32 for the
+rest (sensor resolution is coarser than float32's).
+
+Versions: v2 (``t`` as float64) replaced v1 (``t`` as float32); peers of different versions
+refuse each other at the handshake (:func:`controller.protocol.codec.check_compatible`).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ __all__ = [
     "MAX_TELEMETRY_SAMPLES",
     "PROTOCOL_VERSION",
     "TELEMETRY_CHANNELS",
+    "TELEMETRY_DTYPES",
     "Ack",
     "Capabilities",
     "Command",
@@ -37,8 +44,9 @@ __all__ = [
     "Welcome",
 ]
 
-PROTOCOL_VERSION = 1
-"""Major version: peers with a different major version refuse each other (see codec.handshake)."""
+PROTOCOL_VERSION = 2
+"""Major version: peers with a different major version refuse each other (see codec.handshake).
+Bumped for every change an older peer would misread (v2: ``t`` is float64)."""
 
 MAX_TELEMETRY_SAMPLES = 5000
 
@@ -63,6 +71,12 @@ TELEMETRY_CHANNELS: tuple[str, ...] = (
     "q_true_shoulder",
     "q_true_elbow",  # rad, the twin's hidden truth (NaN on real hardware)
 )
+
+#: Wire dtype of each telemetry channel (numpy notation, little endian): ``t`` float64, the
+#: others float32.
+TELEMETRY_DTYPES: dict[str, str] = {
+    name: ("<f8" if name == "t" else "<f4") for name in TELEMETRY_CHANNELS
+}
 
 
 class _Msg(BaseModel):
@@ -192,7 +206,8 @@ class StateMsg(_Msg):
 
 
 class TelemetryBatch(_Msg):
-    """Samples seq_start .. seq_start + n - 1 of a session, one float32 LE array per channel."""
+    """Samples seq_start .. seq_start + n - 1 of a session, one LE array per channel (``t``
+    float64 s since the session start, the others float32; :data:`TELEMETRY_DTYPES`)."""
 
     type: Literal["telemetry"] = "telemetry"
     session_id: str = Field(min_length=1, max_length=64)
@@ -207,8 +222,12 @@ class TelemetryBatch(_Msg):
             extra = sorted(set(self.channels) - set(TELEMETRY_CHANNELS))
             raise ValueError(f"channels mismatch: missing {missing}, unknown {extra}")
         for name, data in self.channels.items():
-            if len(data) != 4 * self.n:
-                raise ValueError(f"channel {name}: {len(data)} bytes, expected {4 * self.n}")
+            size = 8 if name == "t" else 4
+            if len(data) != size * self.n:
+                raise ValueError(
+                    f"channel {name}: {len(data)} bytes, expected {size * self.n}"
+                    f" ({self.n} samples of {TELEMETRY_DTYPES[name]})"
+                )
         return self
 
 

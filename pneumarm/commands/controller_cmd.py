@@ -110,7 +110,7 @@ def register(app: typer.Typer) -> None:
             typer.Option(
                 "--config-version",
                 help="Robot config version reported to the console (must equal the robot's"
-                " record). Default: the robot file's name, e.g. pneumarm-2022.",
+                " record). Default: the robot file's config_version, e.g. pneumarm-2022.",
             ),
         ] = None,
         backoff_max: Annotated[
@@ -127,7 +127,7 @@ def register(app: typer.Typer) -> None:
         from controller.link.build import ControllerOptions, build_agent
         from controller.link.config import LinkConfig
         from controller.link.control import tighten_switch_interval
-        from controller.model.params import DEFAULT_ROBOT_FILE, ConfigError
+        from controller.model.params import ConfigError
 
         logging.basicConfig(
             level=log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -139,7 +139,7 @@ def register(app: typer.Typer) -> None:
         token = token if token is not None else os.environ.get("PNEUMARM_ROBOT_TOKEN")
         if not token:
             raise typer.BadParameter("no token: pass --token or set PNEUMARM_ROBOT_TOKEN")
-        version = config_version or (robot_file or DEFAULT_ROBOT_FILE).stem
+        version = config_version or None  # None: the robot file's config_version
         try:
             link = LinkConfig(
                 server=server,

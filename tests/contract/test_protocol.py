@@ -17,6 +17,7 @@ from pydantic import TypeAdapter
 from controller.protocol import (
     PROTOCOL_VERSION,
     TELEMETRY_CHANNELS,
+    TELEMETRY_DTYPES,
     Ack,
     Capabilities,
     Command,
@@ -38,6 +39,7 @@ from controller.protocol import (
     encode,
     pack_channels,
     unpack_channels,
+    upgrade_spooled,
 )
 
 SNAPSHOT = Path(__file__).with_name("protocol_schema.json")
@@ -105,11 +107,45 @@ def test_every_message_round_trips(msg: Message) -> None:
     assert decode(encode(msg)) == msg
 
 
-def test_telemetry_channels_round_trip_as_float32() -> None:
+def test_telemetry_channels_round_trip_time_float64_others_float32() -> None:
     batch = _batch(n=5)
     cols = unpack_channels(decode(encode(batch)))  # type: ignore[arg-type]
     assert cols["t"] == (0.5, 1.5, 2.5, 3.5, 4.5)
     assert set(cols) == set(TELEMETRY_CHANNELS)
+    assert TELEMETRY_DTYPES["t"] == "<f8" and len(batch.channels["t"]) == 8 * 5
+    assert {TELEMETRY_DTYPES[c] for c in TELEMETRY_CHANNELS if c != "t"} == {"<f4"}
+    assert all(len(v) == 4 * 5 for k, v in batch.channels.items() if k != "t")
+
+
+def test_telemetry_time_is_exact_at_30_minutes() -> None:
+    """2 ms ticks near 1800 s stay distinct and exact to the microsecond (float32 steps by
+    122 us there: v1 sent that)."""
+    n = 100
+    t = [1800.0 + 0.002 * i + 1e-6 for i in range(n)]
+    cols: dict[str, list[float]] = {name: [0.0] * n for name in TELEMETRY_CHANNELS}
+    cols["t"] = t
+    b = TelemetryBatch(id=1, session_id="s", seq_start=0, n=n, channels=pack_channels(cols))
+    back = unpack_channels(decode(encode(b)))["t"]  # type: ignore[arg-type]
+    assert list(back) == t
+    f32 = [struct.unpack("<f", struct.pack("<f", x))[0] for x in t]
+    assert max(abs(a - b) for a, b in zip(f32, t, strict=True)) > 1e-5  # what v1 lost
+
+
+def test_v1_telemetry_is_refused_and_a_v1_spool_is_upgraded() -> None:
+    """A v1 frame (t as float32) is malformed for v2, naming the channel; a v1 frame left in
+    a controller's spool is widened by upgrade_spooled before it is replayed."""
+    good = _batch(n=4)
+    v1 = good.model_dump()
+    v1["channels"]["t"] = struct.pack("<4f", 0.5, 1.5, 2.5, 3.5)
+    raw = msgpack.packb(v1, use_bin_type=True)
+    with pytest.raises(ProtocolError, match="channel t: 16 bytes, expected 32") as exc:
+        decode(raw)
+    assert exc.value.code == "malformed"
+    fixed = decode(upgrade_spooled(raw))
+    assert isinstance(fixed, TelemetryBatch) and fixed == good
+    current = encode(good)
+    assert upgrade_spooled(current) == current  # v2 frames unchanged
+    assert upgrade_spooled(b"\xc1junk") == b"\xc1junk"  # not judged here
 
 
 @settings(max_examples=60, deadline=None)
@@ -201,6 +237,18 @@ def test_handshake_refuses_other_major_versions_with_a_reason() -> None:
         check_compatible(old)
     assert exc.value.code == "incompatible"
     assert f"v{PROTOCOL_VERSION + 1}" in str(exc.value)
+
+
+def test_a_v1_peer_is_refused_with_both_versions_named() -> None:
+    """v2 changed the telemetry time to float64: a v1 controller (or server) is refused at the
+    handshake, loudly, instead of having its telemetry rejected batch by batch."""
+    assert PROTOCOL_VERSION == 2
+    hello = EXAMPLES[0]
+    assert isinstance(hello, Hello)
+    with pytest.raises(ProtocolError) as exc:
+        check_compatible(hello.model_copy(update={"protocol_version": 1}))
+    assert exc.value.code == "incompatible"
+    assert "v1" in str(exc.value) and "v2" in str(exc.value) and "upgrade" in str(exc.value)
 
 
 def test_decode_rejects_text_frames() -> None:

@@ -110,6 +110,25 @@ def test_ring_counts_overruns_and_keeps_the_newest() -> None:
     assert ring.overruns == 24 and seg.n == 16 and seg.seq_start == 24
 
 
+def test_ring_keeps_time_exact_to_the_wire_late_in_a_session() -> None:
+    """Ticks 2 ms apart 30 min into a session reach the batch as distinct, exact float64
+    times (protocol v2; the float32 column would step by 122 us)."""
+    ring = TelemetryRing(64)
+    ring.expect("j", "s")
+    t0 = 100.0
+    ring(_rec("running", "j", t0))  # the session's first tick: t = 0
+    ticks = [t0 + 1800.0 + 0.002 * k + 3e-6 for k in range(20)]
+    for t in ticks:
+        ring(_rec("running", "j", t))
+    (seg,) = ring.drain()
+    (b,) = make_batches([seg], lambda: 1)
+    got = np.frombuffer(b.channels["t"], dtype="<f8")
+    np.testing.assert_allclose(got[1:], np.array(ticks) - t0, rtol=0, atol=1e-9)
+    assert bool(np.all(np.diff(got) > 0.0019))
+    f32 = seg.data[1:, C["t"]].astype(np.float64)  # what v1 put on the wire
+    assert float(np.max(np.abs(f32 - (np.array(ticks) - t0)))) > 1e-5
+
+
 def test_batches_split_and_replace_infinity_by_nan() -> None:
     data = np.zeros((2500, len(TELEMETRY_CHANNELS)), dtype=np.float32)
     data[:, C["t"]] = np.arange(2500) * 0.002
