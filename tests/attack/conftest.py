@@ -55,3 +55,17 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path, sqlite_template: Path
     url: str = request.getfixturevalue("postgres_url")
     _backend._truncate_all(url)  # type: ignore[attr-defined]
     return url
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The exhaustive parts (marked ``slow``) run only when slow tests are asked for
+    (``make verify``: ``pytest -m slow``; or ``PNEUMARM_ATTACK_FULL=1``): in this repository
+    ``make test`` runs slow-marked tests too, and the exhaustive walks would cost it minutes."""
+    import os
+
+    if "slow" in (config.option.markexpr or "") or os.environ.get("PNEUMARM_ATTACK_FULL"):
+        return
+    skip = pytest.mark.skip(reason="exhaustive attack part: make verify (pytest -m slow)")
+    for item in items:
+        if item.get_closest_marker("slow") and HERE in Path(str(item.path)).parents:
+            item.add_marker(skip)
