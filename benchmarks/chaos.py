@@ -48,17 +48,22 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.soak import ROOT, TERMINAL, Load, Robot, System, count_sessions, loadavg, pct
+from benchmarks.soak import (
+    ROOT,
+    TERMINAL,
+    Load,
+    Robot,
+    System,
+    count_sessions,
+    loadavg,
+    pct,
+    say,
+)
 
 KINDS = ("server_kill", "controller_kill", "link_cut")
 HEARTBEAT_MS = re.compile(r"no heartbeat for (\d+) ms")
 POLICY_MS = 200.0
 NOMINAL_TICK_MS = 2.0
-
-
-def say(msg: str) -> None:
-    """Progress on stderr (stdout carries the JSON)."""
-    print(f"{time.strftime('%H:%M:%S')} chaos: {msg}", file=sys.stderr, flush=True)
 
 
 def _proxy_class() -> Any:
@@ -287,9 +292,7 @@ def chaos(
                 ch.proxies[r.index] = proxy_cls(system.port)
                 r.port = ch.proxies[r.index].port
             system.start_server()
-            for r in system.robots:
-                system.start_controller(r)
-            system.wait_online(system.robots)
+            system.boot_controllers()
             system.make_fixtures(reps)
             say(f"{robots} controllers online; faults: {schedule}")
 

@@ -271,15 +271,31 @@ class System:
             base_url=self.base, headers={"Authorization": f"Bearer {self.api_key}"}, timeout=60
         )
 
-    def wait_online(self, robots: list[Robot], wait: float = 240.0) -> None:
+    def wait_online(self, robots: list[Robot], wait: float = 300.0) -> None:
         with self.client() as c:
-            wait_until(
-                lambda: all(
-                    c.get(f"/api/v1/robots/{r.id}/link").json().get("online") for r in robots
-                ),
-                wait,
-                f"{len(robots)} controllers online",
-            )
+
+            def offline() -> list[Robot]:
+                links = {r.id: c.get(f"/api/v1/robots/{r.id}/link").json() for r in robots}
+                return [r for r in robots if not links[r.id].get("online")]
+
+            try:
+                wait_until(lambda: not offline(), wait, f"{len(robots)} controllers online")
+            except RuntimeError:
+                late = offline()
+                for r in late[:2]:
+                    say(f"{r.serial} offline; alive={r.proc is not None and r.proc.poll() is None}:"
+                        f" {self.tail(f'controller-{r.index + 1:02d}.log', 1500)}")  # fmt: skip
+                say(f"server log: {self.tail('server.log', 1500)}")
+                raise
+
+    def boot_controllers(self, wave: int = 5) -> None:
+        """Start the controllers a few at a time (20 Python start-ups at once on 2 cores take
+        minutes), each wave online before the next."""
+        for k in range(0, len(self.robots), wave):
+            group = self.robots[k : k + wave]
+            for r in group:
+                self.start_controller(r)
+            self.wait_online(group)
 
     def make_fixtures(self, reps: int) -> None:
         """One patient per robot and one circle exercise of ``reps`` repetitions."""
@@ -362,6 +378,11 @@ class System:
         return len(left)
 
 
+def say(msg: str) -> None:
+    """Progress on stderr (stdout carries the JSON)."""
+    print(f"{time.strftime('%H:%M:%S')} {msg}", file=sys.stderr, flush=True)
+
+
 def wait_until(pred: Callable[[], Any], timeout: float, what: str) -> Any:
     deadline = time.monotonic() + timeout
     while True:
@@ -403,13 +424,13 @@ class Load:
         self.hold: set[int] = set()  # robots whose driver starts no new session (chaos)
 
     async def login(self, client: Any) -> str:
-        for _ in range(5):
-            r = await client.post("/api/v1/auth/login",
-                                  json={"email": THERAPIST, "password": PASSWORD})  # fmt: skip
-            if r.status_code == 200:
+        for _ in range(60):  # 503 "database busy" under the robots' ingest: retried
+            r = await self.timed(client, self.driver_lat, "login", "POST", "/api/v1/auth/login",
+                                 json={"email": THERAPIST, "password": PASSWORD})  # fmt: skip
+            if r is not None and r.status_code == 200:
                 return "; ".join(f"{k}={v}" for k, v in client.cookies.items())
-            await asyncio.sleep(1.0)
-        raise RuntimeError(f"login failed: {r.status_code} {r.text[:300]}")
+            await asyncio.sleep(1.0 + random.random())
+        raise RuntimeError("login failed 60 times")
 
     async def timed(self, client: Any, table: dict[str, list[float]], key: str,
                     method: str, url: str, **kw: Any) -> Any:  # fmt: skip
@@ -623,7 +644,7 @@ class Load:
         for k in sorted(self.lat):
             out[f"api_{k}_p50_ms"] = pct(self.lat[k], 50)
             out[f"api_{k}_p99_ms"] = pct(self.lat[k], 99)
-        for k in ("start", "stop", "arm"):
+        for k in ("start", "stop", "arm", "login"):
             if self.driver_lat.get(k):
                 out[f"driver_{k}_p50_ms"] = pct(self.driver_lat[k], 50)
                 out[f"driver_{k}_p99_ms"] = pct(self.driver_lat[k], 99)
@@ -683,11 +704,10 @@ def soak(
                         rate_hz=rate_hz)  # fmt: skip
         try:
             system.start_server()
-            for r in system.robots:
-                system.start_controller(r)
             t_boot = time.monotonic()
-            system.wait_online(system.robots)
+            system.boot_controllers()
             boot_s = time.monotonic() - t_boot
+            say(f"server and {robots} controllers up in {boot_s:.0f} s (load {loadavg()})")
             system.make_fixtures(reps)
             load = Load(system, users, viewers, think)
             load.t0 = time.monotonic()
@@ -701,12 +721,16 @@ def soak(
                 rss = asyncio.create_task(load.sample_rss(rss_every, end))
                 await asyncio.sleep(seconds / 2)
                 loads.append(loadavg())
-                await asyncio.gather(*tasks)
+                for res in await asyncio.gather(*tasks, return_exceptions=True):
+                    if isinstance(res, BaseException):
+                        load.errors[f"task failed: {type(res).__name__}: {res}"[:200]] += 1
                 load.stop_flag.set()
                 await rss
                 loads.append(loadavg())
 
+            say(f"load for {seconds:g} s: {robots} robots, {users} users, {viewers} viewers")
             asyncio.run(main())
+            say(f"load done (load {loadavg()}); stopping the controllers, counting")
             load.rss_once()
             run_s = time.monotonic() - load.t0
             for r in system.robots:  # graceful: valves closed, the spool delivered
