@@ -3008,7 +3008,6 @@ export interface components {
         RobotCreate: {
             /**
              * Config Version
-             * @description The robot file's config_version its controller reports in its hello
              * @default pneumarm-2022
              */
             config_version?: string;
