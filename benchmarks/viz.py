@@ -250,11 +250,18 @@ async def _serve(db_url: str, robots: int) -> None:
     while not server.started:
         await asyncio.sleep(0.02)
     port = server.servers[0].sockets[0].getsockname()[1]
+    # the telemetry domain compiles its numba kernels in a thread at start-up (LLVM holds the
+    # GIL for long stretches): wait for it, so that the cases measure the view, not that
+    warm = [t for t in threading.enumerate() if t.name == "telemetry-warm-up"]
+    t_warm = time.perf_counter()
+    for t in warm:
+        await asyncio.to_thread(t.join, 300)
+    warm_s = time.perf_counter() - t_warm
     if os.environ.get("PNEUMARM_VIZ_BENCH_SAMPLE"):  # diagnosis: where the loop thread is
         _start_sampler(threading.get_native_id(), threading.get_ident())
     never = asyncio.Event()
     lag_task = asyncio.create_task(_lag_probe(LAGS, never))
-    _emit({"port": port, "robots": ids})
+    _emit({"port": port, "robots": ids, "telemetry_warm_up_wait_s": warm_s})
     loop = asyncio.get_running_loop()
     while True:
         line = (await loop.run_in_executor(None, sys.stdin.readline)).strip()
@@ -398,6 +405,7 @@ def _once(seconds: float) -> dict[str, Any]:
         try:
             hello = _read(proc)
             port, ids = int(hello["port"]), list(hello["robots"])
+            warm_s = float(hello.get("telemetry_warm_up_wait_s") or 0.0)
             r = httpx.post(
                 f"http://127.0.0.1:{port}/api/v1/auth/login",
                 json={"email": EMAIL, "password": PASSWORD},
@@ -419,6 +427,7 @@ def _once(seconds: float) -> dict[str, Any]:
                 proc.kill()
     metrics: dict[str, Any] = dict(four)
     metrics["cpu_pct_unviewed"] = 100.0 * unviewed["cpu_s"] / unviewed["wall_s"]
+    metrics["telemetry_warm_up_wait_s"] = warm_s
     for k, v in one.items():
         metrics[f"{k}_1robot"] = v
     return metrics
@@ -450,6 +459,9 @@ def run(quick: bool = False) -> dict[str, Any]:
         " out at the samples' spacing (pose frames capped at PNEUMARM_VIZ_POSE_HZ=50), so"
         " median_delay_ms includes up to 80 ms of pacing and median_first_delay_ms is the"
         " processing delay alone",
+        "the server first waits for the telemetry domain's numba warm-up thread"
+        " (telemetry_warm_up_wait_s): LLVM compiling there holds the GIL and stalled the"
+        " server's loop for up to 2 s in a sampled run, which is not the view's cost",
         "viewers are Python clients through the console's proxy (not browsers): server-to-wire"
         " figures, not browser frame rates",
         "cpu_pct: the console server process (uvicorn, bus, publisher, 1 viser server per robot);"
