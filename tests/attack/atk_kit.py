@@ -8,11 +8,12 @@ row in :data:`EXPECT`.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import hashlib
 import json
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -112,15 +113,15 @@ EXPECT: dict[tuple[str, str], str] = {
     ("GET", "/api/v1/sessions/{session_id}/report.html"): _R + "reports",
     ("GET", "/api/v1/sessions/{session_id}/report.pdf"): _R + "reports",
     ("GET", "/api/v1/sessions/{session_id}/analysis"): _R + "reports",
-    ("POST", "/api/v1/sessions/{session_id}/analyse"): _R + "reports",
+    ("POST", "/api/v1/sessions/{session_id}/analyse"): _W + "sessions",
     ("GET", "/api/v1/patients/{patient_id}/report.json"): _R + "reports",
     ("GET", "/api/v1/patients/{patient_id}/report.html"): _R + "reports",
     ("GET", "/api/v1/patients/{patient_id}/report.pdf"): _R + "reports",
     ("GET", "/api/v1/sessions/{session_id}/telemetry.csv"): _R + "reports",
     ("GET", "/api/v1/sessions/{session_id}/telemetry.parquet"): _R + "reports",
     ("GET", "/api/v1/patients/{patient_id}/fhir"): _R + "reports",
-    ("GET", "/api/v1/fhir/CodeSystem/pneumarm-metrics"): _R + "reports",
-    ("GET", "/api/v1/reports/standard-tests"): _R + "reports",
+    ("GET", "/api/v1/fhir/CodeSystem/pneumarm-metrics"): "any",  # reference data
+    ("GET", "/api/v1/reports/standard-tests"): "any",  # reference data
     ("POST", "/api/v1/sessions/{session_id}/rom-assessment"): _W + "assessments",
     ("GET", "/api/v1/webhooks"): "admin",
     ("POST", "/api/v1/webhooks"): "admin",
@@ -382,6 +383,23 @@ def denial_keys(app: FastAPI) -> set[tuple[str, str, int]]:
         d = e.detail or {}
         out.add((str(d.get("method")), str(d.get("route")), int(d.get("status", 0))))
     return out
+
+
+@contextlib.contextmanager
+def shared_portal(clients: Iterable[Any]) -> Iterator[None]:
+    """One event-loop thread for many TestClient requests (a TestClient outside ``with`` starts
+    one per request, ~20 ms each); the app's lifespan is not run again."""
+    import anyio.from_thread
+
+    group = list(clients)
+    with anyio.from_thread.start_blocking_portal(backend="asyncio") as portal:
+        for c in group:
+            c.portal = portal
+        try:
+            yield
+        finally:
+            for c in group:
+                c.portal = None
 
 
 def is_problem(r: Any) -> bool:

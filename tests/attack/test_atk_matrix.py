@@ -42,6 +42,7 @@ from atk_kit import (
     principals,
     real_url,
     registry_and_samples,
+    shared_portal,
     valid_body,
 )
 from backend_walker import Operation
@@ -94,6 +95,16 @@ def _walk(app: FastAPI, world: Any, clients: Any, exhaustive: bool) -> dict[str,
     before = fingerprint(app, skip=("login_sessions", "login_attempts"))
     cells: dict[tuple[str, str], tuple[str, int]] = {}
     bad: list[str] = []
+    with shared_portal(w.client for w in whos):
+        _cells(app, world, whos, ops, reg, ctx, cells, bad, exhaustive)
+    after = fingerprint(app, skip=("login_sessions", "login_attempts"))
+    return {"cells": cells, "whos": whos, "ops": ops, "bad": bad,
+            "changed": changed_tables(before, after)}
+
+
+def _cells(app: FastAPI, world: Any, whos: list[Who], ops: list[Operation], reg: Any, ctx: Any,
+           cells: dict[tuple[str, str], tuple[str, int]], bad: list[str],
+           exhaustive: bool) -> None:
     for op in ops:
         need = EXPECT[(op.method, op.path)]
         for who in whos:
@@ -125,9 +136,6 @@ def _walk(app: FastAPI, world: Any, clients: Any, exhaustive: bool) -> dict[str,
         good = (status in (200, 204)) if exp == "ok" else status == int(exp)
         if not good:
             bad.append(f"{who.name} {logout}: expected {exp}, got {status}")
-    after = fingerprint(app, skip=("login_sessions", "login_attempts"))
-    return {"cells": cells, "whos": whos, "ops": ops, "bad": bad,
-            "changed": changed_tables(before, after)}
 
 
 def _markdown(result: dict[str, Any]) -> str:
