@@ -31,7 +31,7 @@ from controller.runtime.spool import Spool
 __all__ = ["MODES", "ControllerOptions", "build_agent", "default_spool_path"]
 
 #: Therapy modes on the wire (controller.protocol.Job.mode).
-MODES = ("passive", "active-constrained", "active-assistive")
+MODES = ("passive", "active-constrained", "active-assistive", "rom-assessment")
 
 
 def default_spool_path(robot_id: str) -> Path:

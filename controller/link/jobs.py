@@ -28,7 +28,7 @@ from controller.model.patient import PatientEnvelope, PatientProfile
 from controller.protocol import Job as JobMsg
 from controller.runtime.config import ControllerFactory
 from controller.runtime.job import Job, JobRejected
-from controller.runtime.modes import TherapyMode
+from controller.runtime.modes import TherapyMode, rom_assessment_envelope
 from controller.trajectory import (
     ExerciseSpec,
     PathSpec,
@@ -108,6 +108,8 @@ def runtime_job(
         reasons.append(f"patient envelope: {exc}")
     if env is not None:
         reasons += [f"patient envelope: {r}" for r in env.violations_vs_machine(model)]
+    if env is not None and mode is TherapyMode.ROM_ASSESSMENT:  # docs/safety.md, ROM assessment
+        env = rom_assessment_envelope(model, env)
     profile: PatientProfile | None = None
     if msg.patient is not None and env is not None:
         p = msg.patient

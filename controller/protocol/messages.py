@@ -171,7 +171,7 @@ class Job(_Msg):
     # controller.trajectory spec in JSON form; the controller validates it again
     trajectory: dict[str, Any]
     timing: dict[str, Any]
-    mode: Literal["passive", "active-constrained", "active-assistive"]
+    mode: Literal["passive", "active-constrained", "active-assistive", "rom-assessment"]
     controller: str = Field(min_length=1, max_length=32)
     envelope: Envelope
     patient: PatientInfo | None = None

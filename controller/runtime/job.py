@@ -361,7 +361,8 @@ def job_reference(
     minimum-jerk approach to the path's start within the job's caps, then the therapy mode."""
     job, path = vj.job, vj.path
     dur = approach_duration(q, path.q[0], vj.max_joint_speed, vj.max_ee_speed, l1, l2, min_time)
-    mode = make_mode(job.mode, path, job.mode_config, job.stiffness)
+    mode = make_mode(job.mode, path, job.mode_config, job.stiffness,
+                     (job.envelope.q_min, job.envelope.q_max))
     ref = JobReference(Approach(path.q[0], dur, job.stiffness), mode)
     ref.start(t, q)
     return ref

@@ -12,6 +12,16 @@
   ``stall_timeout`` or falls behind ``min_speed`` x the nominal timing, the robot assists by
   advancing the reference along the path at ``assist_speed`` x nominal for ``assist_span`` s of
   path time.
+- ``rom_assessment`` (the robot ROM assessment, clinical.md section 3): the robot follows the
+  patient with minimal stiffness. No path is tracked (the path gives only the start pose, where
+  the approach brings the arm, and the duration): the reference is where the arm is, led by
+  :data:`ROM_FOLLOW_LEAD` s of its velocity, with zero velocity and acceleration and zero
+  co-contraction, so the controller's feed-forward carries the arm's and the robot's weight at
+  the pose the patient chose and its feedback has no error to resist with. The reference is
+  clamped to the box it is given (:func:`rom_assessment_envelope`: the MACHINE limits less
+  :data:`ROM_WALL_MARGIN`, not the patient's recorded ROM, which the assessment is there to
+  re-measure), so the robot holds the arm at that wall; the safety supervisor enforces the same
+  envelope and the lowered speed caps (docs/safety.md, "ROM assessment").
 
 The tunnel and the projection are in joint space (rad): the robot is a joint-space device and the
 joint-space metric is what its controller acts on. Every generator is a small object whose state
@@ -29,7 +39,13 @@ from enum import StrEnum
 import numpy as np
 import numpy.typing as npt
 
+from controller.model.params import RobotModel
+from controller.model.patient import PatientEnvelope
+
 __all__ = [
+    "ROM_FOLLOW_LEAD",
+    "ROM_SPEED_FRACTION",
+    "ROM_WALL_MARGIN",
     "Approach",
     "AssistiveMode",
     "GuidanceMode",
@@ -39,9 +55,11 @@ __all__ = [
     "Path",
     "RefPoint",
     "ReferenceGenerator",
+    "RomAssessmentMode",
     "TherapyMode",
     "approach_duration",
     "make_mode",
+    "rom_assessment_envelope",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -51,6 +69,36 @@ class TherapyMode(StrEnum):
     PASSIVE = "passive"
     ACTIVE_CONSTRAINED = "active_constrained"
     ACTIVE_ASSISTIVE = "active_assistive"
+    ROM_ASSESSMENT = "rom_assessment"
+
+
+#: rad: a ROM assessment's reference (and its safety envelope) stays this far inside the
+#: machine limits (the supervisor's machine-limit warn band)
+ROM_WALL_MARGIN = math.radians(5.0)
+#: a ROM assessment's speed caps are this fraction of the machine's (and never above the
+#: patient's): the patient explores the edges of their range
+ROM_SPEED_FRACTION = 0.5
+#: s: a ROM assessment's reference leads the arm by this much of its estimated velocity (the
+#: robot follows the motion the patient starts instead of resisting it; on the twin 0.02 s
+#: lets an active patient reach most of the intended range without the robot carrying the arm
+#: past it, 0.05 s overshoots, 0.2 s runs away into a speed stop)
+ROM_FOLLOW_LEAD = 0.02
+
+
+def rom_assessment_envelope(model: RobotModel, patient: PatientEnvelope) -> PatientEnvelope:
+    """The envelope a ROM assessment runs in: the machine range less :data:`ROM_WALL_MARGIN`
+    on every side (the patient's recorded ROM is what is being re-measured, so it is NOT a
+    limit), hand and joint speed caps at :data:`ROM_SPEED_FRACTION` of the machine's, never
+    above the patient's own caps."""
+    js_patient = patient.max_joint_speed or model.max_joint_speed
+    return PatientEnvelope(
+        model.shoulder.lower + ROM_WALL_MARGIN,
+        model.shoulder.upper - ROM_WALL_MARGIN,
+        model.elbow.lower + ROM_WALL_MARGIN,
+        model.elbow.upper - ROM_WALL_MARGIN,
+        min(patient.max_ee_speed, ROM_SPEED_FRACTION * model.max_ee_speed),
+        min(js_patient, ROM_SPEED_FRACTION * model.max_joint_speed),
+    )
 
 
 @dataclass(slots=True)
@@ -380,11 +428,62 @@ class AssistiveMode(GuidanceMode):
         return r
 
 
+class RomAssessmentMode(ReferenceGenerator):
+    """The ROM assessment (see the module doc): the reference is the arm's estimated position
+    plus ``lead`` s of its estimated velocity, clamped to the box ``q_lo`` .. ``q_hi`` (rad);
+    zero reference velocity and acceleration, zero stiffness; done after ``duration`` s.
+
+    A position controller given the arm's own position has no error to act on, so its
+    feedback does not resist the patient (an integrating controller keeps its output where it
+    is: what remains is the muscles' elasticity at those pressures and the feed-forward's
+    errors); the small velocity lead moves the robot's equilibrium along with the motion."""
+
+    def __init__(
+        self, duration: float, q_lo: FloatArray, q_hi: FloatArray, lead: float = ROM_FOLLOW_LEAD
+    ) -> None:
+        super().__init__(0.0)
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f"ROM assessment duration must be > 0, got {duration!r}")
+        if not (math.isfinite(lead) and 0.0 <= lead <= 0.1):
+            raise ValueError(f"ROM assessment lead must be in [0, 0.1] s, got {lead!r}")
+        lo = [float(v) for v in q_lo]
+        hi = [float(v) for v in q_hi]
+        if not all(a < b for a, b in zip(lo, hi, strict=True)):
+            raise ValueError("ROM assessment box: q_lo must be below q_hi on both joints")
+        self.duration = duration
+        self.lo = lo
+        self.hi = hi
+        self.lead = lead
+
+    def update(self, t: float, q: FloatArray, qd: FloatArray) -> RefPoint:
+        r = self.ref
+        lead = self.lead
+        for j in (0, 1):
+            # at the wall the reference stops: the robot holds the arm there
+            r.q[j] = min(max(float(q[j]) + lead * float(qd[j]), self.lo[j]), self.hi[j])
+        r.qd.fill(0.0)
+        r.qdd.fill(0.0)
+        r.stiffness = 0.0
+        elapsed = t - self.t0
+        r.s = min(max(elapsed, 0.0), self.duration)
+        r.done = elapsed >= self.duration
+        return r
+
+
 def make_mode(
-    mode: TherapyMode | str, path: Path, config: ModeConfig | None = None, stiffness: float = 0.0
+    mode: TherapyMode | str,
+    path: Path,
+    config: ModeConfig | None = None,
+    stiffness: float = 0.0,
+    bounds: tuple[FloatArray, FloatArray] | None = None,
 ) -> ReferenceGenerator:
-    """The generator of a therapy mode on ``path``."""
+    """The generator of a therapy mode on ``path``. ``bounds`` (q_min, q_max rad): the box of
+    a ROM assessment (the job's envelope, :func:`rom_assessment_envelope`); required for it."""
     m = TherapyMode(mode)
+    if m is TherapyMode.ROM_ASSESSMENT:
+        if bounds is None:
+            raise ValueError("a ROM assessment needs the bounds of its envelope")
+        return RomAssessmentMode(path.duration, bounds[0], bounds[1])
     if m is TherapyMode.PASSIVE:
         return PassiveMode(path, stiffness)
     if m is TherapyMode.ACTIVE_CONSTRAINED:

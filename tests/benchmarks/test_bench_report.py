@@ -1,5 +1,6 @@
-"""`pneumarm bench report --json --quick` through the CLI: JSON shape, every metric measured,
-the seeded sessions all analysed (the benchmark asserts it), no peers."""
+"""`pneumarm bench report --json --quick` through the CLI: JSON shape, every metric measured
+(warm, cold and background paths), the seeded sessions all analysed (the benchmark asserts
+it), no peers."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ def test_bench_report_quick_json() -> None:
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["name"] == "report" and out["command"] == "pneumarm bench report --json --quick"
     m = out["metrics"]
-    for key in ("json_s", "pdf_s", "json_cold_s", "pdf_first_s", "metrics_30min_s",
+    for key in ("json_s", "pdf_s", "cold_json_s", "cold_json_pool_started_s", "background_s",
+                "json_after_background_s", "pdf_first_s", "metrics_30min_s",
                 "json_cpu_s", "pdf_cpu_s", "metrics_30min_cpu_s"):
         assert isinstance(m[key], float) and m[key] > 0, key
     assert m["sessions"] == 12
