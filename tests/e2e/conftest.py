@@ -88,23 +88,23 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
     data = tmp_path_factory.mktemp("pneumarm-e2e")
     log = data / "run.log"
     # Not the product's defaults, on purpose. This machine is shared (2 cores, up to 8 test
-    # suites at once). Tried on 2026-12-13 with the defaults (500 Hz, 200 ms heartbeat, the
-    # server's own offline timeout) and the controller at the production priority
-    # (docs/operations.md: systemd ``Nice=-10``), load average 6.6: the twin's loop raised
-    # ``loop_overrun`` (controller/runtime/rules.py: 5 consecutive ticks starting more than
-    # 0.5 periods late, i.e. about 10 ms of degraded scheduling at 500 Hz) every 2-3 s and
-    # the 200 ms heartbeat tripped 4 times in 35 s (the server's side is starved too), so
-    # 3 of the 4 sessions were protective-stopped before or while the UI drove them and the
-    # flow failed. A bare 500 Hz loop measured here under 3 busy processes: 20 such trips in
-    # 20 s at nice 0, 2 at nice -10, 1 under SCHED_FIFO. Those rules are the product's safety
-    # policy and have their own tests (tests/backend/link, tests/controller); what this test
-    # checks is the console's own STOP path. So: a 200 Hz loop (the same 5-tick rule then
-    # tolerates 25 ms), a 3 s heartbeat timeout, and the server declares the robot offline
-    # (aborting its session) after 6 s instead of 1 s; the controller still at Nice=-10.
+    # suites at once). Tried on 2026-12-13 with the defaults (500 Hz loop, the server's own
+    # offline timeout) and the controller at the production priority (docs/operations.md:
+    # systemd ``Nice=-10``), load average 6.6: the twin's loop raised ``loop_overrun``
+    # (controller/runtime/rules.py: 5 consecutive ticks starting more than 0.5 periods late,
+    # i.e. about 10 ms of degraded scheduling at 500 Hz) every 2-3 s, so 3 of the 4 sessions
+    # were protective-stopped before or while the UI drove them, and the flow failed. A bare
+    # 500 Hz loop measured here under 3 busy processes: 20 such trips in 20 s at nice 0, 2 at
+    # nice -10, 1 under SCHED_FIFO. That rule is the product's safety policy, with its own tests
+    # (tests/controller); what this test checks is the console. So: a 200 Hz loop (the same
+    # 5-tick rule then tolerates 25 ms), and the server declares the robot offline (aborting
+    # its session) after 6 s instead of 1 s. The controller's 200 ms heartbeat watchdog stays
+    # the product's: no setting outside the runtime can relax it (controller/link/config.py),
+    # and it too trips now and then here ("no heartbeat for 2xx ms"); prepare_and_start in
+    # test_console_e2e.py ends such a session and takes another.
     env = {
         **os.environ,
         "PYTHONUNBUFFERED": "1",
-        "PNEUMARM_LINK_HEARTBEAT_TIMEOUT_S": "3.0",
         "PNEUMARM_LINK_OFFLINE_TIMEOUT_S": "6.0",
     }
     procs: list[subprocess.Popen[bytes]] = []

@@ -4,8 +4,9 @@ frontend/node_modules, injected from disk: nothing is fetched at run time).
 Each screen (login, dashboard, patients, patient page, designer, runner setup and checklist,
 session report, the four admin tabs) is audited in English and Italian against the WCAG 2.0 /
 2.1 A and AA rules (colour contrast included); a violation of impact serious or critical fails
-the test. The console has one (light) theme. The per-screen result (rules checked, violations
-by impact) goes to test-artifacts/e2e/axe.json.
+the test. The console has one (light) theme. In English every screen is also walked with Tab:
+the skip link comes first and the STOP button is reached. The per-screen result (rules
+checked, violations by impact) goes to test-artifacts/e2e/axe.json.
 """
 
 from __future__ import annotations
@@ -83,6 +84,22 @@ def settle(page: Any) -> None:
     expect(page.locator("p.loading, main [role=status]:has-text('…')")).to_have_count(0)
 
 
+def keyboard_reaches_stop(page: Any, screen: str, max_tabs: int = 300) -> None:
+    """From the top of the page, Tab lands first on the skip link, and reaches the STOP button
+    (every control on the way is focusable in order; none traps the focus)."""
+    page.evaluate("document.activeElement && document.activeElement.blur()")
+    page.evaluate("window.scrollTo(0, 0)")
+    page.locator("body").focus()
+    page.keyboard.press("Tab")
+    first = page.evaluate("document.activeElement && document.activeElement.className")
+    assert "skip-link" in (first or ""), f"{screen}: the first Tab went to {first!r}"
+    for _ in range(max_tabs):
+        page.keyboard.press("Tab")
+        if page.evaluate("document.activeElement?.dataset?.testid") == "stop-button":
+            return
+    raise AssertionError(f"{screen}: STOP not reached in {max_tabs} Tabs")
+
+
 def audit(page: Any) -> dict[str, Any]:
     if not page.evaluate("typeof window.axe !== 'undefined'"):
         page.add_script_tag(path=str(AXE))
@@ -150,6 +167,8 @@ def test_every_screen_passes_axe(system: System, new_page: Any) -> None:
                         ready(page)
                     settle(page)
                     results[f"{lang}/{name}"] = audit(page)
+                    if lang == "en":
+                        keyboard_reaches_stop(page, name)
                 page.context.clear_cookies()
     finally:
         with closing(system.api()) as c:

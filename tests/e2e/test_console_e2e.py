@@ -16,6 +16,7 @@ from typing import Any
 
 import pytest
 from e2e_kit import ARTIFACTS, Shots, System
+from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(900)]
 
@@ -58,8 +59,9 @@ def end_current(page: Any) -> None:
 
 def prepare_and_start(page: Any, shots: Shots | None = None, attempts: int = 3) -> None:
     """From the runner's setup (patient, exercise, robot chosen): prepare, tick the checklist,
-    arm, start, and wait until live data arrives. This machine is shared and the twin's loop
-    sometimes overruns, which the controller answers with a protective stop (its job): then the
+    arm, start, and wait until live data arrives. This machine is shared: the twin's loop
+    sometimes overruns, or the server's heartbeat comes later than the controller's 200 ms
+    watchdog allows, and the controller answers with a protective stop (its job): then the
     session is ended and another one taken, at most ``attempts`` times."""
     for attempt in range(attempts):
         page.get_by_test_id("prepare-session").click()
@@ -88,7 +90,7 @@ def prepare_and_start(page: Any, shots: Shots | None = None, attempts: int = 3) 
             assert samples(page) >= 30, "no live telemetry arrived"
             expect(page.get_by_test_id("robot-state")).to_contain_text("running")
             return
-        except AssertionError:
+        except (AssertionError, PlaywrightTimeoutError):  # e.g. Start gone before the click
             if attempt == attempts - 1:
                 raise
             end_current(page)
