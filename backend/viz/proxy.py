@@ -73,6 +73,7 @@ BLOCKED_CLIENT_MESSAGES = frozenset(
     {"ShareUrlRequest", "ShareUrlDisconnect", "FileTransferStartUpload", "FileTransferPart"}
 )
 SUBPROTOCOL_PREFIX = "viser-v"
+CLOSE_WAIT_S = 5.0  # at most this long to flush a closing bridge or to send the close frame
 VIEWER_CSP = (
     "default-src 'self'; script-src 'self' 'unsafe-inline' 'unsafe-eval' 'wasm-unsafe-eval' blob:;"
     " worker-src 'self' blob:; style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:;"
@@ -271,8 +272,8 @@ async def _bridge(
     try:
         done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         if done == {reader} and closing.get("code") != 1013:
-            # viser closed: deliver what is buffered (bounded) before closing the viewer
-            await asyncio.wait(tasks[1:], return_when=asyncio.FIRST_COMPLETED)
+            # viser closed: deliver what is buffered (bounded, in bounded time) before closing
+            await asyncio.wait(tasks[1:], timeout=CLOSE_WAIT_S, return_when=asyncio.FIRST_COMPLETED)
     except WebSocketDisconnect:
         pass
     finally:
@@ -283,5 +284,8 @@ async def _bridge(
                 await t
     if ws.client_state == WebSocketState.CONNECTED:
         code = int(closing.get("code") or 1000)
-        with contextlib.suppress(Exception):
-            await ws.close(code=code if code != 1005 else 1000, reason=closing.get("reason", ""))
+        with contextlib.suppress(Exception):  # a stalled viewer may never take the close frame
+            await asyncio.wait_for(
+                ws.close(code=code if code != 1005 else 1000, reason=closing.get("reason", "")),
+                CLOSE_WAIT_S,
+            )

@@ -24,7 +24,7 @@ pytestmark = pytest.mark.timeout(60)
 
 
 class StalledBrowser:
-    """Sends one camera message, then reads nothing: every send blocks forever."""
+    """Sends one camera message, then reads nothing: every send (and the close) blocks."""
 
     def __init__(self) -> None:
         self.client_state = WebSocketState.CONNECTED
@@ -49,7 +49,7 @@ class StalledBrowser:
 
     async def close(self, code: int = 1000, reason: str = "") -> None:
         self.closed = (code, reason)
-        self.client_state = WebSocketState.DISCONNECTED
+        await asyncio.Event().wait()  # nor does the close frame go out: the proxy gives up
 
 
 def test_a_stalled_viewer_is_disconnected_not_buffered() -> None:
