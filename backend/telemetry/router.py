@@ -6,7 +6,7 @@ The live robot link (issue 5) calls :func:`backend.telemetry.service.store_batch
 
 from __future__ import annotations
 
-import threading
+import asyncio
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -41,8 +41,10 @@ from backend.telemetry.schemas import (
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
-    # numba kernels: compile / load in the background, not on the first query
-    threading.Thread(target=service.warm_up, name="telemetry-warm-up", daemon=True).start()
+    # numba kernels: compiled (or loaded from numba's cache) before the app serves. Compiling
+    # holds the interpreter lock for up to seconds: done after start-up it stalled the loop that
+    # serves the robot links (seen by bench viz); a first query must not pay for it either.
+    await asyncio.to_thread(service.warm_up)
     yield
 
 
