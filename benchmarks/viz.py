@@ -459,9 +459,9 @@ def run(quick: bool = False) -> dict[str, Any]:
         " out at the samples' spacing (pose frames capped at PNEUMARM_VIZ_POSE_HZ=50), so"
         " median_delay_ms includes up to 80 ms of pacing and median_first_delay_ms is the"
         " processing delay alone",
-        "the server first waits for the telemetry domain's numba warm-up thread"
-        " (telemetry_warm_up_wait_s): LLVM compiling there holds the GIL and stalled the"
-        " server's loop for up to 2 s in a sampled run, which is not the view's cost",
+        "the telemetry domain's numba warm-up now finishes before the app serves; the bench"
+        " still waits for a warm-up thread if an older server runs one"
+        " (telemetry_warm_up_wait_s)",
         "viewers are Python clients through the console's proxy (not browsers): server-to-wire"
         " figures, not browser frame rates",
         "cpu_pct: the console server process (uvicorn, bus, publisher, 1 viser server per robot);"
