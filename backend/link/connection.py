@@ -385,20 +385,30 @@ async def serve_robot(link: LinkService, ws: WebSocket) -> None:
         heartbeat_interval_s=s.heartbeat_interval_s,
         heartbeat_timeout_s=s.heartbeat_timeout_s,
     )
-    try:
-        await conn.send(welcome)
-    except ConnectionError:  # gone right after its hello
-        return
-    old = link.hub.attach(conn)
-    if old is not None:
-        old.replaced = True
-        await old.close(4000, "replaced by a newer link of the same robot")
 
     def _taken_over() -> None:
         conn.replaced = True
         conn.close_soon(4000, "replaced by a newer link of the same robot")
 
-    lease = await link.bus.hold_robot(conn.key, conn.handle, _taken_over)
+    # Reachable (hub + bus) BEFORE the Welcome goes out, and the Welcome sent under the link's
+    # send lock: a command (an e-stop) issued the moment the controller thinks it is online
+    # finds the link and is sent right after the Welcome, never answered "offline".
+    async with conn.send_lock:
+        old = link.hub.attach(conn)
+        lease = await link.bus.hold_robot(conn.key, conn.handle, _taken_over)
+        try:
+            await ws.send_bytes(encode(welcome))
+            sent = True
+        except Exception:  # gone right after its hello
+            sent = False
+    if old is not None:  # the robot opened a new link: the old one is stale either way
+        old.replaced = True
+        await old.close(4000, "replaced by a newer link of the same robot")
+    if not sent:
+        conn.closed = True
+        await link.bus.release(lease)
+        link.hub.detach(conn)
+        return
     await link.run_db(mapping.robot_online, link.database, robot, hello.software_version)
     await lk.publish({"type": "link", "robot_id": str(robot.id), "online": True})
     log.info(

@@ -19,8 +19,9 @@ that did not start.
   protective stop when the link is lost).
 - :func:`arm_session` (``POST /sessions/{id}/arm``): loads the job and arms, or re-arms after a
   protective stop / e-stop (required before resuming).
-- :func:`robot_command` (``POST /robots/{id}/estop|rearm``): robot-level, with or without a
-  session.
+- :func:`robot_command` (``POST /robots/{id}/rearm``): robot-level, with or without a
+  session; the robot-level e-stop is :func:`robot_estop_async` (on the event loop: send first,
+  record after).
 
 Sessions without a robot are console-only records: their transitions are unchanged.
 """
@@ -50,7 +51,15 @@ from backend.sessions.repository import EventRepository, SessionRepository
 from backend.sessions.state import SessionAction
 from controller.protocol import Job
 
-__all__ = ["arm_session", "build_job", "robot_command", "robot_status", "transition"]
+__all__ = [
+    "arm_session",
+    "build_job",
+    "robot_command",
+    "robot_estop_async",
+    "robot_estop_fast",
+    "robot_status",
+    "transition",
+]
 
 _TOLERANT = {SessionAction.COMPLETE, SessionAction.ABORT}
 
@@ -296,33 +305,48 @@ def robot_status(
     }
 
 
-def robot_estop_fast(request: Request, robot_id: uuid.UUID) -> dict[str, Any]:
-    """Robot-level e-stop that holds no database write lock while it is sent.
-
-    The usual request session of a POST takes SQLite's write lock at its first statement, so an
-    e-stop would queue behind any other writer (telemetry ingest, a state report) and SQLite's
-    busy handler sleeps in steps of up to 100 ms. Here the caller is authenticated (cookie +
-    CSRF, or API key with ``write:sessions``) and the robot looked up on a read transaction
-    that ends before the command is sent; the e-stop is recorded afterwards in a write
-    transaction of its own."""
+def _estop_lookup(
+    request: Request, robot_id: uuid.UUID
+) -> tuple[Principal, uuid.UUID, list[uuid.UUID], list[Any]]:
+    """Authenticate the e-stop and find the robot and its running sessions: one short read
+    transaction, no write. A side write of the authentication (a login session's last-seen
+    stamp) is NOT done here: it is returned, to run after the command went out."""
     from backend.auth.service import authenticate_request
-    from backend.core.db import database_of, independent_session
+    from backend.core.db import DEFERRED_KEY, database_of
     from backend.core.errors import PermissionDeniedError
 
     database = database_of(request)
     with database.reader() as rdb:
+        rdb.info["request_method"] = "POST"  # side writes are deferred (defer_write)
         principal = authenticate_request(request, rdb)
         if not principal.has_scope("write:sessions"):
             raise PermissionDeniedError("the API key lacks the scope 'write:sessions'")
         robot = RobotRepository(rdb, principal.clinic_id).get_or_404(robot_id)
-        active_ids = [s.id for s in link_repo.active_sessions(rdb, principal.clinic_id, robot.id)]
-        rdb.commit()  # a side write of the authentication (session touch), if any
-    sid = str(active_ids[0]) if active_ids else None
-    answer = _ask(request, robot.id, {"op": "action", "action": "estop", "session_id": sid})
+        rid = robot.id
+        active_ids = [s.id for s in link_repo.active_sessions(rdb, principal.clinic_id, rid)]
+        deferred = list(rdb.info.pop(DEFERRED_KEY, None) or ())
+        rdb.rollback()
+    return principal, rid, active_ids, deferred
+
+
+def _estop_record(
+    request: Request,
+    principal: Principal,
+    robot_id: uuid.UUID,
+    active_ids: list[uuid.UUID],
+    answer: dict[str, Any],
+    deferred: list[Any],
+) -> dict[str, Any]:
+    """Persist an e-stop that has already been sent (audit, session transitions, the
+    not-delivered alarm, the authentication's deferred side writes); its own transaction."""
+    from backend.core.db import database_of, independent_session
+
     delivered = answer.get("status") == "acked"
     data = {"delivered": delivered, "robot_answer": answer.get("status")}
-    with independent_session(database) as db:
-        record(db, principal, "robot.estop", "robot", robot.id, request, data)
+    with independent_session(database_of(request)) as db:
+        for fn in deferred:
+            fn(db)
+        record(db, principal, "robot.estop", "robot", robot_id, request, data)
         for session_id in active_ids:
             s = SessionRepository(db, principal.clinic_id).get(session_id)
             if s is None:
@@ -349,11 +373,50 @@ def robot_estop_fast(request: Request, robot_id: uuid.UUID) -> dict[str, Any]:
                     f"e-stop NOT delivered to the robot ({answer.get('status')})",
                     data,
                 )
+    return data
+
+
+async def robot_estop_async(request: Request, robot_id: uuid.UUID) -> dict[str, Any]:
+    """Robot-level e-stop, dispatched before anything is written (``POST /robots/{id}/estop``).
+
+    It runs on the event loop, so the command does not wait for a worker thread nor hop back
+    to the loop: (1) authenticate (cookie + CSRF, or an API key with ``write:sessions``) and
+    look the robot up in one short read transaction on the loop, holding no write lock and
+    writing nothing (SQLite's busy handler sleeps in steps of up to 100 ms behind another
+    writer: telemetry ingest, a state report); (2) send the ``estop`` command through the bus
+    at once; (3) only then record it (audit, session transitions, alarm if not delivered,
+    the authentication's deferred side writes) in a worker thread, in a write transaction of
+    its own. The answer waits for the robot's ack and the record."""
+    t0 = time.perf_counter()
+    principal, rid, active_ids, deferred = _estop_lookup(request, robot_id)
+    sid = str(active_ids[0]) if active_ids else None
+    link = get_link(request.app)
+    answer: dict[str, Any] = await link.request(
+        rid, {"op": "action", "action": "estop", "session_id": sid}
+    )
+    answer.setdefault("round_trip_ms", (time.perf_counter() - t0) * 1e3)
+    data = await link.run_db(_estop_record, request, principal, rid, active_ids, answer, deferred)
     return {
-        "robot_id": robot.id,
+        "robot_id": rid,
         "session_id": sid,
         "status": answer.get("status"),
-        "delivered": delivered,
+        "delivered": data["delivered"],
+        "detail": answer.get("detail"),
+        "round_trip_ms": answer.get("round_trip_ms"),
+    }
+
+
+def robot_estop_fast(request: Request, robot_id: uuid.UUID) -> dict[str, Any]:
+    """:func:`robot_estop_async` from a worker thread (same order: send, then record)."""
+    principal, rid, active_ids, deferred = _estop_lookup(request, robot_id)
+    sid = str(active_ids[0]) if active_ids else None
+    answer = _ask(request, rid, {"op": "action", "action": "estop", "session_id": sid})
+    data = _estop_record(request, principal, rid, active_ids, answer, deferred)
+    return {
+        "robot_id": rid,
+        "session_id": sid,
+        "status": answer.get("status"),
+        "delivered": data["delivered"],
         "detail": answer.get("detail"),
         "round_trip_ms": answer.get("round_trip_ms"),
     }

@@ -76,6 +76,12 @@ class RobotConnection:
     def key(self) -> str:
         return str(self.robot_id)
 
+    @property
+    def send_lock(self) -> asyncio.Lock:
+        """Held while a frame is written (:meth:`send`); the handshake holds it to send the
+        Welcome before any command."""
+        return self._send_lock
+
     def next_id(self) -> int:
         return next(self._ids)
 
