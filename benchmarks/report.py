@@ -14,7 +14,8 @@ audit and serialisation included):
   no server ran, or a new analysis version) and the analysis process pool not started: the
   request computes them itself while the pool starts (``analysis_queue.compute_many``);
   ``cold_json_pool_started_s``: the same for patient C once the pool runs (2 processes plus
-  the request thread);
+  the request thread); ``cold_json_inline_s``: patient D, the request thread alone (the
+  pool disabled: what the pool gains or, on a saturated machine, loses);
 - ``background_s``: patient B's sessions end through the server (one commit) and its
   analysis queue computes and stores all of them (time until the queue is drained);
   ``json_after_background_s``: B's first report afterwards (nothing left to compute);
@@ -28,6 +29,7 @@ sessions of 6 s, a 2 min session, one repeat.
 from __future__ import annotations
 
 import datetime as dt
+import os
 import statistics
 import tempfile
 import time
@@ -140,8 +142,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         upgrade(url)
         # A, C: sessions completed outside the server (never analysed: the cold path);
         # B: sessions left running, completed through the server (the background path)
-        (pid, pid_c, pid_b), email = _seed(url, n_sessions, seconds, (
-            ("BENCH-A", True), ("BENCH-C", True), ("BENCH-B", False)))
+        (pid, pid_c, pid_d, pid_b), email = _seed(url, n_sessions, seconds, (
+            ("BENCH-A", True), ("BENCH-C", True), ("BENCH-D", True), ("BENCH-B", False)))
         seed_s = time.perf_counter() - t0
         settings = Settings(mode="dev", data_dir=data / "data", database_url=url,
                             argon2_time_cost=1, argon2_memory_kib=64, auto_migrate=False,
@@ -159,6 +161,15 @@ def run(quick: bool = False) -> dict[str, Any]:
             assert body["sessions"]["analysed"] == n_sessions, body["sessions"]
             # cold again (patient C), the pool now started
             cold_pool, _, r = _timed(lambda: c.get(f"/api/v1/patients/{pid_c}/report.json"))
+            assert r.status_code == 200 and r.json()["sessions"]["analysed"] == n_sessions
+            # cold again (patient D) without the pool: the request thread alone (comparison)
+            keep = analysis_queue.PARALLEL_MIN
+            analysis_queue.PARALLEL_MIN = 10**9
+            try:
+                cold_inline, _, r = _timed(
+                    lambda: c.get(f"/api/v1/patients/{pid_d}/report.json"))
+            finally:
+                analysis_queue.PARALLEL_MIN = keep
             assert r.status_code == 200 and r.json()["sessions"]["analysed"] == n_sessions
             # background: B's sessions end (one commit, as a console would end them one by
             # one), the server's queue analyses them; then B's first report
@@ -205,7 +216,9 @@ def run(quick: bool = False) -> dict[str, Any]:
                  f"PDF {pdf_bytes // 1024} KiB; the long session has "
                  f"{len(res['repetitions'])} repetitions")
     notes.append("wall times on a shared 2-core machine; *_cpu_s is this process's CPU time "
-                 "(includes the server thread handling the request)")
+                 "(includes the server thread handling the request, not the pool's processes)")
+    notes.append("load average (1, 5, 15 min) at the end: "
+                 + ", ".join(f"{x:.1f}" for x in os.getloadavg()))
     notes.append("peers: none (no open project produces these reports; goals are absolute: "
                  "< 3 s per report, < 1 s for the 30 min analysis)")
     if quick:
@@ -218,6 +231,7 @@ def run(quick: bool = False) -> dict[str, Any]:
             "pdf_s": round(statistics.median(ps), 3),
             "cold_json_s": round(cold, 3),
             "cold_json_pool_started_s": round(cold_pool, 3),
+            "cold_json_inline_s": round(cold_inline, 3),
             "background_s": round(background, 3),
             "json_after_background_s": round(after_bg, 3),
             "pdf_first_s": round(first_pdf, 3),
