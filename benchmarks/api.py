@@ -7,6 +7,9 @@ asyncio HTTP/1.1 keep-alive load generator (50 connections, bounded by count and
 in the same run: GET /api/v1/patients (logged in as the demo therapist: session cookie lookup,
 list + count queries, audit entry), GET /api/v1/sessions/{id}, then the bare endpoint.
 
+The same client, concurrency and request count drive all three, in interleaved rounds
+(:data:`ROUNDS`); every figure is the median over the rounds.
+
 Metrics: ``p50_ms``, ``p99_ms``, ``rps`` (patient list), ``rps_ratio_vs_bare``, the same for the
 session detail (``session_*``), and peer ``bare-fastapi`` (``rps``, ``p50_ms``, ``p99_ms``).
 Goal (issue 4): p99 < 50 ms and >= 50 % of the bare endpoint's throughput.
@@ -29,6 +32,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 CONCURRENCY = 50
+ROUNDS = 3
 PASSWORD = "bench-password-long-enough"
 
 BARE_APP = """
@@ -127,6 +131,13 @@ async def _load(
     }
 
 
+def _median(runs: list[dict[str, float]]) -> dict[str, float]:
+    """Per-key median over rounds (``requests``: the sum)."""
+    out = {k: round(float(np.median([r[k] for r in runs])), 3) for k in runs[0]}
+    out["requests"] = float(sum(r["requests"] for r in runs))
+    return out
+
+
 def _request(path: str, headers: dict[str, str]) -> bytes:
     lines = [f"GET {path} HTTP/1.1", "Host: 127.0.0.1", "Accept: application/json"]
     lines += [f"{k}: {v}" for k, v in headers.items()]
@@ -177,11 +188,23 @@ def run(quick: bool = False) -> dict[str, Any]:
             detail_req = _request(f"/api/v1/sessions/{sessions[0]['id']}", auth)
             bare_req = _request("/hello", {})
             warm = 100 if quick else 500
-            for req, target in ((list_req, port), (detail_req, port), (bare_req, bare_port)):
+            targets = {"plist": (port, list_req), "detail": (port, detail_req),
+                       "bare": (bare_port, bare_req)}  # fmt: skip
+            for target, req in targets.values():
                 asyncio.run(_load(target, req, warm, 10.0))
-            plist = asyncio.run(_load(port, list_req, n, max_s))
-            detail = asyncio.run(_load(port, detail_req, n, max_s))
-            bare = asyncio.run(_load(bare_port, bare_req, n, max_s))
+            # ROUNDS interleaved rounds (list, detail, bare, list, ...): a load change on the
+            # shared machine hits all three alike; each figure is the median over the rounds
+            runs: dict[str, list[dict[str, float]]] = {k: [] for k in targets}
+            for _ in range(ROUNDS):
+                for key, (target, req) in targets.items():
+                    runs[key].append(asyncio.run(_load(target, req, n // ROUNDS, max_s / ROUNDS)))
+            plist, detail, bare = (_median(runs[k]) for k in ("plist", "detail", "bare"))
+            pairs = zip(runs["plist"], runs["bare"], strict=True)
+            per_round = [round(a["rps"] / b["rps"], 3) for a, b in pairs]
+            notes.append(
+                f"{ROUNDS} interleaved rounds of {n // ROUNDS} requests per endpoint; figures are "
+                f"the medians over the rounds (patient-list/bare rps ratio per round: {per_round})"
+            )
         finally:
             for p in procs:
                 p.terminate()

@@ -2,7 +2,8 @@
 
 :func:`record` is what every domain calls. Entries of an unsafe request (POST/PATCH/...) join the
 request's transaction (so a rolled-back change leaves no entry); entries of a safe request (a
-read) are written at once in a short transaction of their own (see :mod:`backend.core.db`).
+read) are committed after its read transaction and before its answer is sent, in a group
+commit with the entries of concurrent reads (see :mod:`backend.core.db`).
 ``detail`` must never hold patient data: ids, field names and counts only.
 """
 
@@ -12,13 +13,15 @@ import uuid
 from typing import Any
 
 from fastapi import Request
-from sqlalchemy import insert
+from sqlalchemy import Table
 from sqlalchemy.orm import Session
 
-from backend.core.db import SAFE_METHODS, defer_write
+from backend.core.db import SAFE_METHODS, DeferredInsert, defer_write
 from backend.core.errors import request_id_of
 from backend.core.security import Principal
-from backend.models import AuditLog
+from backend.models import AuditLog, utcnow
+
+_TABLE: Table = AuditLog.__table__  # type: ignore[assignment]
 
 
 def client_ip(request: Request | None) -> str:
@@ -50,26 +53,25 @@ def record(
         clinic_id = principal.clinic_id
     if actor_label is None:
         actor_label = principal.label if principal else ""
-    entry = AuditLog(
-        clinic_id=clinic_id,
-        actor_type=actor_type or (principal.kind if principal else "anonymous"),
-        actor_id=actor_id or (str(principal.id) if principal else None),
-        actor_label=actor_label[:320],
-        action=action,
-        entity_type=entity_type,
-        entity_id=str(entity_id) if entity_id is not None else None,
-        ip=client_ip(request),
-        user_agent=(request.headers.get("user-agent", "") if request else "")[:300],
-        request_id=request_id_of(request) or "",
-        detail=detail,
-    )
+    values: dict[str, Any] = {
+        "id": uuid.uuid4(),
+        "clinic_id": clinic_id,
+        "at": utcnow(),  # when it happened, not when the group commit ran
+        "actor_type": actor_type or (principal.kind if principal else "anonymous"),
+        "actor_id": actor_id or (str(principal.id) if principal else None),
+        "actor_label": actor_label[:320],
+        "action": action,
+        "entity_type": entity_type,
+        "entity_id": str(entity_id) if entity_id is not None else None,
+        "ip": client_ip(request),
+        "user_agent": (request.headers.get("user-agent", "") if request else "")[:300],
+        "request_id": request_id_of(request) or "",
+        "detail": detail,
+        "note": "",
+    }
     if request is not None and request.method in SAFE_METHODS:
-        # a read: written right after the request's read transaction (Core insert: cheap)
-        values = {
-            c.key: getattr(entry, c.key)
-            for c in AuditLog.__table__.columns
-            if getattr(entry, c.key) is not None  # missing keys take the column defaults
-        }
-        defer_write(db, lambda s: s.execute(insert(AuditLog.__table__), [values]))
+        # a read: committed right after the request's read transaction and before its answer
+        # (group commit with other reads' entries, see backend.core.db.GroupCommitter)
+        defer_write(db, DeferredInsert(_TABLE, values))
     else:
-        db.add(entry)
+        db.add(AuditLog(**values))

@@ -63,7 +63,12 @@ def revoke_user_sessions(db: Session, user_id: uuid.UUID, now: dt.datetime) -> N
 
 
 def touch_session(db: Session, session_id: uuid.UUID, now: dt.datetime) -> None:
-    db.execute(update(LoginSession).where(LoginSession.id == session_id).values(last_seen_at=now))
+    db.execute(
+        update(LoginSession)
+        .where(LoginSession.id == session_id)
+        .values(last_seen_at=now)
+        .execution_options(auth_cache_neutral=True)  # no effect on who may log in
+    )
 
 
 def add_attempt(db: Session, attempt: LoginAttempt) -> None:
@@ -84,7 +89,12 @@ def api_key_by_key_id(db: Session, key_id: str) -> ApiKey | None:
 
 
 def touch_api_key(db: Session, key_pk: uuid.UUID, now: dt.datetime) -> None:
-    db.execute(update(ApiKey).where(ApiKey.id == key_pk).values(last_used_at=now))
+    db.execute(
+        update(ApiKey)
+        .where(ApiKey.id == key_pk)
+        .values(last_used_at=now)
+        .execution_options(auth_cache_neutral=True)  # no effect on who may authenticate
+    )
 
 
 def robot_by_id(db: Session, robot_id: uuid.UUID) -> Robot | None:

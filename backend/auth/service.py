@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 
 from backend import audit
 from backend.auth import repository as repo
+from backend.auth.cache import Entry, cache
 from backend.core.db import SAFE_METHODS, defer_write
 from backend.core.errors import AuthenticationError, CSRFError, RateLimitedError
 from backend.core.security import (
@@ -49,11 +50,45 @@ def _dummy_hash(hasher: PasswordHasher) -> str:
 # --- who is calling ----------------------------------------------------------------------------
 
 
+def cached_principal(request: Request, db: Session) -> Principal | None:
+    """The :class:`Principal` of ``request`` from the in-process cache
+    (:mod:`backend.auth.cache`), or None when the database must be asked
+    (:func:`authenticate_request`). No I/O: safe to call in the event loop. Expiry and, for
+    unsafe cookie requests, the CSRF header are checked as on the database path."""
+    auth = request.headers.get("authorization")
+    if auth is not None:
+        scheme, _, credential = auth.partition(" ")
+        if scheme.lower() != "bearer" or not credential.strip():
+            return None
+        entry = cache.get("k:" + hash_token(credential.strip()))
+        if entry is None:
+            return None
+        stamp = repo.touch_api_key
+    else:
+        token = request.cookies.get(SESSION_COOKIE)
+        if not token:
+            return None
+        entry = cache.get("s:" + hash_token(token))
+        if entry is None or entry.expires_at is None or entry.expires_at <= utcnow():
+            return None
+        if request.method not in SAFE_METHODS:
+            _check_csrf(request, token)
+        stamp = repo.touch_session
+    now = utcnow()
+    if entry.last_seen_at is None or now - entry.last_seen_at > TOUCH_EVERY:
+        entry.last_seen_at = now
+        row_id = entry.row_id
+        _side_write(request, db, lambda s: stamp(s, row_id, now))
+    return entry.principal
+
+
 def authenticate_request(request: Request, db: Session) -> Principal:
     """The :class:`Principal` of ``request`` or :class:`AuthenticationError` (401).
 
     ``Authorization: Bearer pk_...`` selects API-key auth (no cookie, so no CSRF check);
-    otherwise the session cookie, and for unsafe methods the CSRF header must match."""
+    otherwise the session cookie, and for unsafe methods the CSRF header must match.
+    Successful lookups are cached (:mod:`backend.auth.cache`); :func:`cached_principal` is
+    the fast path."""
     auth = request.headers.get("authorization")
     if auth is not None:
         scheme, _, credential = auth.partition(" ")
@@ -71,22 +106,29 @@ def _www() -> dict[str, str]:
 
 
 def _authenticate_session(request: Request, db: Session, token: str) -> Principal:
-    row = repo.session_with_user(db, hash_token(token))
+    generation = cache.generation  # before the read (see PrincipalCache.put)
+    token_hash = hash_token(token)
+    row = repo.session_with_user(db, token_hash)
     now = utcnow()
     if row is None or row.revoked_at is not None or row.expires_at <= now or not row.is_active:
         raise AuthenticationError("the session is unknown or has ended", headers=_www())
     if request.method not in SAFE_METHODS:
         _check_csrf(request, token)
+    last_seen = row.last_seen_at
     if now - row.last_seen_at > TOUCH_EVERY:
         sid = row.session_id
         _side_write(request, db, lambda s: repo.touch_session(s, sid, now))
-    return Principal(
+        last_seen = now
+    principal = Principal(
         kind="user",
         id=row.user_id,
         clinic_id=row.clinic_id,
         label=row.email,
         role=_role(row.role),
     )
+    entry = Entry(principal, row.session_id, row.expires_at, last_seen)
+    cache.put("s:" + token_hash, entry, generation)
+    return principal
 
 
 def _check_csrf(request: Request, session_token: str) -> None:
@@ -121,22 +163,27 @@ def _authenticate_api_key(request: Request, db: Session, key: str) -> Principal:
     if parsed is None:
         raise AuthenticationError("malformed API key (expected pk_<id>_<secret>)", headers=_www())
     key_id, secret = parsed
+    generation = cache.generation  # before the read (see PrincipalCache.put)
     row = repo.api_key_by_key_id(db, key_id)
     if row is None or not tokens_equal(row.secret_hash, hash_token(secret)):
         raise AuthenticationError("invalid API key", headers=_www())
     if row.revoked_at is not None:
         raise AuthenticationError("this API key has been revoked", headers=_www())
     now = utcnow()
+    last_used = row.last_used_at
     if row.last_used_at is None or now - row.last_used_at > TOUCH_EVERY:
         pk = row.id
         _side_write(request, db, lambda s: repo.touch_api_key(s, pk, now))
-    return Principal(
+        last_used = now
+    principal = Principal(
         kind="api_key",
         id=row.id,
         clinic_id=row.clinic_id,
         label=f"api-key:{row.name}"[:320],
         scopes=frozenset(row.scopes or ()),
     )
+    cache.put("k:" + hash_token(key), Entry(principal, row.id, None, last_used), generation)
+    return principal
 
 
 def _side_write(request: Request, db: Session, fn: object) -> None:

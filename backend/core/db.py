@@ -16,8 +16,12 @@ SQLite has one writer at a time, and a read transaction that later writes fails 
   thread it needs), then its transaction starts with ``BEGIN IMMEDIATE``;
 - a safe request (GET/HEAD) is a plain read transaction that must not write through its
   session: its small writes (the audit entry of a read, last-used stamps) are deferred with
-  :func:`defer_write` and applied after the read, in one short write transaction under the
-  turn, before the response is sent.
+  :func:`defer_write` and applied after the read, before the response is sent, by the
+  :class:`GroupCommitter`: one thread that takes the write turn once for all the requests
+  waiting at that moment and commits their writes in one transaction (group commit). Each
+  request awaits the commit of its own writes (no loss window: a read's audit entry is
+  committed before its answer leaves), and under load N reads cost one write transaction
+  instead of N.
 
 :func:`independent_session` is for code outside a request (or that knowingly blocks a thread
 on the turn); never open one inside an unsafe request (it would wait for the request's own
@@ -26,15 +30,18 @@ turn and fail with 503 after the busy timeout).
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import threading
+from collections import deque
 from collections.abc import AsyncIterator, Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import Depends, Request
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, Table, create_engine, event, insert
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
@@ -75,11 +82,25 @@ def _sqlite_on_connect(
 
 def _sqlite_on_begin(conn: Any) -> None:
     mode = conn.get_execution_options().get("sqlite_begin", "DEFERRED")
-    conn.exec_driver_sql("BEGIN IMMEDIATE" if mode == "IMMEDIATE" else "BEGIN")
+    # straight on the driver connection: this runs for every transaction, and going through
+    # exec_driver_sql costs a full statement execution of SQLAlchemy's
+    conn.connection.driver_connection.execute("BEGIN IMMEDIATE" if mode == "IMMEDIATE" else "BEGIN")
 
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS", "TRACE"})
 DEFERRED_KEY = "pneumarm_deferred_writes"
+
+
+@dataclass(frozen=True, slots=True)
+class DeferredInsert:
+    """A deferred write inserting one row (``values`` must name every column the table's
+    other deferred rows name: deferred rows of one table are inserted with one executemany)."""
+
+    table: Table
+    values: dict[str, Any]
+
+    def __call__(self, db: Session) -> None:
+        db.execute(insert(self.table), [self.values])
 
 
 class Database:
@@ -112,6 +133,8 @@ class Database:
         # PostgreSQL pools are bounded: admit at most PG_MAX_IN_FLIGHT sessions at once
         self._slots = None if self.is_sqlite else Gate(PG_MAX_IN_FLIGHT)
         self._writers: Gate | None = None
+        self._committer: GroupCommitter | None = None
+        self._committer_lock = threading.Lock()
 
     def limit_writers(self, n: int) -> None:
         """On PostgreSQL, let at most ``n`` unsafe requests run at once; ``n`` must be below the
@@ -172,26 +195,155 @@ class Database:
             self._turn.release()
 
     async def run_deferred(self, writes: list[Callable[[Session], object]]) -> None:
-        """Apply the writes a safe request deferred (:func:`defer_write`), in one short write
-        transaction under the write turn."""
-        held = await self.acquire_turn()
+        """Apply the writes a safe request deferred (:func:`defer_write`) and return once they
+        are committed (group commit with other requests' writes, see :class:`GroupCommitter`).
+        A failure of these writes raises here (the request then fails: its audit entry could
+        not be stored)."""
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[None] = loop.create_future()
+        if self.committer().submit(writes, loop, fut):
+            await fut
+            return
+        held = await self.acquire_turn()  # shutting down: one transaction of its own
         try:
             await run_in_threadpool(self._apply, writes)
         finally:
             if held:
                 self.release_turn()
 
+    def committer(self) -> GroupCommitter:
+        """The group-commit thread (started on first use)."""
+        c = self._committer
+        if c is None:
+            with self._committer_lock:
+                if self._committer is None:
+                    self._committer = GroupCommitter(self)
+                c = self._committer
+        return c
+
     def _apply(self, writes: list[Callable[[Session], object]]) -> None:
+        rows: dict[Table, list[dict[str, Any]]] = {}
+        others: list[Callable[[Session], object]] = []
+        for fn in writes:
+            if isinstance(fn, DeferredInsert):  # gathered: one executemany per table
+                rows.setdefault(fn.table, []).append(fn.values)
+            else:
+                others.append(fn)
+        if not others:  # only rows to insert (the usual case): no ORM session needed
+            with self.write_engine.begin() as conn:
+                for table, values in rows.items():
+                    conn.execute(insert(table), values)
+            return
         with self.writer() as s:
-            for fn in writes:
+            for fn in others:
                 fn(s)
+            for table, values in rows.items():
+                s.execute(insert(table), values)
             s.commit()
 
     def dispose(self) -> None:
+        if self._committer is not None:  # commits what is queued, then stops
+            self._committer.stop()
         if self._checkpointer is not None:
             self._checkpointer.stop()
         self.engine.dispose()
         self.write_engine.dispose()
+
+
+_Job = tuple[list[Callable[[Session], object]], asyncio.AbstractEventLoop, "asyncio.Future[None]"]
+
+
+class GroupCommitter:
+    """One daemon thread applying the deferred writes of safe requests (audit entries of
+    reads, last-seen stamps) in group commits.
+
+    A request submits its writes with a future and awaits it. The thread takes every job
+    queued at that moment (up to :attr:`max_batch`), takes the write turn once, applies them
+    all in one write transaction and commits, then resolves each job's future; so a request is
+    answered only after its writes are committed, exactly as with one transaction per
+    request, but N concurrent reads cost one ``BEGIN IMMEDIATE ... COMMIT`` instead of N.
+    Nothing waits for a timer: an idle committer commits a lone job at once.
+
+    If a batch fails, it is rolled back and each job is retried in its own transaction, so a
+    bad write fails only its own request (its future gets the exception). :meth:`stop` (from
+    :meth:`Database.dispose`) commits what is queued before the thread ends."""
+
+    max_batch = 256
+
+    def __init__(self, database: Database) -> None:
+        self.database = database
+        self._jobs: deque[_Job] = deque()
+        self._cond = threading.Condition()
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name="db-group-commit", daemon=True)
+        self._thread.start()
+
+    def submit(
+        self,
+        writes: list[Callable[[Session], object]],
+        loop: asyncio.AbstractEventLoop,
+        fut: asyncio.Future[None],
+    ) -> bool:
+        """Queue a job; False once :meth:`stop` was called (the caller applies it itself)."""
+        with self._cond:
+            if self._stopping:
+                return False
+            self._jobs.append((writes, loop, fut))
+            self._cond.notify()
+        return True
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._jobs and not self._stopping:
+                    self._cond.wait()
+                if not self._jobs:  # stopping and drained
+                    return
+                n = min(len(self._jobs), self.max_batch)
+                batch = [self._jobs.popleft() for _ in range(n)]
+            self._commit(batch)
+
+    def _commit(self, batch: list[_Job]) -> None:
+        try:
+            with self.database.write_turn():
+                try:
+                    self.database._apply([fn for writes, _, _ in batch for fn in writes])
+                    results: list[BaseException | None] = [None] * len(batch)
+                except Exception:
+                    if len(batch) == 1:
+                        raise
+                    results = [self._apply_one(writes) for writes, _, _ in batch]
+        except Exception as exc:  # the turn timed out, or a lone job failed
+            results = [exc] * len(batch)
+        by_loop: dict[asyncio.AbstractEventLoop, list[tuple[Any, BaseException | None]]] = {}
+        for (_, loop, fut), err in zip(batch, results, strict=True):
+            by_loop.setdefault(loop, []).append((fut, err))
+        for loop, settled in by_loop.items():  # one wake-up per event loop, not per request
+            with contextlib.suppress(RuntimeError):  # a closed loop: nobody waits any more
+                loop.call_soon_threadsafe(_settle, settled)
+
+    def _apply_one(self, writes: list[Callable[[Session], object]]) -> BaseException | None:
+        try:
+            self.database._apply(writes)
+        except Exception as exc:
+            return exc
+        return None
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stopping = True
+            self._cond.notify()
+        self._thread.join(timeout=30)
+
+
+def _settle(settled: list[tuple[asyncio.Future[None], BaseException | None]]) -> None:
+    for fut, err in settled:
+        if fut.done():  # the waiter was cancelled
+            continue
+        if err is None:
+            fut.set_result(None)
+        else:
+            fut.set_exception(err)
 
 
 class Checkpointer:

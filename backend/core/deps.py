@@ -16,6 +16,7 @@ from collections.abc import Awaitable, Callable
 from typing import Annotated
 
 from fastapi import Depends, Request
+from starlette.concurrency import run_in_threadpool
 
 from backend.core.db import DbSession
 from backend.core.errors import PermissionDeniedError
@@ -32,14 +33,28 @@ AppSettings = Annotated[Settings, Depends(get_settings_dep)]
 
 
 def get_principal(request: Request, db: DbSession) -> Principal:
-    from backend.auth.service import authenticate_request
+    """The caller (blocking: may query the database; for code already in a worker thread)."""
+    from backend.auth.service import authenticate_request, cached_principal
 
-    principal = authenticate_request(request, db)
+    principal = cached_principal(request, db) or authenticate_request(request, db)
     request.state.principal = principal
     return principal
 
 
-CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
+async def current_principal(request: Request, db: DbSession) -> Principal:
+    """The dependency behind :data:`CurrentPrincipal`: a cached principal in the event loop
+    (no I/O, no thread hop), else the database lookup in a worker thread (see
+    :mod:`backend.auth.cache` for how the cache is invalidated)."""
+    from backend.auth.service import authenticate_request, cached_principal
+
+    principal = cached_principal(request, db)
+    if principal is None:
+        principal = await run_in_threadpool(authenticate_request, request, db)
+    request.state.principal = principal
+    return principal
+
+
+CurrentPrincipal = Annotated[Principal, Depends(current_principal)]
 
 
 async def get_current_user(principal: CurrentPrincipal) -> Principal:

@@ -73,11 +73,14 @@ class TenantRepository(Generic[M]):
         stmt: Select[tuple[M]] | None = None,
     ) -> tuple[Sequence[M], int]:
         """One page of objects and the total count matching ``where`` (or ``stmt``, which must
-        come from :meth:`select`)."""
+        come from :meth:`select`). The count query runs only when the page does not tell the
+        total (a short, non-empty page, or any page of an empty first offset, does)."""
         base = stmt if stmt is not None else self.select(*where)
-        total = self.db.scalar(select(func.count()).select_from(base.order_by(None).subquery()))
         ordered = apply_sort(base, sort, self.sort_fields, default=self.model.id)
         items = self.db.scalars(ordered.limit(page.limit).offset(page.offset)).all()
+        if len(items) < page.limit and (items or page.offset == 0):
+            return items, page.offset + len(items)  # same read transaction: exact
+        total = self.db.scalar(select(func.count()).select_from(base.order_by(None).subquery()))
         return items, int(total or 0)
 
     # --- writes -----------------------------------------------------------------------------

@@ -72,6 +72,24 @@ class SessionRepository(TenantRepository[TherapySession]):
             where.append(TherapySession.scheduled_at < date_to)
         return where
 
+    def get_with_version_or_404(
+        self, session_id: uuid.UUID
+    ) -> tuple[TherapySession, ExerciseVersion]:
+        """The session and its exercise version in one query (404 for other clinics')."""
+        stmt = (
+            select(TherapySession, ExerciseVersion)
+            .join(ExerciseVersion, ExerciseVersion.id == TherapySession.exercise_version_id)
+            .where(
+                TherapySession.clinic_id == self.clinic_id,
+                TherapySession.id == session_id,
+                ExerciseVersion.clinic_id == self.clinic_id,
+            )
+        )
+        row = self.db.execute(stmt).one_or_none()
+        if row is None:
+            raise NotFoundError(f"session {session_id} not found")
+        return row[0], row[1]
+
     def versions_of(self, ids: Sequence[uuid.UUID]) -> dict[uuid.UUID, ExerciseVersion]:
         if not ids:
             return {}

@@ -153,9 +153,9 @@ def create_session(
 def get_session(
     db: Session, principal: Principal, session_id: uuid.UUID, request: Request | None
 ) -> WithVersion:
-    s = SessionRepository(db, principal.clinic_id).get_or_404(session_id)
+    s, version = SessionRepository(db, principal.clinic_id).get_with_version_or_404(session_id)
     record(db, principal, "session.read", "session", s.id, request)
-    return s, _version(db, principal.clinic_id, s)
+    return s, version
 
 
 def list_sessions(
