@@ -53,7 +53,7 @@ NullableJSON = JSON(none_as_null=True)
 
 SEXES = ("female", "male", "other", "unknown")  # FHIR administrative gender
 AFFECTED_SIDES = ("left", "right", "both")
-EXERCISE_MODES = ("passive", "active-constrained", "active-assistive")
+EXERCISE_MODES = ("passive", "active-constrained", "active-assistive", "rom-assessment")
 CONTROLLERS = ("paper-fuzzy", "fuzzy-pd", "pid", "gpc")
 PLAN_STATUSES = ("active", "completed", "cancelled")
 EVENT_KINDS = ("stop", "estop", "limit_hit", "fault", "alarm", "note", "state_change")
