@@ -43,8 +43,10 @@ from e2e_kit import (
     wait_for,
 )
 
-#: systemd's ``Nice=-10`` of the controller service (docs/operations.md)
+#: systemd's ``Nice=-10`` of the controller service (docs/operations.md); the server gets it
+#: too here, as it sends the heartbeats of the controller's 200 ms watchdog (see ``system``)
 CONTROLLER_NICE = -10
+SERVER_NICE = -10
 #: the twin's control rate here (the product's default is 500 Hz: see ``system`` for why)
 E2E_RATE_HZ = 200
 
@@ -100,8 +102,10 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
     # 5-tick rule then tolerates 25 ms), and the server declares the robot offline (aborting
     # its session) after 6 s instead of 1 s. The controller's 200 ms heartbeat watchdog stays
     # the product's: no setting outside the runtime can relax it (controller/link/config.py),
-    # and it too trips now and then here ("no heartbeat for 2xx ms"); prepare_and_start in
-    # test_console_e2e.py ends such a session and takes another.
+    # and it tripped every few seconds at load average 30+ ("no heartbeat for 2xx ms": the
+    # server's event loop starved), a re-arm refused while it lasts; so the server runs at
+    # Nice=-10 as well, and prepare_and_start in test_console_e2e.py ends a session that was
+    # protective-stopped anyway and takes another.
     env = {
         **os.environ,
         "PYTHONUNBUFFERED": "1",
@@ -112,7 +116,7 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
         server = _spawn(
             [sys.executable, "-m", "pneumarm.cli", "run", "--robots", "0", "--port", "0",
              "--data-dir", str(data)],
-            log, env,
+            log, env, nice=SERVER_NICE,
         )  # fmt: skip
         procs.append(server)
 

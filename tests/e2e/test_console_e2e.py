@@ -57,24 +57,27 @@ def end_current(page: Any) -> None:
     expect(page.get_by_test_id("ended")).to_be_visible(timeout=30_000)
 
 
-def prepare_and_start(page: Any, shots: Shots | None = None, attempts: int = 3) -> None:
+def prepare_and_start(page: Any, shots: Shots | None = None, attempts: int = 4) -> None:
     """From the runner's setup (patient, exercise, robot chosen): prepare, tick the checklist,
     arm, start, and wait until live data arrives. This machine is shared: the twin's loop
     sometimes overruns, or the server's heartbeat comes later than the controller's 200 ms
-    watchdog allows, and the controller answers with a protective stop (its job): then the
-    session is ended and another one taken, at most ``attempts`` times."""
+    watchdog allows, and the controller answers with a protective stop (its job), or refuses to
+    arm while the breach lasts. A refused arm is tried again; a session that was stopped is
+    ended and another one taken; at most ``attempts`` tries in all."""
+    prepare = True
     for attempt in range(attempts):
-        page.get_by_test_id("prepare-session").click()
-        checklist = page.locator("section.checklist")
-        expect(checklist).to_be_visible()
-        expect(page.get_by_test_id("preview-check")).to_contain_text(
-            "fits this patient", timeout=60_000
-        )
         arm = page.get_by_test_id("arm")
-        expect(arm).to_be_disabled()  # nothing ticked yet
-        for box in checklist.get_by_role("checkbox").all():
-            box.check()
-        page.get_by_test_id("pain-before").fill("2")
+        if prepare:
+            page.get_by_test_id("prepare-session").click()
+            checklist = page.locator("section.checklist")
+            expect(checklist).to_be_visible()
+            expect(page.get_by_test_id("preview-check")).to_contain_text(
+                "fits this patient", timeout=60_000
+            )
+            expect(arm).to_be_disabled()  # nothing ticked yet
+            for box in checklist.get_by_role("checkbox").all():
+                box.check()
+            page.get_by_test_id("pain-before").fill("2")
         expect(arm).to_be_enabled()
         arm.click()
         try:
@@ -93,8 +96,13 @@ def prepare_and_start(page: Any, shots: Shots | None = None, attempts: int = 3) 
         except (AssertionError, PlaywrightTimeoutError):  # e.g. Start gone before the click
             if attempt == attempts - 1:
                 raise
+            if arm.count() and arm.is_visible() and arm.is_enabled():
+                prepare = False  # the arm was refused (a breach active): the same session
+                page.wait_for_timeout(3000)
+                continue
             end_current(page)
             page.get_by_test_id("new-session").click()
+            prepare = True
 
 
 def focused_control(page: Any) -> Any:
