@@ -47,6 +47,15 @@ FloatArray = npt.NDArray[np.float64]
 JointLaw = Callable[[int, float, float], float]
 
 
+def _dead(x: float, band: float) -> float:
+    """x with a dead zone of half-width ``band`` (continuous: x - band above it)."""
+    if x > band:
+        return x - band
+    if x < -band:
+        return x + band
+    return 0.0
+
+
 class RateLaw:
     """A whole-tick feedback law for the rate form: ``__call__(inp) -> (2,)`` joint commands
     in [-1, 1] (flexion couple +v, extension couple -v); ``reset()`` forgets its state."""
@@ -88,6 +97,7 @@ class RateFormController(Controller):
         muscle_gamma: float = 1.0,
         muscle_k_el: float = 1.5,
         damping: tuple[float, float] = (0.0, 0.0),
+        damping_band: float = 0.0,
     ) -> None:
         if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
             raise ValueError(f"damping must be two finite numbers >= 0 Pa s/rad, got {damping}")
@@ -113,7 +123,10 @@ class RateFormController(Controller):
         self.p_floor = p_floor
         self.min_duty = min_duty
         self.e_deadband = e_deadband
+        if not (math.isfinite(damping_band) and damping_band >= 0.0):
+            raise ValueError(f"damping_band must be a rate >= 0 rad/s, got {damping_band!r}")
         self.damping = (float(damping[0]), float(damping[1]))
+        self.damping_band = float(damping_band)
         self.queue = np.zeros(4)
         self._p_ff_prev: FloatArray | None = None
         self._ed_prev: tuple[float, float] | None = None
@@ -165,8 +178,8 @@ class RateFormController(Controller):
             self._p_ff_prev = p_ff
             if self.damping != (0.0, 0.0):
                 ed = (
-                    float(inp.qd_ref[0] - inp.qd[0]),
-                    float(inp.qd_ref[1] - inp.qd[1]),
+                    _dead(float(inp.qd_ref[0] - inp.qd[0]), self.damping_band),
+                    _dead(float(inp.qd_ref[1] - inp.qd[1]), self.damping_band),
                 )
                 if self._ed_prev is not None:
                     for j in (0, 1):
@@ -269,9 +282,11 @@ class RateFormController(Controller):
 
     def update(self, inp: ControlInput) -> FloatArray:
         """Couple commands (4,) for one tick: the scalar form of :meth:`update_reference`
-        (Python floats instead of 2- and 4-element arrays; ~5x cheaper per tick)."""
+        (Python floats instead of 2- and 4-element arrays; cost in docs/controllers.md)."""
         obs = self.observer
         q0, q1 = inp.q.tolist()
+        w0, w1 = inp.qd_ref.tolist()
+        d0, d1 = inp.qd.tolist()
         meas = inp.pressure
         if meas is not None and math.isfinite(float(meas[0] + meas[1] + meas[2] + meas[3])):
             p = meas.tolist()
@@ -293,9 +308,12 @@ class RateFormController(Controller):
             self._p_ff_prev = self.last_p_ff = np.array(pf)
             k0, k1 = self.damping
             if k0 != 0.0 or k1 != 0.0:
-                w0, w1 = inp.qd_ref.tolist()
-                d0, d1 = inp.qd.tolist()
-                ed = (w0 - d0, w1 - d1)
+                band = self.damping_band
+                e0 = w0 - d0
+                e1 = w1 - d1
+                e0 = e0 - band if e0 > band else (e0 + band if e0 < -band else 0.0)
+                e1 = e1 - band if e1 > band else (e1 + band if e1 < -band else 0.0)
+                ed = (e0, e1)
                 ep = self._ed_prev
                 if ep is not None:
                     inc = k0 * (ed[0] - ep[0])
@@ -318,8 +336,6 @@ class RateFormController(Controller):
             v1 = g1 * whole[1]
         else:
             assert not isinstance(law, RateLaw)
-            w0, w1 = inp.qd_ref.tolist()
-            d0, d1 = inp.qd.tolist()
             v0 = g0 * law(0, r0 - q0, w0 - d0)
             v1 = g1 * law(1, r1 - q1, w1 - d1)
         if v0 != 0.0 and abs(r0 - q0) > eb:

@@ -73,7 +73,10 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "rate_lead": 0.3,
         "t_q": 0.05,
         "min_duty": 0.0,
-        "rate_damping": (0.0, 0.0),
+        # velocity damping of the rate form (shoulder, elbow), Pa per rad/s beyond a 0.05 rad/s
+        # (2.9 deg/s) dead zone: brakes the stick-slip lurch (docs/controllers.md, "Stick-slip")
+        "rate_damping": (4e4, 2e4),
+        "rate_damping_band": 0.05,
     },
     "pid": {
         "mode": "direct",
@@ -154,6 +157,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "t_q",
         "min_duty",
         "rate_damping",
+        "rate_damping_band",
     )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
@@ -191,6 +195,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         t_q=float(p["t_q"]),
         min_duty=float(p["min_duty"]),
         damping=_pair(p["rate_damping"]),
+        damping_band=float(p["rate_damping_band"]),
         **rate_opts,
     )
     return AutoInner("fuzzy-pd", inner, c, r)

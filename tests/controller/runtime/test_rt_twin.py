@@ -51,8 +51,8 @@ def factory(name: str, model: RobotModel, profile: PatientProfile | None) -> Any
     return make_controller(name, model, profile)
 
 
-def rig(**sim: Any) -> tuple[Runtime, RecordingSim, list[Any]]:
-    hw = RecordingSim(seed=1, **sim)
+def rig(seed: int = 1, **sim: Any) -> tuple[Runtime, RecordingSim, list[Any]]:
+    hw = RecordingSim(seed=seed, **sim)
     phases: list[Any] = []
     rt = Runtime(
         hw,
@@ -81,29 +81,45 @@ def start_job(
     assert rt.command("arm").accepted and rt.command("start").accepted
 
 
+def hand_speed(q: np.ndarray, dt: float, filter_time: float | None = 0.05) -> np.ndarray:
+    """|d(hand position)/dt| (m/s) from joint angles (N, 2), first-order filtered (None: raw)."""
+    l1, l2 = MODEL.l1, MODEL.l2
+    x = l1 * np.cos(q[:, 0]) + l2 * np.cos(q[:, 0] + q[:, 1])
+    y = l1 * np.sin(q[:, 0]) + l2 * np.sin(q[:, 0] + q[:, 1])
+    v = np.hypot(np.diff(x), np.diff(y)) / dt
+    if filter_time is None:
+        return v
+    a = dt / filter_time
+    out = np.empty_like(v)
+    f = 0.0
+    for k, vk in enumerate(v):
+        f += a * (vk - f)
+        out[k] = f
+    return out
+
+
 @pytest.mark.parametrize(
-    "controller",
-    [
-        "paper-fuzzy",
-        pytest.param(
-            BEST_CONTROLLER,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known defect (issue 3 open): on twin seed 1 fuzzy-pd sticks, then lurches"
-                " (true hand speed 182 mm/s on a 20/20 deg move in 8 s) and the supervisor's"
-                " ee_speed rule stops it; the supervisor is right, the controller must be fixed",
-            ),
-        ),
-    ],
+    ("controller", "seed"),
+    [("paper-fuzzy", 1), (BEST_CONTROLLER, 1), (BEST_CONTROLLER, 2), (BEST_CONTROLLER, 5)],
 )
-def test_a_passive_job_runs_to_completion_on_the_twin(controller: str) -> None:
-    rt, _, rec = rig()
+def test_a_passive_job_runs_to_completion_on_the_twin(controller: str, seed: int) -> None:
+    """Seeds 1 and 5 used to stick, then lurch at twice the reference's hand speed (stick-slip
+    against the muscles' hysteresis and the joint friction) until the supervisor's ee_speed
+    rule stopped the job; the rate form's velocity damping (rate_damping) keeps the TRUE hand
+    speed within 2x the reference's peak."""
+    rt, hw, rec = rig(seed)
     start_job(rt, controller=controller)
+    k0 = len(hw.true_q)
     rt.run(duration=15.0, until=lambda r: r.state is not State.RUNNING)
     assert rt.state is State.IDLE, [t.reason for t in rt.sm.history]
     err = max(np.abs(qr - q).max() for ph, qr, q in rec if ph == "job")
     assert err < SafetyConfig().tracking_error_bound
     assert {"approach", "job"} <= {ph for ph, _, _ in rec}
+    q_ref = np.array([qr for ph, qr, _ in rec if ph == "job"])
+    ref_peak = hand_speed(q_ref, rt.dt, None).max()
+    true_peak = hand_speed(np.array(hw.true_q[k0:]), rt.dt).max()
+    if controller == BEST_CONTROLLER:
+        assert true_peak < 2.0 * ref_peak, (true_peak, ref_peak)
 
 
 def test_sensor_dropout_stops_on_the_same_tick() -> None:
