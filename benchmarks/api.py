@@ -154,6 +154,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         "process: the three share the machine's 2 cores, so absolute figures are noisy and the "
         "ratio to the bare endpoint measured in the same run is the comparable number",
     ]
+    load_start = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="pneumarm-bench-api-") as tmp:
         data = Path(tmp) / "data"
         _seed(data)
@@ -214,6 +215,10 @@ def run(quick: bool = False) -> dict[str, Any]:
                 except subprocess.TimeoutExpired:
                     p.kill()
             log.close()
+    notes.append(
+        f"load average (1 min) at start / end: {load_start:.1f} / {os.getloadavg()[0]:.1f} "
+        f"on {os.cpu_count()} cores (other work on the machine competes with all three)"
+    )
     ratio = round(plist["rps"] / bare["rps"], 3)
     metrics: dict[str, Any] = {
         "p50_ms": plist["p50_ms"],
