@@ -2,9 +2,8 @@
 simulated robot (``pneumarm run``): log in, create a patient, design the 300 mm circle, see it
 rejected where it leaves the patient's range of motion and why, fix it, run it, watch live data
 arrive, press STOP (the button, then Space on a focused button, then Escape on a focused
-select), see the stopped state and the event, and open the session report; at rest the STOP
-bar is still there and stops every robot of the clinic (button, Escape; Space keeps its usual
-job). Screenshots of each screen go to test-artifacts/e2e/."""
+select), see the stopped state and the event, and open the session report (STOP at rest:
+test_console_stop_rest.py). Screenshots of each screen go to test-artifacts/e2e/."""
 
 from __future__ import annotations
 
@@ -274,28 +273,5 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     expect(page.get_by_text(f"Circle 300 mm {mrn}: 3 per week")).to_be_visible()
     assert page.get_by_text("Stopped", exact=True).count() >= 3
 
-    # STOP is on every screen at rest too: it (and Escape) e-stops every robot of the clinic;
-    # Space keeps its usual job there (keyboard users tick boxes and press buttons with it)
-    bar = page.get_by_test_id("stopbar")
-    expect(bar).to_be_visible()
-    expect(page.get_by_test_id("stop-target")).to_contain_text("every robot of the clinic")
-    shots.take(page, "11-patient-stop-at-rest")
-
-    def is_estop(r: Any) -> bool:
-        return r.request.method == "POST" and r.url.endswith("/estop")
-
-    with page.expect_response(is_estop) as answer:
-        page.get_by_test_id("stop-button").click()
-    assert answer.value.json()["delivered"] is True
-    expect(page.locator(".stop-status")).to_contain_text("confirmed")
-    sent: list[str] = []
-    page.on("request", lambda r: sent.append(r.url) if r.url.endswith("/estop") else None)
-    notes = page.locator("section[aria-labelledby=notes-h]")
-    notes.locator("button[type=submit]").focus()
-    page.keyboard.press("Space")  # presses the focused Save button, as usual
-    expect(notes.get_by_text("Saved.")).to_be_visible()
-    assert sent == [], "Space at rest must not send a stop"
-    with page.expect_response(is_estop):
-        page.keyboard.press("Escape")
     assert not page.js_errors, page.js_errors
     assert not page.csp_errors, page.csp_errors
