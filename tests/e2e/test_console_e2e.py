@@ -191,6 +191,7 @@ def test_therapist_designs_runs_and_stops(system: System, new_page: Any, shots: 
     expect(page.get_by_test_id("path-bad").first).to_be_visible()
     expect(page.get_by_test_id("violation-marker").first).to_be_visible()
     shots.take(page, "05-designer-rejected", full_page=True)
+    shots.take(page, "05b-designer-rejected-screen")  # as seen: with the STOP bar
     page.get_by_test_id("centre-x").fill(GOOD_CENTRE[0])
     page.get_by_test_id("centre-y").fill(GOOD_CENTRE[1])
     expect(verdict).to_contain_text("Yes", timeout=60_000)

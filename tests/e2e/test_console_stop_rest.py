@@ -38,7 +38,7 @@ def test_stop_at_rest_stops_every_robot(system: System, new_page: Any, shots: Sh
         expect(page.get_by_test_id("stop-target")).to_contain_text("every robot of the clinic")
     page.get_by_role("navigation", name="Main").get_by_role("link", name="Patients").click()
     page.get_by_role("link", name="New patient").click()
-    shots.take(page, "15-stop-at-rest")
+    shots.take(page, "16-stop-at-rest")
 
     def is_estop(r: Any) -> bool:
         return r.request.method == "POST" and r.url.endswith("/estop")
