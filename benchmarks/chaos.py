@@ -145,8 +145,9 @@ class Chaos:
         per: list[dict[str, Any]] = []
         for r in robots:
             sid = rec["sessions"][r.serial]
-            online = self.wait(lambda r=r: self.link(r).get("online"), 120, "online")
-            state = self.link(r).get("state") if online else None
+            self.wait(lambda r=r: self.link(r).get("online"), 120, "online")
+            # the state the robot reports first after its hello (None until it has reported)
+            state = self.wait(lambda r=r: self.link(r).get("state"), 30, "state")
             hb = self.wait(lambda sid=sid: self.heartbeat_ms(sid), 60, "heartbeat alarm")
             left = self.wait(lambda sid=sid: self.status(sid) != "running", 60, "not running")
             per.append({
@@ -154,6 +155,11 @@ class Chaos:
                 "safe_state_ms": hb, "reconnect_s": round(time.monotonic() - t_back, 2),
                 "session_left_running": bool(left), "status_after": self.status(sid),
             })  # fmt: skip
+            if hb is None or state != "holding":  # what the records say instead
+                per[-1]["events"] = [
+                    (e["source"], e["kind"], (e.get("message") or "")[:120])
+                    for e in self.events(sid)[-12:]
+                ]
         rec["robots"] = per
 
     def server_kill(self, running: list[Robot]) -> dict[str, Any]:

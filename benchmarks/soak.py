@@ -759,6 +759,7 @@ def soak(
         "sessions_stopped_protective": load.outcomes.get("stopped_protective", 0),
         "sessions_stopped_at_end": load.outcomes.get("stopped_at_end", 0),
         "sessions_aborted": load.outcomes.get("aborted", 0),
+        "sessions_stopped_other": load.outcomes.get("stopped", 0),
         "sessions_start_refused": load.outcomes.get("start_refused", 0),
         "protective_stop_causes": dict(sorted(load.stop_causes.items())),
         **{k: v for k, v in counts.items() if k not in ("lost_samples", "samples_total")},

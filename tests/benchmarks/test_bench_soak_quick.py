@@ -27,7 +27,7 @@ def test_bench_soak_quick_loses_nothing() -> None:
     assert m["goal_no_loss"] is True
     ended = sum(m[k] for k in ("sessions_completed", "sessions_stopped_protective",
                                "sessions_stopped_at_end", "sessions_aborted",
-                               "sessions_start_refused"))  # fmt: skip
+                               "sessions_stopped_other", "sessions_start_refused"))  # fmt: skip
     assert ended == m["sessions"], "every session the drivers made ended in a known way"
     assert m["api_requests"] > 0 and m["api_p50_ms"] <= m["api_p99_ms"]
     assert m["live_messages_per_viewer_min"] > 0, "the viewer got at least its hello"
