@@ -158,6 +158,10 @@ def run(quick: bool = False) -> dict[str, Any]:
         f"{metrics['n']} e-stops in a row (after 10 warm-up ones): POST /api/v1/robots/{{id}}"
         "/estop by a logged-in therapist -> server process (SQLite, in-process bus) -> robot"
         " WebSocket -> fake controller's decoded Command; loopback, one clock",
+        "server path (backend.link.dispatch.robot_estop_fast, a worker thread): auth + robot"
+        " lookup in one short read that writes nothing, the command sent, then the record in"
+        " its own write transaction; the same on the event loop (an async endpoint) measured"
+        " worse on this loaded machine (p50 11-22 ms vs 3 ms) and is not used",
         "not included: the controller's reaction to valves-safe (its own benchmark), the browser",
         "goal: p99_ms <= 50",
         "no peer: no comparable open console/robot e-stop path to run beside it",

@@ -20,8 +20,7 @@ that did not start.
 - :func:`arm_session` (``POST /sessions/{id}/arm``): loads the job and arms, or re-arms after a
   protective stop / e-stop (required before resuming).
 - :func:`robot_command` (``POST /robots/{id}/rearm``): robot-level, with or without a
-  session; the robot-level e-stop is :func:`robot_estop_async` (on the event loop: send first,
-  record after).
+  session; the robot-level e-stop is :func:`robot_estop_fast` (send first, record after).
 
 Sessions without a robot are console-only records: their transitions are unchanged.
 """
@@ -55,7 +54,6 @@ __all__ = [
     "arm_session",
     "build_job",
     "robot_command",
-    "robot_estop_async",
     "robot_estop_fast",
     "robot_status",
     "transition",
@@ -376,38 +374,16 @@ def _estop_record(
     return data
 
 
-async def robot_estop_async(request: Request, robot_id: uuid.UUID) -> dict[str, Any]:
-    """Robot-level e-stop, dispatched before anything is written (``POST /robots/{id}/estop``).
-
-    It runs on the event loop, so the command does not wait for a worker thread nor hop back
-    to the loop: (1) authenticate (cookie + CSRF, or an API key with ``write:sessions``) and
-    look the robot up in one short read transaction on the loop, holding no write lock and
-    writing nothing (SQLite's busy handler sleeps in steps of up to 100 ms behind another
-    writer: telemetry ingest, a state report); (2) send the ``estop`` command through the bus
-    at once; (3) only then record it (audit, session transitions, alarm if not delivered,
-    the authentication's deferred side writes) in a worker thread, in a write transaction of
-    its own. The answer waits for the robot's ack and the record."""
-    t0 = time.perf_counter()
-    principal, rid, active_ids, deferred = _estop_lookup(request, robot_id)
-    sid = str(active_ids[0]) if active_ids else None
-    link = get_link(request.app)
-    answer: dict[str, Any] = await link.request(
-        rid, {"op": "action", "action": "estop", "session_id": sid}
-    )
-    answer.setdefault("round_trip_ms", (time.perf_counter() - t0) * 1e3)
-    data = await link.run_db(_estop_record, request, principal, rid, active_ids, answer, deferred)
-    return {
-        "robot_id": rid,
-        "session_id": sid,
-        "status": answer.get("status"),
-        "delivered": data["delivered"],
-        "detail": answer.get("detail"),
-        "round_trip_ms": answer.get("round_trip_ms"),
-    }
-
-
 def robot_estop_fast(request: Request, robot_id: uuid.UUID) -> dict[str, Any]:
-    """:func:`robot_estop_async` from a worker thread (same order: send, then record)."""
+    """Robot-level e-stop (``POST /robots/{id}/estop``), dispatched before anything is written.
+
+    (1) authenticate (cookie + CSRF, or an API key with ``write:sessions``) and look the robot
+    up in one short read transaction that holds no write lock and writes nothing (SQLite's
+    busy handler sleeps in steps of up to 100 ms behind another writer: telemetry ingest, a
+    state report; the authentication's side write is deferred); (2) send the ``estop``
+    command; (3) only then record it (audit, session transitions, alarm if not delivered, the
+    deferred side writes) in a write transaction of its own. Runs in a worker thread: the
+    same on the event loop measured worse on the shared machine (p50 11-22 ms vs 3 ms)."""
     principal, rid, active_ids, deferred = _estop_lookup(request, robot_id)
     sid = str(active_ids[0]) if active_ids else None
     answer = _ask(request, rid, {"op": "action", "action": "estop", "session_id": sid})

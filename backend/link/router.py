@@ -72,10 +72,9 @@ def _read(out: dict[str, Any]) -> RobotCommandRead:
     " lock is held while the command travels (see `backend.link.dispatch.robot_estop_fast`).",
     responses=problem_responses(401, 403, 404),
 )
-async def estop_robot(robot_id: uuid.UUID, request: Request) -> RobotCommandRead:
-    # on the event loop: no worker-thread hop before the command goes out (dispatch first,
-    # record after; backend.link.dispatch.robot_estop_async)
-    return _read(await dispatch.robot_estop_async(request, robot_id))
+def estop_robot(robot_id: uuid.UUID, request: Request) -> RobotCommandRead:
+    # a worker thread: the same on the event loop measured worse (docs/benchmarks.md, estop)
+    return _read(dispatch.robot_estop_fast(request, robot_id))
 
 
 @router.post(

@@ -108,6 +108,14 @@ def _aligned(blocks: list[SampleBlock]) -> list[SampleBlock]:
     return blocks
 
 
+def _summary(block: SampleBlock) -> bytes | None:
+    """The plotting summary of a full chunk; None while a chunk can still grow (fewer than
+    CHUNK_MAX samples): small batches are merged into the chunk one by one, and summarising
+    it again each time would cost ~20 % of the ingest. A chunk without summary is decoded by
+    long-window queries (the last chunk of a session is decoded anyway)."""
+    return encode_summary(block) if block.n >= CHUNK_MAX else None
+
+
 def _write_chunk(repo: ChunkRepository, session_id: uuid.UUID, block: SampleBlock) -> None:
     repo.add(
         TelemetryChunk(
@@ -120,7 +128,7 @@ def _write_chunk(repo: ChunkRepository, session_id: uuid.UUID, block: SampleBloc
             codec=CODEC_VERSION,
             channels=_mask(list(block.values)),
             blob=encode_chunk(block),
-            summary=encode_summary(block),
+            summary=_summary(block),
         )
     )
 
@@ -175,7 +183,7 @@ def store_batch(
                 prev.t_end = float(merged.t.max())
                 prev.n = merged.n
                 prev.blob = encode_chunk(merged)
-                prev.summary = encode_summary(merged)
+                prev.summary = _summary(merged)
                 extended += 1
                 part = part.select(np.arange(part.n) >= room)
             for k in range(0, part.n, CHUNK_MAX):

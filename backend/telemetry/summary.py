@@ -1,5 +1,6 @@
 """Per-chunk plotting summary: min and max of every channel per bucket of samples, written at
-ingest next to the full-rate chunk, so a long-window plot never decodes full-rate data.
+ingest next to the full-rate chunk once the chunk is full (``CHUNK_MAX`` samples), so a
+long-window plot decodes full-rate data only for the chunks at its ends.
 
 A chunk of ``n`` samples is cut into ``ceil(n / bucket)`` buckets of :data:`BUCKET` samples
 (the last one may be shorter). For every stored data channel and bucket the summary keeps the
