@@ -12,7 +12,8 @@ every ``/api/`` response and, for a refusal, writes one ``security.denied`` audi
 
 The entry holds who (the principal when the credentials were valid; otherwise ``anonymous``
 with the kind of credential presented, never the credential), the clinic when known, the
-method, the route template, the request path (no query string, at most 200 characters), the
+method, the route template, the request path (no query string, id segments masked as ``{id}``
+so that another clinic's ids never land in the caller's audit log, at most 200 characters), the
 status and the problem type's slug, plus the remote address, user agent and request id that
 :func:`~backend.audit.service.record` adds. Never a body, a query string or patient data.
 
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import threading
 import time
 from typing import Any
@@ -39,6 +41,16 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from backend.core.db import Database, independent_session
 
 log = logging.getLogger("pneumarm.security")
+
+_ID_SEGMENT = re.compile(
+    r"(?i)^(?:[0-9a-f]{8}-?[0-9a-f]{4}-?[0-9a-f]{4}-?[0-9a-f]{4}-?[0-9a-f]{12}|[0-9a-f]{16,})$")
+
+
+def _mask_ids(path: str) -> str:
+    """The path with every id-like segment (UUIDs, long hex) replaced by ``{id}``: a refused
+    request for another clinic's object must not write that clinic's ids into the caller's
+    clinic's audit log (the route template says what was asked for)."""
+    return "/".join("{id}" if _ID_SEGMENT.match(s) else s for s in path.split("/"))
 
 ACTION = "security.denied"
 AUDITED = frozenset({400, 401, 403, 404, 413, 429})
@@ -167,7 +179,7 @@ class SecurityAuditMiddleware:
             detail: dict[str, Any] = {
                 "method": scope.get("method", "WEBSOCKET"),
                 "route": route,
-                "path": str(scope.get("path", ""))[:200],
+                "path": _mask_ids(str(scope.get("path", "")))[:200],
                 "status": status,
                 "reason": _reason(body),
             }
