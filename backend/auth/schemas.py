@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import datetime as dt
 import uuid
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import AfterValidator, Field
 
-from backend.core.schemas import InputSchema, ReadSchema
+from backend.core.schemas import InputSchema, ReadSchema, single_line
 
 
 class LoginRequest(InputSchema):
-    email: str = Field(min_length=3, max_length=320)
+    # control characters refused like in every name: a NUL reached the query (500 on PostgreSQL)
+    email: Annotated[str, AfterValidator(single_line)] = Field(min_length=3, max_length=320)
     password: str = Field(min_length=1, max_length=1024)
 
 

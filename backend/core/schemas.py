@@ -46,6 +46,10 @@ def _name(value: str) -> str:
     return _no_control(value, allow_newlines=False)
 
 
+single_line = _name
+"""Validator for one-line strings that are not names (e-mail addresses, ...)."""
+
+
 def _text(value: str) -> str:
     return _no_control(value, allow_newlines=True)
 

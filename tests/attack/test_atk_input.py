@@ -158,8 +158,8 @@ def variants(app: FastAPI, method: str, path: str, url: str, exhaustive: bool) -
     return out
 
 
-KNOWN_CONTROL_CHARS = {("POST", "/api/v1/auth/login", "email")}
-"""String fields known to accept control characters (each has an xfail test below)."""
+KNOWN_CONTROL_CHARS: set[tuple[str, str, str]] = set()
+"""String fields known to accept control characters (each would have an xfail test below)."""
 
 
 def _names(body: dict[str, Any], loc: str) -> bool:
@@ -208,10 +208,6 @@ def test_bad_input_on_every_json_endpoint_every_field(
     _run(app, world, clients, exhaustive=True)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "LoginRequest.email (backend/auth/schemas.py, the API-latency helper's file) is a plain "
-    "str: a NUL reaches the query and PostgreSQL answers 500 (DataError); SQLite 401. Fix: "
-    "type it with backend.core.schemas.Name (control characters refused, 422 body.email)"))
 @pytest.mark.parametrize("email", ["a\x00b@clinic-a.example", "admin\x1b[2J@clinic-a.example"])
 def test_login_email_with_control_characters_is_refused(app: FastAPI, email: str) -> None:
     from backend_testkit import make_client
