@@ -202,7 +202,20 @@ class StateMsg(_Msg):
     job_id: str | None = Field(default=None, max_length=64)
     t: float  # s since session start (or controller uptime when idle)
     alarms: tuple[str, ...] = Field(default=(), max_length=64)
-    q: tuple[float, float] | None = None
+    q: tuple[float, float] | None = None  # None when the estimate is not finite
+
+    @field_validator("t")
+    @classmethod
+    def _t_finite(cls, v: float) -> float:
+        return _finite(v)
+
+    @field_validator("q")
+    @classmethod
+    def _q_finite(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
+        if v is not None:
+            _finite(v[0])
+            _finite(v[1])
+        return v
 
 
 class TelemetryBatch(_Msg):

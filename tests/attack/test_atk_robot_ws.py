@@ -125,10 +125,6 @@ def test_browser_websockets_refuse_without_a_session(lw: Any, path: str) -> None
         assert code in (401, 403, 4401, 4403), (headers, code)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "controller/protocol/messages.py (being changed by another helper): StateMsg.t and .q are "
-    "plain floats, a NaN/Infinity state is accepted silently; fix: the module's _finite "
-    "validator on them, as on the other float fields"))
 def test_non_finite_state_is_refused(lw: Any) -> None:
     r = lw.robot("a")
     f = lw.fake(r)
