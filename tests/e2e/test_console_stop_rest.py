@@ -5,6 +5,7 @@ nothing). No motion is needed, so this holds on a loaded machine too."""
 
 from __future__ import annotations
 
+from contextlib import closing
 from typing import Any
 
 import pytest
@@ -40,24 +41,36 @@ def test_stop_at_rest_stops_every_robot(system: System, new_page: Any, shots: Sh
     page.get_by_role("link", name="New patient").click()
     shots.take(page, "16-stop-at-rest")
 
-    def is_estop(r: Any) -> bool:
-        return r.request.method == "POST" and r.url.endswith("/estop")
+    with closing(system.api()) as c:  # the clinic's robots (other tests may have added some)
+        robots = [r["id"] for r in c.get("/api/v1/robots", params={"limit": 200}).json()["items"]]
+    responses: list[Any] = []
 
-    with page.expect_response(is_estop) as answer:
-        page.get_by_test_id("stop-button").click()
-    assert answer.value.json()["delivered"] is True, answer.value.json()
-    assert sent == [f"{system.url}/api/v1/robots/{system.robot_id}/estop"]
+    def on_response(r: Any) -> None:
+        if r.request.method == "POST" and r.url.endswith("/estop"):
+            responses.append(r)
+
+    page.on("response", on_response)
+    page.get_by_test_id("stop-button").click()
     expect(page.locator(".stop-status")).to_contain_text("confirmed")
+    page.wait_for_timeout(500)
+    answers = {r.url: r.json() for r in responses}
+    urls = {f"{system.url}/api/v1/robots/{rid}/estop" for rid in robots}
+    assert set(sent) == urls and len(sent) == len(urls), (sent, urls)  # each robot once
+    demo = answers[f"{system.url}/api/v1/robots/{system.robot_id}/estop"]
+    assert demo["delivered"] is True, demo  # the twin confirmed it
+    for url, a in answers.items():
+        assert a["delivered"] or a["status"] == "offline", (url, a)
 
     # Space on a focused button does that button's job (here: shows the form's errors)
     page.get_by_role("button", name="Save").focus()
     page.keyboard.press("Space")
     expect(page.locator("[data-field=given_name] .field-error")).to_have_text("Required.")
-    assert len(sent) == 1, "Space at rest must not send a stop"
+    assert len(sent) == len(urls), "Space at rest must not send a stop"
 
     # Escape, even from a text field, is STOP
     page.get_by_label("Given name").focus()
-    with page.expect_response(is_estop):
+    with page.expect_response(lambda r: r.url.endswith(f"/robots/{system.robot_id}/estop")):
         page.keyboard.press("Escape")
-    assert len(sent) == 2
+    page.wait_for_timeout(500)
+    assert len(sent) == 2 * len(urls)
     assert not page.js_errors, page.js_errors
