@@ -350,18 +350,32 @@ async def _handshake(link: LinkService, ws: WebSocket) -> tuple[RobotRef, Hello]
 def _record_config(link: LinkService, robot: RobotRef, reported: str) -> str:
     """Store the config version the robot reported on its row (``reported_config_version``,
     accepted or not) and return the one its record expects (read now: a PATCH since the token
-    check counts)."""
+    check counts).
+
+    The row is read without the write lock and written only when the reported version changed;
+    the write is informative, so a busy database (20 robots reconnecting at once on SQLite)
+    skips it with a warning instead of failing the handshake, which made reconnect storms feed
+    themselves (found by the soak)."""
     from backend.link.repository import robot_by_id
 
-    with link.database.writer() as db:
-        r = robot_by_id(db, robot.id, for_update=True)
+    with link.database.reader() as db:
+        r = robot_by_id(db, robot.id)
         if r is None:
             return robot.config_version
-        want = r.config_version
-        if r.reported_config_version != reported:
-            r.reported_config_version = reported[:100]
-            db.commit()
+        want, stored = r.config_version, r.reported_config_version
+    if stored == reported[:100]:
         return want
+    try:
+        with link.database.writer() as db:
+            r = robot_by_id(db, robot.id, for_update=True)
+            if r is not None:
+                want = r.config_version
+                r.reported_config_version = reported[:100]
+                db.commit()
+    except Exception as exc:  # OperationalError (locked), 503 from the gate, ...
+        log.warning("robot %s: could not store its reported config version now (%s)",
+                    robot.serial, type(exc).__name__)
+    return want
 
 
 async def serve_robot(link: LinkService, ws: WebSocket) -> None:
