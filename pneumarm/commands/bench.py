@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import sys
 from typing import Annotated
 
 import typer
@@ -38,7 +40,10 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(2)
         results = []
         for n in names:
-            res = registry.run(n, quick=quick)
+            # stdout carries only the results: what a benchmark's components print there (viser
+            # prints a banner on every server start, whatever ``verbose``) goes to stderr
+            with contextlib.redirect_stdout(sys.stderr):
+                res = registry.run(n, quick=quick)
             results.append(res)
             if as_json:
                 typer.echo(json.dumps(res))
