@@ -245,6 +245,8 @@ def record_event(database: Database, robot: RobotRef, ev: Event) -> Live:
         s = _session(db, robot, ev.session_id)
         if s is not None:
             live[0]["session_id"] = str(s.id)
+            if repo.robot_event_exists(db, s.id, ev.kind, ev.t, ev.message):
+                return []  # re-sent after a link loss, already stored
             _event(db, robot, s, ev.kind, ev.priority, ev.message, ev.t, dict(ev.data) or None)
         db.commit()
     return live

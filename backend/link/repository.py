@@ -10,7 +10,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.models import LoginSession, Robot, User
-from backend.models.clinical import TherapySession
+from backend.models.clinical import SessionEvent, TherapySession
 
 __all__ = ["active_sessions", "robot_by_id", "robots_of_clinic_by_serial"]
 
@@ -53,3 +53,19 @@ def login_of(db: Session, token_hash: str) -> tuple[LoginSession, User] | None:
         .where(LoginSession.token_hash == token_hash)
     ).one_or_none()
     return (row[0], row[1]) if row else None
+
+
+def robot_event_exists(
+    db: Session, session_id: uuid.UUID, kind: str, t: float, message: str
+) -> bool:
+    """An identical robot event (same session, kind, controller time and text) is stored: a
+    controller re-sends the events of its last seconds after a link loss, since a half-dead
+    link swallows what was written into it."""
+    stmt = select(SessionEvent.id).where(
+        SessionEvent.session_id == session_id,
+        SessionEvent.source == "robot",
+        SessionEvent.kind == kind,
+        SessionEvent.t == t,
+        SessionEvent.message == message[:1000],
+    )
+    return db.execute(stmt.limit(1)).first() is not None

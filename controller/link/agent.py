@@ -75,6 +75,11 @@ log = logging.getLogger("pneumarm.controller.link")
 
 _MOTION_COMMANDS = frozenset({"arm", "start", "resume", "rearm"})
 _PUMP_PERIOD = 0.01
+RESEND_WINDOW_S = 2.5
+"""Events sent this long before a link loss are sent again on the next link: a link that died
+without a close (a cut cable, a killed server) swallows what is written into it until the
+silent-server timeout notices, and the events of a protective stop are written exactly then.
+The server stores an identical event (session, kind, time, text) once."""
 
 
 class Agent:
@@ -107,6 +112,7 @@ class Agent:
         self.stop_grace = stop_grace
         self.ring = TelemetryRing(ring_capacity, truth)
         self.report = Reporter(runtime, self.ring, outbox)
+        self._sent_recent: deque[tuple[float, Callable[[int], Message]]] = deque(maxlen=outbox)
         runtime.sink = self.ring
         runtime.on_event = self.report.on_runtime_event
         self.client = LinkClient(config, self)
@@ -243,6 +249,15 @@ class Agent:
     async def on_disconnected(self, reason: str) -> None:
         self._conn = None
         self.uplink.link_down()
+        self._requeue_recent(time.monotonic())
+
+    def _requeue_recent(self, now: float) -> None:
+        """Put the events sent within :data:`RESEND_WINDOW_S` back at the head of the outbox,
+        in their order (see RESEND_WINDOW_S)."""
+        again = [b for ts, b in self._sent_recent if now - ts <= RESEND_WINDOW_S]
+        self._sent_recent.clear()
+        for build in reversed(again):
+            self.report.outbox.appendleft(build)
 
     def on_heartbeat(self) -> None:
         t = self.rt.now()
@@ -408,6 +423,7 @@ class Agent:
             if not await self._send(conn, build):
                 self.report.outbox.appendleft(build)
                 return
+            self._sent_recent.append((time.monotonic(), build))
 
     async def _pump(self) -> None:
         """100 Hz: runtime events, state reports, telemetry batches, acks."""
