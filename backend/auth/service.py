@@ -6,6 +6,7 @@ from __future__ import annotations
 import datetime as dt
 import uuid
 from dataclasses import dataclass
+from typing import Any
 
 from argon2 import PasswordHasher
 from fastapi import Request
@@ -105,12 +106,40 @@ def _www() -> dict[str, str]:
     return {"WWW-Authenticate": 'Bearer realm="pneumarm"'}
 
 
+def _live_session(db: Session, token_hash: str, now: dt.datetime) -> Any | None:
+    """The session row of ``token_hash`` (see :func:`repo.session_with_user`) if it is still
+    valid: not revoked, not expired, its user active; else None."""
+    row = repo.session_with_user(db, token_hash)
+    if row is None or row.revoked_at is not None or row.expires_at <= now or not row.is_active:
+        return None
+    return row
+
+
+def _user_principal(row: Any) -> Principal:
+    return Principal(
+        kind="user",
+        id=row.user_id,
+        clinic_id=row.clinic_id,
+        label=row.email,
+        role=_role(row.role),
+    )
+
+
+def session_principal(db: Session, token: str) -> Principal | None:
+    """The user logged in with session cookie value ``token``, or None when the session is
+    unknown or has ended: the check of :func:`authenticate_request` for callers that are not
+    HTTP requests (the console's WebSockets). No CSRF (a WebSocket handshake is a GET), no
+    last-seen stamp."""
+    row = _live_session(db, hash_token(token), utcnow())
+    return None if row is None else _user_principal(row)
+
+
 def _authenticate_session(request: Request, db: Session, token: str) -> Principal:
     generation = cache.generation  # before the read (see PrincipalCache.put)
     token_hash = hash_token(token)
-    row = repo.session_with_user(db, token_hash)
     now = utcnow()
-    if row is None or row.revoked_at is not None or row.expires_at <= now or not row.is_active:
+    row = _live_session(db, token_hash, now)
+    if row is None:
         raise AuthenticationError("the session is unknown or has ended", headers=_www())
     if request.method not in SAFE_METHODS:
         _check_csrf(request, token)
@@ -119,13 +148,7 @@ def _authenticate_session(request: Request, db: Session, token: str) -> Principa
         sid = row.session_id
         _side_write(request, db, lambda s: repo.touch_session(s, sid, now))
         last_seen = now
-    principal = Principal(
-        kind="user",
-        id=row.user_id,
-        clinic_id=row.clinic_id,
-        label=row.email,
-        role=_role(row.role),
-    )
+    principal = _user_principal(row)
     entry = Entry(principal, row.session_id, row.expires_at, last_seen)
     cache.put("s:" + token_hash, entry, generation)
     return principal

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend.models import LoginSession, Robot, User
+from backend.models import Robot
 from backend.models.clinical import SessionEvent, TherapySession
 
 __all__ = ["active_sessions", "robot_by_id", "robots_of_clinic_by_serial"]
@@ -43,16 +43,6 @@ def active_sessions(
 def robots_of_clinic_by_serial(db: Session, clinic_id: uuid.UUID) -> dict[str, Robot]:
     stmt = select(Robot).where(Robot.clinic_id == clinic_id)
     return {r.serial: r for r in db.scalars(stmt)}
-
-
-def login_of(db: Session, token_hash: str) -> tuple[LoginSession, User] | None:
-    """A browser login session (by token hash) and its user, for the live WebSocket."""
-    row = db.execute(
-        select(LoginSession, User)
-        .join(User, User.id == LoginSession.user_id)
-        .where(LoginSession.token_hash == token_hash)
-    ).one_or_none()
-    return (row[0], row[1]) if row else None
 
 
 def robot_event_exists(

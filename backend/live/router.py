@@ -40,9 +40,8 @@ from fastapi import APIRouter, WebSocket
 from fastapi.responses import JSONResponse
 from starlette.websockets import WebSocketDisconnect
 
-from backend.core.security import SESSION_COOKIE, Principal, hash_token
+from backend.core.security import SESSION_COOKIE, Principal
 from backend.link.hub import LinkService, get_link
-from backend.models import utcnow
 from backend.robots.repository import RobotRepository
 
 router = APIRouter(prefix="/live", tags=["live"])
@@ -111,29 +110,19 @@ class _Denied(Exception):
 
 def _viewer(link: LinkService, token: str | None, robot_id: str) -> Principal:
     """The logged-in user allowed to view ``robot_id`` (blocking)."""
-    from backend.link.repository import login_of
+    from backend.auth.service import session_principal
 
     if not token:
         raise _Denied(401, "log in first (no session cookie)")
     with link.database.reader() as db:
-        found = login_of(db, hash_token(token))
-        if found is None:
+        principal = session_principal(db, token)
+        if principal is None:
             raise _Denied(401, "the session is unknown or has ended")
-        sess, user = found
-        if sess.revoked_at is not None or sess.expires_at <= utcnow() or not user.is_active:
-            raise _Denied(401, "the session is unknown or has ended")
-        principal = Principal(
-            kind="user",
-            id=user.id,
-            clinic_id=user.clinic_id,
-            label=user.email,
-            role="admin" if user.role == "admin" else "therapist",
-        )
         try:
             rid = uuid.UUID(robot_id)
         except ValueError:
             raise _Denied(404, f"robot {robot_id} not found") from None
-        if RobotRepository(db, user.clinic_id).get(rid) is None:
+        if RobotRepository(db, principal.clinic_id).get(rid) is None:
             raise _Denied(404, f"robot {robot_id} not found")
     return principal
 

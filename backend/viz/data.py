@@ -15,15 +15,13 @@ import re
 import uuid
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 from sqlalchemy.orm import Session
 
 from backend.core.db import Database
-from backend.core.security import Principal, hash_token
-from backend.models import utcnow
+from backend.core.security import Principal
 from backend.models.core import Robot
 from backend.patients.repository import PatientRepository
 from backend.patients.service import patient_envelope, patient_profile
@@ -116,28 +114,19 @@ def viewer_robot(
 ) -> tuple[Principal, RobotRef]:
     """The user logged in with session ``token`` and the robot ``robot_id`` of their clinic.
     Raises :class:`Denied` (401 without a valid login, 404 for a robot not in the clinic)."""
-    from backend.auth import repository as auth_repo
+    from backend.auth.service import session_principal
 
     if not token:
         raise Denied(401, "log in first (no session cookie)")
     with database.reader() as db:
-        row: Any = auth_repo.session_with_user(db, hash_token(token))
-        if row is None:
+        principal = session_principal(db, token)
+        if principal is None:
             raise Denied(401, "the session is unknown or has ended")
-        if row.revoked_at is not None or row.expires_at <= utcnow() or not row.is_active:
-            raise Denied(401, "the session is unknown or has ended")
-        principal = Principal(
-            kind="user",
-            id=row.user_id,
-            clinic_id=row.clinic_id,
-            label=row.email,
-            role="admin" if row.role == "admin" else "therapist",
-        )
         try:
             rid = uuid.UUID(robot_id)
         except ValueError:
             raise Denied(404, f"robot {robot_id} not found") from None
-        robot = RobotRepository(db, row.clinic_id).get(rid)
+        robot = RobotRepository(db, principal.clinic_id).get(rid)
         if robot is None:
             raise Denied(404, f"robot {robot_id} not found")
         return principal, RobotRef.of(robot)
