@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.common import finish_cli
 from benchmarks.soak import (
     ROOT,
     TERMINAL,
@@ -435,17 +436,8 @@ def main(argv: list[str] | None = None) -> None:
     a = p.parse_args(argv)
     t0 = time.perf_counter()
     res = chaos(a.robots, a.faults, a.seed)
-    args = argv if argv is not None else sys.argv[1:]
-    res["command"] = "python -m benchmarks.chaos " + " ".join(args)
-    res["wall_s"] = round(time.perf_counter() - t0, 1)
-    res.setdefault("peers", {})
-    print(json.dumps(res))
-    if a.write_docs:
-        from benchmarks import registry
-
-        registry.write_docs([res])
-    if a.check and not res["metrics"]["goal_all_invariants"]:
-        sys.exit(1)
+    ok = bool(res["metrics"]["goal_all_invariants"])
+    finish_cli(res, "chaos", argv, t0, a.write_docs, ok, a.check)
 
 
 if __name__ == "__main__":

@@ -73,3 +73,21 @@ def run_peer(
         raise RuntimeError(f"peer {name} failed: {proc.stderr.strip()[-2000:]}")
     out: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
     return out
+
+
+def finish_cli(res: dict[str, Any], module: str, argv: Sequence[str] | None, t0: float,
+               write_docs: bool, ok: bool, check: bool) -> None:
+    """The end of a ``python -m benchmarks.<module>`` run: the command and wall time into the
+    result, one JSON object on stdout, the docs block if asked, exit 1 if ``check`` and not
+    ``ok``."""
+    args = list(argv) if argv is not None else sys.argv[1:]
+    res["command"] = f"python -m benchmarks.{module} " + " ".join(args)
+    res["wall_s"] = round(time.perf_counter() - t0, 1)
+    res.setdefault("peers", {})
+    print(json.dumps(res))
+    if write_docs:
+        from benchmarks import registry
+
+        registry.write_docs([res])
+    if check and not ok:
+        sys.exit(1)

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.common import finish_cli
 from benchmarks.link_fixtures import EXERCISE, PATIENT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -827,17 +828,7 @@ def main(argv: list[str] | None = None) -> None:
     res = soak(a.robots, a.minutes * 60, a.users, a.viewers, reps=a.reps, rate_hz=a.rate,
                database_url=a.database_url, redis_url=a.redis_url)  # fmt: skip
     res["name"] = a.name
-    args = argv if argv is not None else sys.argv[1:]
-    res["command"] = "python -m benchmarks.soak " + " ".join(args)
-    res["wall_s"] = round(time.perf_counter() - t0, 1)
-    res.setdefault("peers", {})
-    print(json.dumps(res))
-    if a.write_docs:
-        from benchmarks import registry
-
-        registry.write_docs([res])
-    if a.check and not res["metrics"]["goal_no_loss"]:
-        sys.exit(1)
+    finish_cli(res, "soak", argv, t0, a.write_docs, bool(res["metrics"]["goal_no_loss"]), a.check)
 
 
 if __name__ == "__main__":
