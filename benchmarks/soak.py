@@ -790,7 +790,7 @@ def soak(
     }
     notes.append(
         f"everything on this machine's {os.cpu_count()} cores: server, {robots} controllers at"
-        f" {rate_hz:g} Hz (busy-wait of 0.2 ms per tick), the load generator; load average"
+        f" {rate_hz:g} Hz (sleeping to each tick, no busy-wait), the load generator; load average"
         f" (1/5/15 min) at start, middle, end: {' | '.join(loads)}"
     )
     notes.append(

@@ -91,7 +91,9 @@ def build_agent(opts: ControllerOptions) -> Agent:
         controllers,
         config=RuntimeConfig(rate_hz=opts.rate_hz),
         controller_names=CONTROLLERS,
-        clock=WallClock(),
+        # the twin needs no sub-0.1 ms tick edge: sleeping, not spinning, the last 0.2 ms of
+        # each period saves ~6 % of a core per simulated robot (20 twins share 2 cores)
+        clock=WallClock(spin=0.0 if caps.kind == "sim" else WallClock.HARDWARE_SPIN_S),
     )
     spool = Spool(opts.spool or default_spool_path(link.robot_id))
     capabilities = Capabilities(

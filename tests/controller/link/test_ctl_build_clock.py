@@ -1,0 +1,24 @@
+"""The controller process's clock: a simulated robot sleeps to each tick, the rig spins."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from controller.link.build import ControllerOptions, build_agent
+from controller.link.config import LinkConfig
+from controller.runtime.clock import WallClock
+
+
+def test_a_simulated_robot_does_not_busy_wait(tmp_path: Path) -> None:
+    link = LinkConfig(server="ws://127.0.0.1:1", robot_id="R", token="t")
+    agent = build_agent(ControllerOptions(link=link, spool=tmp_path / "s.db"))
+    try:
+        clock = agent.rt.clock
+        assert isinstance(clock, WallClock)
+        assert clock.spin == 0.0
+    finally:
+        agent.spool.close()
+
+
+def test_the_wall_clock_keeps_its_hardware_spin_by_default() -> None:
+    assert WallClock().spin == WallClock.HARDWARE_SPIN_S > 0.0
