@@ -1,7 +1,7 @@
 """The potentiometer calibration procedure (see :mod:`controller.validation.calibration`).
 
-Both joints are driven together, from (-60, 30) deg, through a grid of poses (13 poses:
-shoulder every ~15 deg from -100 to 85 deg, elbow every 12 deg from 5 to 150 deg; quick: 6)
+Both joints are driven together, from (-60, 30) deg, through a grid of poses (37 poses:
+shoulder every ~5.1 deg from -100 to 85 deg, elbow every ~4.0 deg from 5 to 150 deg; quick: 6)
 with smooth minimum-jerk moves under the paper-fuzzy controller (any controller would do:
 only where the arm ends up matters, not how well it got there). At each pose, after 2 s of
 settling, the mean sensor reading over the last second is paired with one reading of the
@@ -22,7 +22,12 @@ from controller.validation.calibration import SensorCalibration, TwinInclinomete
 from controller.validation.loop import run_reference
 from controller.validation.references import hold_reference
 
-__all__ = ["ELBOW_RANGE_DEG", "SHOULDER_RANGE_DEG", "measure_calibration"]
+__all__ = [
+    "CALIBRATION_INTERVALS",
+    "ELBOW_RANGE_DEG",
+    "SHOULDER_RANGE_DEG",
+    "measure_calibration",
+]
 
 #: Calibrated span (deg). The ends of the machine range are left out: near -110 deg the
 #: extension muscles are at their free contraction and cannot hold the arm (the twin cannot
@@ -32,13 +37,28 @@ ELBOW_RANGE_DEG = (5.0, 150.0)
 
 FloatArray = npt.NDArray[np.float64]
 
+#: Grid intervals of the full procedure (poses = intervals + 1). 36 rather than the former 12:
+#: on seed 1 the table's residual (true - calibrated sensor) at the -90 deg shoulder hold was
+#: 1.20 deg with 12 intervals, 0.24 with 24 and 0.09 with 36 (docs/controllers.md, "Sensor
+#: calibration"); the procedure then takes 207 s of simulated time instead of 75 s.
+CALIBRATION_INTERVALS = 36
+
 
 def measure_calibration(
-    factory: Any, model: RobotModel, rate_hz: float, quick: bool = False, seed: int = 777
+    factory: Any,
+    model: RobotModel,
+    rate_hz: float,
+    quick: bool = False,
+    seed: int = 777,
+    intervals: int | None = None,
 ) -> tuple[SensorCalibration, dict[str, Any]]:
     """Run the procedure on a fresh plant from ``factory`` (a PlantFactory); returns the table
-    and a summary (number of points, the largest correction applied, deg)."""
-    n = 5 if quick else 12
+    and a summary (number of points, the largest correction applied, deg). ``intervals``: the
+    number of grid intervals over each joint's span (``intervals + 1`` poses; default
+    :data:`CALIBRATION_INTERVALS`, quick 5)."""
+    n = intervals if intervals is not None else (5 if quick else CALIBRATION_INTERVALS)
+    if n < 1:
+        raise ValueError(f"calibration needs at least 1 interval, got {n}")
     sh = np.linspace(units.deg(SHOULDER_RANGE_DEG[0]), units.deg(SHOULDER_RANGE_DEG[1]), n + 1)
     el = np.linspace(units.deg(ELBOW_RANGE_DEG[0]), units.deg(ELBOW_RANGE_DEG[1]), n + 1)
     poses = [np.array([a, b]) for a, b in zip(sh, el, strict=True)]

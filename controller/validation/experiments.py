@@ -19,6 +19,7 @@ The paper's figures are not in its text, so poses, amplitudes and paths are our 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -37,7 +38,13 @@ from controller.validation.references import (
     step_reference,
 )
 
-__all__ = ["Experiment", "experiments"]
+__all__ = [
+    "SWEEP_CIRCLE_SPEEDS",
+    "SWEEP_TRACK_PERIODS",
+    "Experiment",
+    "experiments",
+    "sweep_experiments",
+]
 
 FloatArray = npt.NDArray[np.float64]
 D = units.deg
@@ -45,13 +52,16 @@ D = units.deg
 
 @dataclass(frozen=True, slots=True)
 class Experiment:
-    """One run: ``key`` groups runs in the results (step_shoulder, track_elbow, ...)."""
+    """One run: ``key`` groups runs in the results (step_shoulder, track_elbow, ...).
+    ``peak_speed``: the reference's peak speed where a sweep varies it (mm/s of the hand for
+    "cartesian", deg/s of the joint for "track"), else NaN."""
 
     key: str
     kind: str  # "step", "hold", "track", "cartesian"
     reference: Reference
     detail: str
     amplitude_deg: float = float("nan")
+    peak_speed: float = float("nan")
 
 
 def _q(a: float, b: float) -> FloatArray:
@@ -194,4 +204,73 @@ def experiments(model: RobotModel, rate_hz: float, quick: bool = False) -> list[
                 detail + f", peak {units.to_mm(speed):g} mm/s",
             )
         )
+    return out
+
+
+#: The speed sweep (``pneumarm validate --sweep``): peak hand speeds of the 300 mm circle, m/s,
+#: and periods of the 40 deg joint raised cosine, s (peak joint speed = 40 deg * pi / T).
+SWEEP_CIRCLE_SPEEDS: tuple[float, ...] = (0.01, 0.02, 0.03, 0.04, 0.06, 0.08, 0.10)
+SWEEP_TRACK_PERIODS: tuple[float, ...] = (10.0, 20.0, 30.0, 40.0)
+SWEEP_QUICK_CIRCLE_SPEEDS: tuple[float, ...] = (0.03, 0.10)
+SWEEP_QUICK_TRACK_PERIODS: tuple[float, ...] = (8.0, 16.0)
+
+
+def sweep_experiments(
+    model: RobotModel,
+    rate_hz: float,
+    speeds: tuple[float, ...] | None = None,
+    periods: tuple[float, ...] | None = None,
+    quick: bool = False,
+) -> list[Experiment]:
+    """The speed sweep: the 300 mm circle (ccw from its lowest point, 0.1 m/s^2 cosine ramps)
+    at each peak hand speed in ``speeds`` (m/s), and the 40 deg raised cosine of each joint,
+    one cycle, at each period in ``periods`` (s), from the rest pose (-90, 10) deg and from
+    the far pose (-65, 60) deg, as in :func:`experiments`.
+
+    Keys: ``sweep_circle_<mm/s>``, ``sweep_track_<joint>_<period>_<pose>`` (one run each);
+    ``peak_speed``: mm/s for the circle, deg/s (40 deg * pi / T) for tracking.
+    ``quick``: a quarter circle and the rest pose only, 2 s settling (tests)."""
+    if speeds is None:
+        speeds = SWEEP_QUICK_CIRCLE_SPEEDS if quick else SWEEP_CIRCLE_SPEEDS
+    if periods is None:
+        periods = SWEEP_QUICK_TRACK_PERIODS if quick else SWEEP_TRACK_PERIODS
+    if any(v <= 0.0 for v in speeds) or any(p <= 0.0 for p in periods):
+        raise ValueError("sweep speeds and periods must be positive")
+    settle = 2.0 if quick else 4.0
+    accel = 0.1
+    out: list[Experiment] = []
+    length, fn = circle_path(np.array([0.5, 0.0]), 0.15, -np.pi / 2)
+    what = "300 mm circle about (0.5, 0) m, ccw from its lowest point"
+    if quick:
+        length = np.pi * 0.15 / 2
+        what = "quarter of the 300 mm circle about (0.5, 0) m"
+    for v in sorted(speeds):
+        mm_s = units.to_mm(v)
+        key = f"sweep_circle_{mm_s:g}"
+        out.append(
+            Experiment(
+                key,
+                "cartesian",
+                cartesian_reference(model, length, fn, v, accel, rate_hz, settle, False, key),
+                f"{what}, peak {mm_s:g} mm/s",
+                peak_speed=mm_s,
+            )
+        )
+    starts = [("rest", _q(-90, 10))] + ([] if quick else [("far", _q(-65, 60))])
+    amp = 40.0
+    for joint, name in ((0, "shoulder"), (1, "elbow")):
+        for period in sorted(periods, reverse=True):
+            for tag, q0 in starts:
+                key = f"sweep_track_{name}_{period:g}_{tag}"
+                out.append(
+                    Experiment(
+                        key,
+                        "track",
+                        joint_track_reference(q0, joint, D(amp), period, 1, rate_hz, settle, key),
+                        f"{name} {amp:g} deg raised cosine, T = {period:g} s x 1, "
+                        f"from the {tag} pose",
+                        amp,
+                        amp * math.pi / period,
+                    )
+                )
     return out

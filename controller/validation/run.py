@@ -28,7 +28,16 @@ from controller.validation.experiments import Experiment, experiments
 from controller.validation.loop import Record, run_reference
 from controller.validation.scoring import score
 
-__all__ = ["Plant", "PlantFactory", "ValidationConfig", "ValidationRun", "run_validation"]
+__all__ = [
+    "Plant",
+    "PlantFactory",
+    "ValidationConfig",
+    "ValidationRun",
+    "calibrate",
+    "plant_factory",
+    "run_experiments",
+    "run_validation",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -62,6 +71,8 @@ class ValidationConfig:
     calibration: bool = True
     pressure_sensors: bool = False
     options: dict[str, Any] = field(default_factory=dict)
+    #: grid intervals of the calibration procedure (None: its default; quick: 5)
+    calibration_intervals: int | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,30 +92,44 @@ def _controller(cfg: ValidationConfig, model: RobotModel) -> Controller:
     return make_controller(cfg.controller, model, profile_for(model, cfg.body_mass), **cfg.options)
 
 
-def run_validation(
+def plant_factory(cfg: ValidationConfig, model: RobotModel) -> PlantFactory:
+    """The twin of ``cfg`` (seed, patient, body mass, pressure sensors) as a PlantFactory."""
+    from controller.validation.twin import twin_factory
+
+    return twin_factory(
+        model, cfg.seed, cfg.patient, cfg.body_mass, pressure_sensors=cfg.pressure_sensors
+    )
+
+
+def calibrate(
     cfg: ValidationConfig,
-    factory: PlantFactory | None = None,
-    model: RobotModel | None = None,
+    factory: PlantFactory,
+    model: RobotModel,
     progress: Callable[[str], None] | None = None,
-) -> ValidationRun:
-    """Run every experiment (quick: a reduced set) and return the scored report."""
-    model = model or default_robot()
-    if factory is None:
-        from controller.validation.twin import twin_factory
+) -> tuple[SensorCalibration | None, dict[str, Any]]:
+    """The measured pot calibration table of ``cfg`` (None when ``cfg.calibration`` is off)
+    and its summary."""
+    if not cfg.calibration:
+        return None, {}
+    from controller.validation.calibrate import measure_calibration
 
-        factory = twin_factory(
-            model, cfg.seed, cfg.patient, cfg.body_mass, pressure_sensors=cfg.pressure_sensors
-        )
-    wall0 = time.perf_counter()
-    cal: SensorCalibration | None = None
-    cal_info: dict[str, Any] = {}
-    if cfg.calibration:
-        from controller.validation.calibrate import measure_calibration
+    if progress:
+        progress("calibrating the potentiometers against the external reference")
+    return measure_calibration(
+        factory, model, cfg.rate_hz, quick=cfg.quick, intervals=cfg.calibration_intervals
+    )
 
-        if progress:
-            progress("calibrating the potentiometers against the external reference")
-        cal, cal_info = measure_calibration(factory, model, cfg.rate_hz, quick=cfg.quick)
-    exps = experiments(model, cfg.rate_hz, quick=cfg.quick)
+
+def run_experiments(
+    cfg: ValidationConfig,
+    exps: list[Experiment],
+    factory: PlantFactory,
+    model: RobotModel,
+    cal: SensorCalibration | None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[list[Record], float]:
+    """Each experiment on a fresh plant and a fresh controller, through ``cal`` when given;
+    returns the records and the simulated time, s."""
     # make sure the controller can be built before running anything (bad options fail fast)
     _controller(cfg, model)
     records: list[Record] = []
@@ -124,6 +149,23 @@ def run_validation(
             plant.close()
         records.append(rec)
         simulated += ex.reference.duration
+    return records, simulated
+
+
+def run_validation(
+    cfg: ValidationConfig,
+    factory: PlantFactory | None = None,
+    model: RobotModel | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> ValidationRun:
+    """Run every experiment (quick: a reduced set) and return the scored report."""
+    model = model or default_robot()
+    if factory is None:
+        factory = plant_factory(cfg, model)
+    wall0 = time.perf_counter()
+    cal, cal_info = calibrate(cfg, factory, model, progress)
+    exps = experiments(model, cfg.rate_hz, quick=cfg.quick)
+    records, simulated = run_experiments(cfg, exps, factory, model, cal, progress)
     results = score(exps, records, model)
     report: dict[str, Any] = {
         "controller": cfg.controller,

@@ -28,6 +28,16 @@ def _parse_option(text: str) -> tuple[str, object]:
     return key.strip(), value
 
 
+def _floats(text: str | None, scale: float) -> tuple[float, ...] | None:
+    """'20,30,40' -> (20 scale, 30 scale, 40 scale); None stays None."""
+    if text is None:
+        return None
+    try:
+        return tuple(float(x) * scale for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ValueError(f"expected comma-separated numbers, got {text!r}") from None
+
+
 def register(app: typer.Typer) -> None:
     @app.command("validate")
     def validate_cmd(
@@ -68,11 +78,34 @@ def register(app: typer.Typer) -> None:
             list[str] | None,
             typer.Option("--set", help="Controller option KEY=VALUE (JSON value), repeatable"),
         ] = None,
+        sweep: Annotated[
+            bool,
+            typer.Option(
+                "--sweep",
+                help="Instead of the paper's experiments: the speed sweep (the 300 mm circle at "
+                "several peak hand speeds, the 40 deg joint tracking at several periods), max "
+                "error per speed and the highest speed meeting each goal; with --quick a short "
+                "sweep (tests)",
+            ),
+        ] = False,
+        sweep_speeds: Annotated[
+            str | None,
+            typer.Option(help="--sweep: circle peak hand speeds, mm/s, comma-separated"),
+        ] = None,
+        sweep_periods: Annotated[
+            str | None,
+            typer.Option(help="--sweep: joint tracking periods, s, comma-separated"),
+        ] = None,
+        calibration_intervals: Annotated[
+            int | None,
+            typer.Option(help="Grid intervals of the calibration procedure (default 36)"),
+        ] = None,
     ) -> None:
         """Run steps per joint (15/30/45 deg), position accuracy, joint trajectories, the
         horizontal and vertical lines and the 300 mm circle on the twin; print each result on the
         true angle and in the sensor frame beside the paper's figure. --json: {"controller",
-        "patient", "results": {...}}."""
+        "patient", "results": {...}}. --sweep: {"controller", "patient", "sweep": {"circle",
+        "track_shoulder", "track_elbow"}}."""
         from controller.control import BEST_CONTROLLER, CONTROLLERS
         from controller.validation.report import render_text
         from controller.validation.run import ValidationConfig, run_validation
@@ -94,8 +127,21 @@ def register(app: typer.Typer) -> None:
             calibration=calibration,
             pressure_sensors=pressure_sensors,
             options=options,
+            calibration_intervals=calibration_intervals,
         )
         progress = None if as_json else (lambda msg: typer.echo(f"  {msg}", err=True))
+        if sweep:
+            from controller.validation.sweep import render_sweep, run_sweep
+
+            try:
+                speeds = _floats(sweep_speeds, 1e-3)
+                periods = _floats(sweep_periods, 1.0)
+                report = run_sweep(cfg, speeds, periods, progress=progress)
+            except ValueError as exc:
+                typer.echo(f"error: {exc}", err=True)
+                raise typer.Exit(2) from None
+            typer.echo(json.dumps(report, indent=2) if as_json else render_sweep(report))
+            return
         try:
             run = run_validation(cfg, progress=progress)
         except ValueError as exc:
