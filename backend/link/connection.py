@@ -131,6 +131,7 @@ class _Link:
         self._errors: deque[float] = deque()
         self._db_q: asyncio.Queue[Callable[[], Any] | None] = asyncio.Queue()
         self._live_next_t: float = -1.0
+        self._live_session: str | None = None
         self._last_seen = 0.0
         self.ingest = Ingestor(
             link.database, robot, self._send_built, link.run_db, self.s.ingest_group_samples
@@ -250,7 +251,8 @@ class _Link:
         """Decimate to ``live_rate_hz`` and fan out (NaN -> None, JSON-friendly)."""
         t = np.frombuffer(b.channels["t"], dtype=TELEMETRY_DTYPES["t"]).astype(np.float64)
         period = 1.0 / self.s.live_rate_hz
-        if self._live_next_t > float(t[-1]) + 10.0:  # a new session restarts its clock
+        if b.session_id != self._live_session:  # each session's clock starts at 0
+            self._live_session = b.session_id
             self._live_next_t = -1.0
         picked: list[int] = []
         for i, ti in enumerate(t):
