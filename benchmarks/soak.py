@@ -61,6 +61,7 @@ THERAPIST = "therapist@soak-clinic.example"
 RATE_HZ = 500.0
 SCOPES = ["read:patients", "write:patients", "read:exercises", "write:exercises",
           "read:sessions", "write:sessions", "read:robots"]  # fmt: skip
+ROBOT_KINDS = ("twin", "protocol")
 RECORDED = re.compile(r"telemetry of session ([0-9a-f-]{36}): (\d+) samples recorded")
 TERMINAL = ("completed", "stopped", "aborted")
 
@@ -135,7 +136,11 @@ class System:
         database_url: str | None = None,
         redis_url: str | None = None,
         rate_hz: float = RATE_HZ,
+        robot_kind: str = "twin",
     ) -> None:
+        if robot_kind not in ROBOT_KINDS:
+            raise ValueError(f"robot_kind must be one of {ROBOT_KINDS}, got {robot_kind!r}")
+        self.robot_kind = robot_kind
         self.tmp = tmp
         self.data = tmp / "data"
         self.data.mkdir(parents=True, exist_ok=True)
@@ -289,9 +294,28 @@ class System:
                 say(f"server log: {self.tail('server.log', 1500)}")
                 raise
 
+    def start_protocol_robots(self) -> None:
+        """Every robot as a :mod:`benchmarks.protocol_robots` robot, all in ONE process."""
+        spec = self.tmp / "protocol-robots.json"
+        spec.write_text(json.dumps(
+            [{"index": r.index, "serial": r.serial, "token": r.token} for r in self.robots]
+        ))  # fmt: skip
+        log = open(self.tmp / "protocol-robots.log", "ab")  # noqa: SIM115
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "benchmarks.protocol_robots", "--server",
+             f"ws://127.0.0.1:{self.port}", "--robots", str(spec), "--log-dir", str(self.tmp)],
+            cwd=ROOT, env=self.env(), stdout=log, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+        for r in self.robots:
+            r.proc = proc
+
     def boot_controllers(self, wave: int = 5) -> None:
         """Start the controllers a few at a time (20 Python start-ups at once on 2 cores take
-        minutes), each wave online before the next."""
+        minutes), each wave online before the next; protocol robots start in one process."""
+        if self.robot_kind == "protocol":
+            self.start_protocol_robots()
+            self.wait_online(self.robots)
+            return
         for k in range(0, len(self.robots), wave):
             group = self.robots[k : k + wave]
             for r in group:
@@ -697,12 +721,13 @@ def soak(
     database_url: str | None = None,
     redis_url: str | None = None,
     rate_hz: float = RATE_HZ,
+    robot_kind: str = "twin",
 ) -> dict[str, Any]:
     notes: list[str] = []
     load_start = loadavg()
     with tempfile.TemporaryDirectory(prefix="pneumarm-soak-") as tmp:
         system = System(Path(tmp), robots, database_url=database_url, redis_url=redis_url,
-                        rate_hz=rate_hz)  # fmt: skip
+                        rate_hz=rate_hz, robot_kind=robot_kind)  # fmt: skip
         try:
             system.start_server()
             t_boot = time.monotonic()
@@ -749,6 +774,7 @@ def soak(
     half = [p for p in srv if p[0] >= run_s / 2]
     metrics: dict[str, Any] = {
         "robots": robots,
+        "robot_kind": robot_kind,
         "users": users,
         "viewers": viewers,
         "minutes": round(seconds / 60, 2),
@@ -788,10 +814,16 @@ def soak(
         and counts["sessions_without_controller_count"] == 0,
         "goal_api_p99_lt_100ms": load.api_metrics()["api_p99_ms"] < 100 if users else None,
     }
+    who = (
+        f"{robots} controllers at {rate_hz:g} Hz (twin + runtime + link each, sleeping to each"
+        " tick)"
+        if robot_kind == "twin"
+        else f"{robots} protocol robots at 500 Hz in one process (benchmarks/protocol_robots.py:"
+        " the robot link's real traffic, no twin or controller)"
+    )
     notes.append(
-        f"everything on this machine's {os.cpu_count()} cores: server, {robots} controllers at"
-        f" {rate_hz:g} Hz (sleeping to each tick, no busy-wait), the load generator; load average"
-        f" (1/5/15 min) at start, middle, end: {' | '.join(loads)}"
+        f"everything on this machine's {os.cpu_count()} cores: server, {who}, the load"
+        f" generator; load average (1/5/15 min) at start, middle, end: {' | '.join(loads)}"
     )
     notes.append(
         "loop rate = stored samples / telemetry time span per session (a missed deadline is a"
@@ -818,6 +850,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--viewers", type=int, default=20)
     p.add_argument("--reps", type=int, default=6)
     p.add_argument("--rate", type=float, default=RATE_HZ)
+    p.add_argument("--robot-kind", choices=ROBOT_KINDS, default="twin",
+                   help="twin: one `pneumarm controller --sim` per robot; protocol: the robots'"
+                   " link traffic from one process (benchmarks/protocol_robots.py)")
     p.add_argument("--database-url", default=None)
     p.add_argument("--redis-url", default=None)
     p.add_argument("--name", default="soak", help="block name in docs/benchmarks.md")
@@ -826,7 +861,8 @@ def main(argv: list[str] | None = None) -> None:
     a = p.parse_args(argv)
     t0 = time.perf_counter()
     res = soak(a.robots, a.minutes * 60, a.users, a.viewers, reps=a.reps, rate_hz=a.rate,
-               database_url=a.database_url, redis_url=a.redis_url)  # fmt: skip
+               database_url=a.database_url, redis_url=a.redis_url,
+               robot_kind=a.robot_kind)  # fmt: skip
     res["name"] = a.name
     finish_cli(res, "soak", argv, t0, a.write_docs, bool(res["metrics"]["goal_no_loss"]), a.check)
 
