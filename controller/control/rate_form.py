@@ -98,6 +98,7 @@ class RateFormController(Controller):
         muscle_k_el: float = 1.5,
         damping: tuple[float, float] = (0.0, 0.0),
         damping_band: float = 0.0,
+        kernel: bool = True,
     ) -> None:
         if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
             raise ValueError(f"damping must be two finite numbers >= 0 Pa s/rad, got {damping}")
@@ -109,6 +110,14 @@ class RateFormController(Controller):
         ):
             if not (math.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {v!r}")
+        # the tick's state, in the layout of controller.control.rate_kernel (the attributes
+        # queue, _u, _started, _p_ff_prev, _ed_prev, last_p_ff, last_u_fb are views of it)
+        from controller.control import rate_kernel as rk
+
+        self._st = np.zeros(rk.N_STATE)
+        self._bind_state()
+        self._no_meas = np.zeros(4)
+        self._tick: rk.RateTick | None = rk.rate_tick if kernel else None
         self.model = model
         self.law = law
         self.gain = gain
@@ -127,14 +136,120 @@ class RateFormController(Controller):
             raise ValueError(f"damping_band must be a rate >= 0 rad/s, got {damping_band!r}")
         self.damping = (float(damping[0]), float(damping[1]))
         self.damping_band = float(damping_band)
-        self.queue = np.zeros(4)
-        self._p_ff_prev: FloatArray | None = None
-        self._ed_prev: tuple[float, float] | None = None
-        self._u = np.zeros(4)
-        self._started = False
-        self.last_p_ff = np.zeros(4)
-        self.last_u_fb = np.zeros(4)
         self._prepare_fast()
+
+    # ------------------------------------------------------------------ state (views of _st)
+    #: attributes that the kernel's parameter vector is packed from: setting one repacks it
+    _PACKED = frozenset(
+        {
+            "model",
+            "gain",
+            "use_ff",
+            "ff",
+            "muscles",
+            "_pn",
+            "lead",
+            "t_q",
+            "p_floor",
+            "min_duty",
+            "e_deadband",
+            "damping",
+            "damping_band",
+        }
+    )
+
+    def _bind_state(self) -> None:
+        """The views of ``_st`` (again after a copy: numpy copies views as new arrays)."""
+        from controller.control import rate_kernel as rk
+
+        st = self._st
+        self._obs_p = st[rk.S_P : rk.S_P + 4]
+        self._obs_v = st[rk.S_V : rk.S_V + 4]
+        self._s_queue = st[rk.S_QUEUE : rk.S_QUEUE + 4]
+        self._s_u = st[rk.S_U : rk.S_U + 4]
+        self._s_pff_prev = st[rk.S_PFF_PREV : rk.S_PFF_PREV + 4]
+        self._s_ed_prev = st[rk.S_ED_PREV : rk.S_ED_PREV + 2]
+        self._s_last_pff = st[rk.S_LAST_PFF : rk.S_LAST_PFF + 4]
+        self._s_last_ufb = st[rk.S_LAST_UFB : rk.S_LAST_UFB + 4]
+        self._i_has_v, self._i_has_pff = rk.S_HAS_V, rk.S_HAS_PFF
+        self._i_has_ed, self._i_started = rk.S_HAS_ED, rk.S_STARTED
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        # copy / deepcopy / pickle: the state array is copied, its views are bound anew (the
+        # observer's copied arrays are not views of it: the next tick copies them in)
+        self.__dict__.update(state)
+        self._bind_state()
+
+    def __setattr__(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)
+        if name in RateFormController._PACKED and "_f_pr" in self.__dict__:
+            self._prepare_fast()
+
+    @property
+    def queue(self) -> FloatArray:
+        """Pressure still to be delivered per couple (4,), Pa (a view of the tick's state)."""
+        return self._s_queue
+
+    @queue.setter
+    def queue(self, value: FloatArray) -> None:
+        self._s_queue[:] = value
+
+    @property
+    def _u(self) -> FloatArray:
+        return self._s_u
+
+    @_u.setter
+    def _u(self, value: FloatArray) -> None:
+        self._s_u[:] = value
+
+    @property
+    def _started(self) -> bool:
+        return bool(self._st[self._i_started] > 0.5)
+
+    @_started.setter
+    def _started(self, value: bool) -> None:
+        self._st[self._i_started] = 1.0 if value else 0.0
+
+    @property
+    def _p_ff_prev(self) -> FloatArray | None:
+        return self._s_pff_prev.copy() if self._st[self._i_has_pff] > 0.5 else None
+
+    @_p_ff_prev.setter
+    def _p_ff_prev(self, value: FloatArray | None) -> None:
+        self._st[self._i_has_pff] = 0.0 if value is None else 1.0
+        if value is not None:
+            self._s_pff_prev[:] = value
+
+    @property
+    def _ed_prev(self) -> tuple[float, float] | None:
+        if self._st[self._i_has_ed] < 0.5:
+            return None
+        e0, e1 = self._s_ed_prev.tolist()
+        return (e0, e1)
+
+    @_ed_prev.setter
+    def _ed_prev(self, value: tuple[float, float] | None) -> None:
+        self._st[self._i_has_ed] = 0.0 if value is None else 1.0
+        if value is not None:
+            self._s_ed_prev[:] = value
+
+    @property
+    def last_p_ff(self) -> FloatArray:
+        """Feed-forward couple pressures (4,) Pa of the last tick (a copy)."""
+        return self._s_last_pff.copy()
+
+    @last_p_ff.setter
+    def last_p_ff(self, value: FloatArray) -> None:
+        self._s_last_pff[:] = value
+
+    @property
+    def last_u_fb(self) -> FloatArray:
+        """Feedback part (4,) of the last tick's commands (a copy)."""
+        return self._s_last_ufb.copy()
+
+    @last_u_fb.setter
+    def last_u_fb(self, value: FloatArray) -> None:
+        self._s_last_ufb[:] = value
 
     def reset(self, q: FloatArray) -> None:
         qa = np.asarray(q, dtype=np.float64)
@@ -148,6 +263,8 @@ class RateFormController(Controller):
         self._ed_prev = None
         self._u = np.zeros(4)
         self._started = False
+        self.last_p_ff = np.zeros(4)
+        self.last_u_fb = np.zeros(4)
 
     def _p_ff(self, inp: ControlInput) -> FloatArray:
         q_ff, qd_ff = inp.q_ref, inp.qd_ref
@@ -209,7 +326,8 @@ class RateFormController(Controller):
 
     # ------------------------------------------------------------------ fast path
     def _prepare_fast(self) -> None:
-        """Constants of the scalar tick (model-derived only; the tunables are read per tick)."""
+        """Constants of the scalar tick and the kernel's parameter vector (repacked whenever an
+        attribute in ``_PACKED`` is set; the Python path reads the tunables per tick)."""
         g = self._pn.guess
         m = self.model
         self._f_ps = g.supply + P_ATM
@@ -247,6 +365,53 @@ class RateFormController(Controller):
             d.ib + d.mb * d.lcb**2,
             d.mb * d.l1 * d.lcb,
         )
+        from controller.control import rate_kernel as rk
+
+        mus = [
+            (
+                jm.q_min,
+                jm.q_max,
+                jm.x_max,
+                jm.a0,
+                jm.gamma,
+                jm.p_max,
+                jm.k_el,
+                jm.slack_fraction,
+                float(jm.n),
+                jm.r,
+            )
+            for jm in self.muscles.joints
+        ]
+        self._f_pr = rk.pack_params(
+            (
+                P_ATM,
+                self._f_ps,
+                self._f_crit,
+                self._f_cr,
+                self._f_nrt,
+                self._f_poly,
+                self._f_supply,
+                self._f_d0,
+            ),
+            vol,
+            (self._f_g[0], self._f_g[1]),
+            self._f_m,
+            ff.inertia,
+            mus,
+            (
+                1.0 if self.use_ff else 0.0,
+                self.lead,
+                self.t_q,
+                self.p_floor,
+                self.min_duty,
+                self.e_deadband,
+                self.damping[0],
+                self.damping[1],
+                self.damping_band,
+                self.gain[0],
+                self.gain[1],
+            ),
+        )
 
     def _volumes_fast(self, q0: float, q1: float) -> list[float]:
         """couple_volumes in scalars: (4,) m^3 at the joint angles."""
@@ -281,8 +446,63 @@ class RateFormController(Controller):
         return k * q_in, k * q_out
 
     def update(self, inp: ControlInput) -> FloatArray:
-        """Couple commands (4,) for one tick: the scalar form of :meth:`update_reference`
-        (Python floats instead of 2- and 4-element arrays; cost in docs/controllers.md)."""
+        """Couple commands (4,) for one tick: :meth:`update_reference` in one numba call
+        (:mod:`controller.control.rate_kernel`; cost in docs/controllers.md). The feedback law
+        is evaluated first, in Python (it sees the input only). Inputs the kernel does not take
+        (arrays other than float64), or ``kernel=False``, go through the scalar Python path."""
+        law = self.law
+        if isinstance(law, RateLaw):
+            l0, l1 = law(inp).tolist()
+        else:
+            q0, q1 = inp.q.tolist()
+            r0, r1 = inp.q_ref.tolist()
+            w0, w1 = inp.qd_ref.tolist()
+            d0, d1 = inp.qd.tolist()
+            l0 = law(0, r0 - q0, w0 - d0)
+            l1 = law(1, r1 - q1, w1 - d1)
+        tick = self._tick
+        if tick is None:
+            return self._update_py(inp, l0, l1)
+        st = self._st
+        obs = self.observer
+        # the observer's arrays are views of the state; resync when something replaced them
+        # (reset, update_reference, the Python path)
+        if obs.p is not self._obs_p:
+            self._obs_p[:] = obs.p
+            obs.p = self._obs_p
+        ov = obs._v
+        if ov is not self._obs_v:
+            if ov is None:
+                st[self._i_has_v] = 0.0
+            else:
+                self._obs_v[:] = ov
+                st[self._i_has_v] = 1.0
+        meas = inp.pressure
+        try:
+            tick(
+                st,
+                self._f_pr,
+                inp.q,
+                inp.qd,
+                inp.q_ref,
+                inp.qd_ref,
+                inp.qdd_ref,
+                self._no_meas if meas is None else meas,
+                meas is not None,
+                inp.dt,
+                inp.stiffness,
+                l0,
+                l1,
+            )
+        except TypeError:  # argument types outside the kernel's signature (nothing ran)
+            return self._update_py(inp, l0, l1)
+        if ov is not self._obs_v and st[self._i_has_v] > 0.5:
+            obs._v = self._obs_v
+        return self._s_u.copy()
+
+    def _update_py(self, inp: ControlInput, l0: float, l1: float) -> FloatArray:
+        """The scalar Python form of :meth:`update_reference` (Python floats instead of 2- and
+        4-element arrays), given the feedback law's raw outputs ``l0``, ``l1`` per joint."""
         obs = self.observer
         q0, q1 = inp.q.tolist()
         w0, w1 = inp.qd_ref.tolist()
@@ -325,19 +545,12 @@ class RateFormController(Controller):
                 self._ed_prev = ed
             self._deliver_fast(p, q0, q1, inp.dt, u, queue)
             self.queue = np.array(queue)
-        law = self.law
-        whole = law(inp).tolist() if isinstance(law, RateLaw) else None
         r0, r1 = inp.q_ref.tolist()
         md = self.min_duty
         g0, g1 = self.gain
         eb = self.e_deadband
-        if whole is not None:
-            v0 = g0 * whole[0]
-            v1 = g1 * whole[1]
-        else:
-            assert not isinstance(law, RateLaw)
-            v0 = g0 * law(0, r0 - q0, w0 - d0)
-            v1 = g1 * law(1, r1 - q1, w1 - d1)
+        v0 = g0 * l0
+        v1 = g1 * l1
         if v0 != 0.0 and abs(r0 - q0) > eb:
             av = abs(v0)
             v0 = math.copysign(md + (1.0 - md) * (1.0 if av > 1.0 else av), v0)
