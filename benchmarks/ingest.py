@@ -18,6 +18,16 @@ samples), 4 plot channels, 2000 points each: a window that long is read from the
 per-bucket min/max summaries (``backend.telemetry.summary``, written at ingest) and reduced by
 LTTB; only the two end chunks are decoded. No peer: no other open project ingests this robot's
 telemetry.
+
+Small batches (``small_*``): the link's real pattern at the 20-robot load of issues 5/9. Each
+controller sends a batch of :data:`SMALL_BATCH` samples every 0.1 s, so a link's ingest queue
+holds one batch when its worker wakes: one ``store_group`` (one transaction) per 50-sample
+batch. Reproduced in lockstep rounds: every robot submits its next batch, then the round waits
+for every robot's ack (the robots' workers run concurrently in threads, as in the server).
+``small_cpu_s_per_1e6`` = CPU seconds of this process (all threads: frame decode, ingest,
+SQLite) per million samples; ``small_samples_per_s`` the rate over the rounds' wall time;
+``small_bytes_per_sample`` the stored bytes afterwards; ``small_lost`` must be 0.
+``python -m benchmarks.ingest --small [--robots N --seconds S]`` runs only this phase.
 """
 
 from __future__ import annotations
@@ -34,6 +44,7 @@ import numpy as np
 
 NAME = "ingest"
 BATCH = 100  # samples per TelemetryBatch (0.2 s at 500 Hz)
+SMALL_BATCH = 50  # what a controller sends every 0.1 s at 500 Hz
 RATE = 500.0
 
 
@@ -90,15 +101,17 @@ def _setup(url: str, robots: int) -> tuple[Any, list[tuple[Any, uuid.UUID]]]:
     return database, out
 
 
-def _frames(session_id: uuid.UUID, seconds: float, seed: int) -> tuple[list[bytes], int]:
+def _frames(
+    session_id: uuid.UUID, seconds: float, seed: int, batch: int = BATCH
+) -> tuple[list[bytes], int]:
     from backend.telemetry.synthetic import synthetic_session
     from controller.protocol import TELEMETRY_CHANNELS, TELEMETRY_DTYPES, TelemetryBatch, encode
 
     block = synthetic_session(seconds, RATE, seed=seed)
     cols = {"t": block.t, **block.values}
     frames = []
-    for k in range(0, block.n, BATCH):
-        n = min(BATCH, block.n - k)
+    for k in range(0, block.n, batch):
+        n = min(batch, block.n - k)
         ch = {
             name: np.ascontiguousarray(cols[name][k : k + n], TELEMETRY_DTYPES[name]).tobytes()
             for name in TELEMETRY_CHANNELS
@@ -149,6 +162,86 @@ async def _ingest(
     return elapsed, acked[0], sum(i.samples_stored for i in ingestors)
 
 
+async def _ingest_lockstep(
+    database: Any, robots: list[tuple[Any, uuid.UUID]], frames: list[list[bytes]]
+) -> tuple[float, float, int]:
+    """Round k: every robot submits its batch k, then the round waits for all their acks.
+    Returns (wall s, CPU s of this process, acks)."""
+    import anyio
+
+    from backend.link.ingest import Ingestor
+    from controller.protocol import Ack, decode
+
+    acked = [0, 0]  # acks, target
+    round_done = asyncio.Event()
+
+    async def send(build: Any) -> None:
+        if isinstance(build(0), Ack):
+            acked[0] += 1
+            if acked[0] >= acked[1]:
+                round_done.set()
+
+    async def run_db(fn: Any, *a: Any) -> Any:
+        return await anyio.to_thread.run_sync(fn, *a)
+
+    ingestors = [Ingestor(database, ref, send, run_db) for ref, _ in robots]
+    workers = [asyncio.create_task(i.run()) for i in ingestors]
+    c0, t0 = time.process_time(), time.perf_counter()
+    for k in range(max(len(f) for f in frames)):
+        round_done.clear()
+        for ing, fr in zip(ingestors, frames, strict=True):
+            if k < len(fr):
+                acked[1] += 1
+                ing.submit(decode(fr[k]))  # type: ignore[arg-type]
+        await asyncio.wait_for(round_done.wait(), 60)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    for w in workers:
+        w.cancel()
+    return wall, cpu, acked[0]
+
+
+def _stored(database: Any) -> tuple[int, int]:
+    """(samples, bytes of blobs and summaries) of every chunk."""
+    from sqlalchemy import func, select
+
+    from backend.models.clinical import TelemetryChunk
+
+    with database.reader() as db:
+        samples, blob = db.execute(
+            select(
+                func.coalesce(func.sum(TelemetryChunk.n), 0),
+                func.coalesce(func.sum(func.length(TelemetryChunk.blob)), 0)
+                + func.coalesce(func.sum(func.length(TelemetryChunk.summary)), 0),
+            )
+        ).one()
+    return int(samples), int(blob)
+
+
+def run_small(robots_n: int = 20, seconds: float = 30.0) -> dict[str, Any]:
+    """The small-batch phase (see the module doc) in a fresh SQLite database."""
+    _warm_up()
+    with tempfile.TemporaryDirectory() as tmp:
+        database, robots = _setup(f"sqlite:///{Path(tmp) / 'small.db'}", robots_n)
+        frames, sent = [], 0
+        for k, (_, sid) in enumerate(robots):
+            f, n = _frames(sid, seconds, seed=100 + k, batch=SMALL_BATCH)
+            frames.append(f)
+            sent += n
+        wall, cpu, acks = asyncio.run(_ingest_lockstep(database, robots, frames))
+        samples, blob = _stored(database)
+        database.dispose()
+    return {
+        "small_samples_per_s": sent / wall,
+        "small_cpu_s_per_1e6": cpu / sent * 1e6,
+        "small_bytes_per_sample": blob / samples if samples else float("nan"),
+        "small_lost": sent - samples,
+        "small_samples_sent": sent,
+        "small_batches_acked": acks,
+        "small_robots": robots_n,
+        "small_batch_samples": SMALL_BATCH,
+    }
+
+
 def _fetch(url: str, minutes: float, reps: int) -> dict[str, float]:
     from backend.telemetry.channels import DEFAULT_PLOT_CHANNELS
     from backend.telemetry.service import CHUNK_MAX, query_window, store_batch
@@ -184,13 +277,10 @@ def _warm_up() -> None:
 
 
 def run(quick: bool = False) -> dict[str, Any]:
-    from sqlalchemy import func, select
-
-    from backend.models.clinical import TelemetryChunk
-
     _warm_up()
 
     robots_n, seconds = (2, 10.0) if quick else (8, 120.0)
+    small_robots, small_seconds = (4, 5.0) if quick else (20, 30.0)
     fetch_minutes = 2.0 if quick else 30.0
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "ingest.db"
@@ -202,14 +292,7 @@ def run(quick: bool = False) -> dict[str, Any]:
             frames.append(f)
             sent += n
         elapsed, acks, stored_new = asyncio.run(_ingest(database, robots, frames))
-        with database.reader() as db:
-            samples, blob = db.execute(
-                select(
-                    func.coalesce(func.sum(TelemetryChunk.n), 0),
-                    func.coalesce(func.sum(func.length(TelemetryChunk.blob)), 0)
-                    + func.coalesce(func.sum(func.length(TelemetryChunk.summary)), 0),
-                )
-            ).one()
+        samples, blob = _stored(database)
         database.dispose()
         db_bytes = path.stat().st_size + (
             path.with_name("ingest.db-wal").stat().st_size
@@ -217,7 +300,7 @@ def run(quick: bool = False) -> dict[str, Any]:
             else 0
         )
         fetch = _fetch(f"sqlite:///{Path(tmp) / 'fetch.db'}", fetch_minutes, 3 if quick else 7)
-    samples = int(samples)
+    small = run_small(small_robots, small_seconds)
     metrics = {
         "samples_per_s": sent / elapsed,
         "bytes_per_sample": int(blob) / samples if samples else float("nan"),
@@ -228,6 +311,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         "batches_acked": acks,
         "robots": robots_n,
         "batch_samples": BATCH,
+        **small,
     }
     notes = [
         f"{robots_n} robots x {seconds:g} s of 500 Hz telemetry in batches of {BATCH} samples,"
@@ -238,6 +322,11 @@ def run(quick: bool = False) -> dict[str, Any]:
         " channels, 2000 points each (per-bucket min/max summaries stored at ingest, then LTTB;"
         " windows under 128 x max_points samples decode the full-rate data), median of the"
         " warm runs",
+        f"small batches: {small_robots} robots x {small_seconds:g} s in batches of"
+        f" {SMALL_BATCH} samples, lockstep rounds (each robot's next batch after all acks of"
+        " the round): one store_group transaction per batch, as the link sees a controller"
+        " sending every 0.1 s; small_cpu_s_per_1e6 is this process's CPU time per million"
+        " samples",
         "goals: samples_per_s >= 50,000, bytes_per_sample <= 24, lost = 0, fetch_30min_ms < 300",
         "no peer: no other open project ingests this robot's telemetry format",
     ]
@@ -245,3 +334,21 @@ def run(quick: bool = False) -> dict[str, Any]:
         notes.append("quick mode: fetch_30min_ms is measured on a 2 min session")
     _ = stored_new
     return {"name": NAME, "metrics": metrics, "peers": {}, "notes": notes}
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--small", action="store_true", help="only the small-batch phase")
+    ap.add_argument("--robots", type=int, default=20)
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    res = run_small(args.robots, args.seconds) if args.small else run(args.quick)
+    print(json.dumps(res))
+
+
+if __name__ == "__main__":
+    main()

@@ -2,7 +2,8 @@
 
 The receive loop hands every validated :class:`TelemetryBatch` to :meth:`Ingestor.submit`
 (never blocking); a worker task takes everything queued (group commit, at most
-``ingest_group_samples`` samples), stores each session's samples with one
+``ingest_group_samples`` samples), waits for the database's write turn (SQLite; awaited, no
+thread held), stores each session's samples with one
 :func:`backend.telemetry.service.store_batch` call in a worker thread, commits ONE transaction,
 and only then acknowledges each batch with ``Ack(ref_id=batch id, through_seq=...)``.
 
@@ -36,7 +37,6 @@ import numpy as np
 from backend.core.db import Database
 from backend.core.errors import ConflictError, NotFoundError
 from backend.link.mapping import RobotRef
-from backend.sessions.repository import SessionRepository
 from backend.telemetry.codec import CodecError, SampleBlock
 from backend.telemetry.service import store_batch
 from controller.protocol import (
@@ -110,7 +110,12 @@ def _group_blocks(batches: Sequence[TelemetryBatch]) -> SampleBlock:
 def store_group(
     database: Database, robot: RobotRef, groups: dict[str, list[TelemetryBatch]]
 ) -> dict[str, _Outcome]:
-    """Store each session's batches (one savepoint per session) and commit once. Blocking."""
+    """Store each session's batches and commit once. Blocking.
+
+    One :func:`store_batch` per session: it checks the session (this robot's, started) and
+    the samples before writing anything, so a rejected session needs no savepoint and the
+    others' samples are committed. ``through=False``: the ack's ``through_seq`` comes from
+    this link's :class:`Coverage`, not from the stored chunks."""
     out: dict[str, _Outcome] = {}
     with database.writer() as db:
         for sid, batches in groups.items():
@@ -120,13 +125,14 @@ def store_group(
                 out[sid] = _Outcome(False, f"session_id {sid!r} is not a UUID")
                 continue
             try:
-                with db.begin_nested():
-                    s = SessionRepository(db, robot.clinic_id).get(session_id)
-                    if s is None or s.robot_id != robot.id:
-                        raise NotFoundError(f"session {sid} is not a session of this robot")
-                    res = store_batch(
-                        db, session_id, _group_blocks(batches), clinic_id=robot.clinic_id
-                    )
+                res = store_batch(
+                    db,
+                    session_id,
+                    _group_blocks(batches),
+                    clinic_id=robot.clinic_id,
+                    robot_id=robot.id,
+                    through=False,
+                )
                 out[sid] = _Outcome(True, stored=res.stored)
             except NotFoundError as exc:
                 out[sid] = _Outcome(False, str(exc))
@@ -222,7 +228,16 @@ class Ingestor:
         for it in ready:
             groups.setdefault(it.batch.session_id, []).append(it.batch)
         try:
-            outcomes = await self._run_db(self._store, self.database, self.robot, groups)
+            # SQLite: queue for this process's write turn without holding a thread (woken at
+            # once, in order) instead of meeting the other writers in SQLite's busy handler,
+            # which sleeps with back-off up to 100 ms (20 links then spend most of their time
+            # asleep); no-op on PostgreSQL
+            held = await self.database.acquire_turn()
+            try:
+                outcomes = await self._run_db(self._store, self.database, self.robot, groups)
+            finally:
+                if held:
+                    self.database.release_turn()
         except Exception as exc:  # the commit failed: nothing is acknowledged
             log.exception("telemetry ingest failed for robot %s", self.robot.serial)
             for it in ready:

@@ -1,17 +1,81 @@
-"""SQL for telemetry chunks (scoped by clinic). Blobs are loaded only when needed."""
+"""SQL for telemetry chunks (scoped by clinic). Blobs are loaded only when needed.
+
+The ingest statements (:meth:`ChunkRepository.lock_session`, :meth:`~ChunkRepository.near`,
+:meth:`~ChunkRepository.insert`, :meth:`~ChunkRepository.delete_ids`,
+:meth:`~ChunkRepository.count_samples`) are SQLAlchemy Core: one small batch per robot every
+0.1 s must not pay for ORM objects, identity map and flush."""
 
 from __future__ import annotations
 
 import uuid
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
 
-from sqlalchemy import func, select
+from sqlalchemy import Table, bindparam, delete, func, select, update
 from sqlalchemy.orm import defer
+from sqlalchemy.orm.util import identity_key
 
 from backend.core.repository import TenantRepository
-from backend.models.clinical import TelemetryChunk
+from backend.models.clinical import TelemetryChunk, TherapySession
 
-__all__ = ["ChunkRepository"]
+__all__ = ["ChunkMeta", "ChunkRepository", "SessionRow"]
+
+_C = TelemetryChunk
+_T: Table = TelemetryChunk.__table__  # type: ignore[assignment]
+_S: Table = TherapySession.__table__  # type: ignore[assignment]
+_SESSION = (_S.c.clinic_id == bindparam("clinic"), _S.c.id == bindparam("sid"))
+_OWN = (_T.c.clinic_id == bindparam("clinic"), _T.c.session_id == bindparam("sid"))
+
+_LOCK_SESSION = select(_S.c.status, _S.c.robot_id, _S.c.summary).where(*_SESSION).with_for_update()
+_BEFORE = select(func.max(_T.c.seq_start)).where(*_OWN, _T.c.seq_start < bindparam("lo"))
+_NEAR = (
+    select(_T.c.id, _T.c.seq_start, _T.c.seq_end, _T.c.t_start, _T.c.t_end, _T.c.n, _T.c.channels)
+    .where(
+        *_OWN,
+        _T.c.seq_start >= func.coalesce(_BEFORE.scalar_subquery(), bindparam("lo")),
+        _T.c.seq_start <= bindparam("hi"),
+    )
+    .order_by(_T.c.seq_start)
+)
+_INSERT = _T.insert()
+_DELETE = delete(_T).where(*_OWN, _T.c.id.in_(bindparam("ids", expanding=True)))
+_COUNT = (
+    update(_S).where(*_SESSION).values(telemetry_samples=_S.c.telemetry_samples + bindparam("n"))
+)
+_COUNT_STALE = _COUNT.values(summary=bindparam("summary", type_=_S.c.summary.type))
+_RUNS = (
+    select(_T.c.seq_start, func.lag(_T.c.seq_end).over(order_by=_T.c.seq_start).label("prev"))
+    .where(*_OWN)
+    .subquery()
+)
+_THROUGH = select(
+    select(_RUNS.c.prev)
+    .where(_RUNS.c.prev.is_not(None), _RUNS.c.seq_start != _RUNS.c.prev + 1)
+    .order_by(_RUNS.c.seq_start)
+    .limit(1)
+    .scalar_subquery(),
+    select(_T.c.seq_end).where(*_OWN).order_by(_T.c.seq_start.desc()).limit(1).scalar_subquery(),
+)
+
+
+class ChunkMeta(NamedTuple):
+    """A chunk without its blob and summary."""
+
+    id: uuid.UUID
+    seq_start: int
+    seq_end: int
+    t_start: float
+    t_end: float
+    n: int
+    channels: int
+
+
+class SessionRow(NamedTuple):
+    """What ingest needs of a session."""
+
+    status: str
+    robot_id: uuid.UUID | None
+    summary: dict[str, Any] | None
 
 
 class ChunkRepository(TenantRepository[TelemetryChunk]):
@@ -38,6 +102,66 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
         )
         prev = list(self.db.scalars(before))
         return prev + [c for c in self.db.scalars(overlap) if not prev or c.id != prev[0].id]
+
+    # --- ingest (Core, statements built once) -----------------------------------------------
+
+    def lock_session(self, session_id: uuid.UUID) -> SessionRow | None:
+        """The session's ingest fields, row-locked until the transaction ends (PostgreSQL;
+        SQLite writers are serialised by ``BEGIN IMMEDIATE``); None if not this clinic's."""
+        row = self.db.execute(_LOCK_SESSION, {"clinic": self.clinic_id, "sid": session_id})
+        r = row.one_or_none()
+        return None if r is None else SessionRow(r[0], r[1], r[2])
+
+    def near(
+        self, session_id: uuid.UUID, seq_min: int, seq_max: int, reach: int
+    ) -> list[ChunkMeta]:
+        """Chunks (no blobs) starting in ``[seq_min - reach, seq_max + reach]`` plus the last one
+        starting before that, by ``seq_start``: with non-overlapping chunks, every chunk that
+        overlaps ``[seq_min, seq_max]``, the one just before it and the runs of chunks of fewer
+        than ``reach`` samples next to it. One statement; index range on (session, seq_start)."""
+        params = {
+            "clinic": self.clinic_id,
+            "sid": session_id,
+            "lo": seq_min - reach,
+            "hi": seq_max + reach,
+        }
+        return [ChunkMeta(*r) for r in self.db.execute(_NEAR, params)]
+
+    def insert(self, session_id: uuid.UUID, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Insert chunks (``rows``: the columns but ``id``, ``clinic_id``, ``session_id``)."""
+        if rows:
+            ids = {"clinic_id": self.clinic_id, "session_id": session_id}
+            self.db.execute(_INSERT, [{**r, **ids, "id": uuid.uuid4()} for r in rows])
+
+    def delete_ids(self, session_id: uuid.UUID, ids: Sequence[uuid.UUID]) -> None:
+        if ids:
+            params = {"clinic": self.clinic_id, "sid": session_id, "ids": list(ids)}
+            self.db.execute(_DELETE, params)
+
+    def count_samples(
+        self, session_id: uuid.UUID, stored: int, summary: dict[str, Any] | None = None
+    ) -> None:
+        """``telemetry_samples += stored`` (and replace ``summary`` if given) on the session;
+        the session object, if this ORM session holds it, is expired (reloaded on next use)."""
+        params = {"clinic": self.clinic_id, "sid": session_id, "n": stored}
+        if summary is None:
+            self.db.execute(_COUNT, params)
+        else:
+            self.db.execute(_COUNT_STALE, {**params, "summary": summary})
+        obj = self.db.identity_map.get(identity_key(TherapySession, session_id))
+        if obj is not None:
+            self.db.expire(obj, ["telemetry_samples", "summary"])
+
+    def through(self, session_id: uuid.UUID) -> tuple[int | None, int | None]:
+        """(last seq of the gap-free run from the first stored seq, highest stored seq), in one
+        statement computed by the database (window function over the session's chunks)."""
+        row = self.db.execute(_THROUGH, {"clinic": self.clinic_id, "sid": session_id}).one()
+        first_gap, top = row[0], row[1]
+        if top is None:
+            return None, None
+        return (int(first_gap) if first_gap is not None else int(top)), int(top)
+
+    # --- queries ----------------------------------------------------------------------------
 
     def in_window(
         self, session_id: uuid.UUID, t_from: float | None, t_to: float | None

@@ -25,15 +25,15 @@ from typing import Any
 
 import numpy as np
 
-from backend.core.errors import ConflictError
-from backend.models.clinical import TelemetryChunk, TherapySession
+from backend.core.errors import ConflictError, NotFoundError
+from backend.models.clinical import TherapySession
 from backend.sessions.repository import SessionRepository
 from backend.sessions.state import TERMINAL, SessionStatus
 from backend.telemetry.channels import CHANNEL_BY_NAME
 from backend.telemetry.codec import CODEC_VERSION, SampleBlock, decode_chunk, encode_chunk
 from backend.telemetry.lttb import lttb_indices
 from backend.telemetry.metrics import session_summary
-from backend.telemetry.repository import ChunkRepository
+from backend.telemetry.repository import ChunkMeta, ChunkRepository
 from backend.telemetry.summary import (
     BUCKET,
     ChunkSummary,
@@ -108,109 +108,163 @@ def _aligned(blocks: list[SampleBlock]) -> list[SampleBlock]:
     return blocks
 
 
-def _summary(block: SampleBlock) -> bytes | None:
-    """The plotting summary of a full chunk; None while a chunk can still grow (fewer than
-    CHUNK_MAX samples): small batches are merged into the chunk one by one, and summarising
-    it again each time would cost ~20 % of the ingest. A chunk without summary is decoded by
-    long-window queries (the last chunk of a session is decoded anyway)."""
-    return encode_summary(block) if block.n >= CHUNK_MAX else None
+def _row(block: SampleBlock, *, summary: bool) -> dict[str, Any]:
+    """The columns of a new chunk holding ``block`` (channels NaN throughout are dropped)."""
+    block = _present(block)
+    return {
+        "seq_start": int(block.seq[0]),
+        "seq_end": int(block.seq[-1]),
+        "t_start": float(block.t.min()),
+        "t_end": float(block.t.max()),
+        "n": block.n,
+        "codec": CODEC_VERSION,
+        "channels": _mask(list(block.values)),
+        "blob": encode_chunk(block),
+        "summary": encode_summary(block) if summary else None,
+    }
 
 
-def _write_chunk(repo: ChunkRepository, session_id: uuid.UUID, block: SampleBlock) -> None:
-    repo.add(
-        TelemetryChunk(
-            session_id=session_id,
-            seq_start=int(block.seq[0]),
-            seq_end=int(block.seq[-1]),
-            t_start=float(block.t.min()),
-            t_end=float(block.t.max()),
-            n=block.n,
-            codec=CODEC_VERSION,
-            channels=_mask(list(block.values)),
-            blob=encode_chunk(block),
-            summary=_summary(block),
-        )
-    )
+def _slice(block: SampleBlock, a: int, b: int) -> SampleBlock:
+    if a == 0 and b >= block.n:
+        return block
+    return SampleBlock(block.seq[a:b], block.t[a:b], {k: v[a:b] for k, v in block.values.items()})
+
+
+def _decode(blobs: dict[uuid.UUID, bytes | None], c: ChunkMeta) -> SampleBlock:
+    blob = blobs.get(c.id)
+    if blob is None:  # deleted under us: the session row lock makes this impossible
+        raise RuntimeError(f"telemetry chunk {c.id} vanished during ingest")
+    return decode_chunk(blob)
+
+
+@dataclass(frozen=True, slots=True)
+class _Item:
+    """A stored chunk (``block`` None) or a part of the batch to store, in seq order."""
+
+    seq_start: int
+    seq_end: int
+    t_start: float
+    t_end: float
+    n: int
+    chunk: ChunkMeta | None = None
+    block: SampleBlock | None = None
+
+
+def _runs(chunks: Sequence[ChunkMeta], parts: dict[int, SampleBlock]) -> list[list[_Item]]:
+    """The runs (seq order) that hold a part of the batch: a part and the small chunks (fewer
+    than CHUNK_MAX samples) and other parts continuing it without a gap (next seq, at most
+    MERGE_MAX_GAP_S apart). ``parts[g]`` lies between ``chunks[g - 1]`` and ``chunks[g]``."""
+    items: list[_Item] = []
+    for g in range(len(chunks) + 1):
+        p = parts.get(g)
+        if p is not None:
+            t = p.t
+            items.append(
+                _Item(int(p.seq[0]), int(p.seq[-1]), float(t.min()), float(t.max()), p.n, None, p)
+            )
+        if g < len(chunks):
+            c = chunks[g]
+            items.append(_Item(c.seq_start, c.seq_end, c.t_start, c.t_end, c.n, c, None))
+    runs: list[list[_Item]] = []
+    run: list[_Item] = []
+    for it in items:
+        joinable = it.block is not None or it.n < CHUNK_MAX
+        prev = run[-1] if run else None
+        if (
+            prev is not None
+            and joinable
+            and it.seq_start == prev.seq_end + 1
+            and it.t_start - prev.t_end <= MERGE_MAX_GAP_S
+        ):
+            run.append(it)
+            continue
+        if any(x.block is not None for x in run):
+            runs.append(run)
+        run = [it] if joinable else []
+    if any(x.block is not None for x in run):
+        runs.append(run)
+    return runs
 
 
 def store_batch(
-    db: Any, session_id: uuid.UUID, samples: SampleBlock, *, clinic_id: uuid.UUID
+    db: Any,
+    session_id: uuid.UUID,
+    samples: SampleBlock,
+    *,
+    clinic_id: uuid.UUID,
+    robot_id: uuid.UUID | None = None,
+    through: bool = True,
 ) -> IngestResult:
     """Store ``samples`` of a session of ``clinic_id`` idempotently (see module doc).
 
     Raises :class:`backend.telemetry.codec.CodecError` (a ValueError naming the channel) for
-    invalid samples, NotFoundError for another clinic's session and ConflictError if the
-    session has not started."""
-    srepo = SessionRepository(db, clinic_id)
-    session = srepo.get_for_update(session_id)
+    invalid samples, NotFoundError for another clinic's session (or, with ``robot_id``, a
+    session not bound to that robot) and ConflictError if the session has not started; all
+    before anything is written. ``through=False`` skips the gap-free prefix (the link keeps
+    its own per-link coverage): ``through_seq`` and ``max_seq`` are then None."""
+    repo = ChunkRepository(db, clinic_id)
+    session = repo.lock_session(session_id)
+    if session is None or (robot_id is not None and session.robot_id != robot_id):
+        what = "a session of this robot" if robot_id is not None else "found"
+        raise NotFoundError(f"session {session_id} not {what}")
     if session.status == SessionStatus.PLANNED.value:
         raise ConflictError("the session has not started; start it before sending telemetry")
     block = _normalise(samples)
     block.validate()
     received = block.n
     if received == 0:
-        return IngestResult(0, 0, 0, 0, 0, *_through(db, clinic_id, session_id))
+        return IngestResult(0, 0, 0, 0, 0, *(repo.through(session_id) if through else _NONE))
     block = _present(block)
-    repo = ChunkRepository(db, clinic_id)
-    chunks = repo.around(session_id, int(block.seq[0]), int(block.seq[-1]))
     seq = block.seq
+    chunks = repo.near(session_id, int(seq[0]), int(seq[-1]), CHUNK_MAX)
     covered = np.zeros(received, dtype=bool)
     for c in chunks:
         lo = np.searchsorted(seq, c.seq_start, side="left")
         hi = np.searchsorted(seq, c.seq_end, side="right")
         covered[lo:hi] = True
-    fresh = block.select(~covered)
-    created = extended = 0
+    fresh = block if not covered.any() else block.select(~covered)
+    rows: list[dict[str, Any]] = []
+    gone: list[ChunkMeta] = []
     if fresh.n:
         starts = np.array([c.seq_start for c in chunks], dtype=np.int64)
         group = np.searchsorted(starts, fresh.seq, side="right")  # index of the next chunk
-        mask = _mask(list(fresh.values))
-        for g in np.unique(group):
-            part = fresh.select(group == g)
-            prev = chunks[g - 1] if g > 0 else None
-            if (
-                prev is not None
-                and prev.n < CHUNK_MAX
-                and prev.channels == mask
-                and int(part.seq[0]) == prev.seq_end + 1
-                and float(part.t[0]) - prev.t_end <= MERGE_MAX_GAP_S
-            ):
-                room = CHUNK_MAX - prev.n
-                head = part.select(np.arange(part.n) < room)
-                merged = SampleBlock.concat(_aligned([decode_chunk(prev.blob), head]))
-                prev.seq_end = int(merged.seq[-1])
-                prev.t_start = float(merged.t.min())
-                prev.t_end = float(merged.t.max())
-                prev.n = merged.n
-                prev.blob = encode_chunk(merged)
-                prev.summary = _summary(merged)
-                extended += 1
-                part = part.select(np.arange(part.n) >= room)
-            for k in range(0, part.n, CHUNK_MAX):
-                piece = part.select((np.arange(part.n) >= k) & (np.arange(part.n) < k + CHUNK_MAX))
-                _write_chunk(repo, session_id, piece)
-                created += 1
-        db.flush()
+        if group[0] == group[-1]:
+            parts = {int(group[0]): fresh}
+        else:
+            parts = {int(g): fresh.select(group == g) for g in np.unique(group)}
+        for run in _runs(chunks, parts):
+            if sum(it.n for it in run) < CHUNK_MAX:  # small chunks: encode this batch only
+                rows += [_row(it.block, summary=False) for it in run if it.block is not None]
+                continue
+            # the run reached CHUNK_MAX: compact it into full chunks (one decode per sample)
+            old = [it.chunk for it in run if it.chunk is not None]
+            blobs = repo.columns_of(session_id, [c.id for c in old], "blob")
+            blocks = [it.block if it.block is not None else _decode(blobs, it.chunk) for it in run]
+            whole = SampleBlock.concat(_aligned(blocks)) if len(blocks) > 1 else blocks[0]
+            for k in range(0, whole.n, CHUNK_MAX):
+                piece = _slice(whole, k, k + CHUNK_MAX)
+                rows.append(_row(piece, summary=piece.n >= CHUNK_MAX))
+            gone += old
     stored = fresh.n
-    session.telemetry_samples = int(session.telemetry_samples or 0) + stored
-    if stored and SessionStatus(session.status) in TERMINAL and session.summary is not None:
-        session.summary = {**session.summary, "stale": True}
+    # everything is encoded: now write (delete the compacted chunks first: seq_start is unique)
+    repo.delete_ids(session_id, [c.id for c in gone])
+    repo.insert(session_id, rows)
+    if stored:
+        stale = None
+        if SessionStatus(session.status) in TERMINAL and session.summary is not None:
+            stale = {**session.summary, "stale": True}
+        repo.count_samples(session_id, stored, stale)
     return IngestResult(
-        received, stored, received - stored, created, extended, *_through(db, clinic_id, session_id)
+        received,
+        stored,
+        received - stored,
+        len(rows),
+        len(gone),
+        *(repo.through(session_id) if through else _NONE),
     )
 
 
-def _through(db: Any, clinic_id: uuid.UUID, session_id: uuid.UUID) -> tuple[int | None, int | None]:
-    """(end of the gap-free run from the first stored seq, highest stored seq)."""
-    ranges = ChunkRepository(db, clinic_id).ranges(session_id)
-    if not ranges:
-        return None, None
-    through = ranges[0][1]
-    for start, end in ranges[1:]:
-        if start != through + 1:
-            break
-        through = end
-    return through, max(end for _, end in ranges)
+_NONE: tuple[None, None] = (None, None)
 
 
 def load_block(

@@ -59,8 +59,8 @@ def test_ingest_is_idempotent_and_handles_overlap_and_gaps(clients: Any) -> None
     assert ok(c.get(f"{URL}/{s['id']}"))["telemetry_samples"] == 350
     stats = ok(c.get(f"{t_url}/stats"))
     assert stats["samples"] == 350 and stats["stored_bytes"] > 0
-    # small contiguous batches were merged into few chunks
-    assert stats["chunks"] <= 3, stats
+    # each fresh run is a small chunk of its own until a run of them reaches CHUNK_MAX
+    assert stats["chunks"] == 4, stats
 
 
 def test_small_batches_fill_chunks(app: Any, clients: Any) -> None:
@@ -80,7 +80,11 @@ def test_small_batches_fill_chunks(app: Any, clients: Any) -> None:
 
         chunks, samples, *_ = ChunkRepository(db, cid).stats(sid)
         assert samples == full.n
-        assert chunks == -(-full.n // CHUNK_MAX)  # as few as the chunk size allows
+        # small chunks are compacted into full ones as soon as a run of them reaches
+        # CHUNK_MAX: only the tail (fewer than CHUNK_MAX samples) is left in small chunks
+        sizes = [c.n for c in ChunkRepository(db, cid).near(sid, 0, full.n, CHUNK_MAX)]
+        assert sizes[:2] == [CHUNK_MAX, CHUNK_MAX] and sum(sizes[2:]) == full.n - 2 * CHUNK_MAX
+        assert chunks == len(sizes)
         back = load_block(db, cid, sid)
         np.testing.assert_array_equal(back.seq, full.seq)
         for k, v in full.values.items():
@@ -238,7 +242,8 @@ def test_channels_catalogue(clients: Any) -> None:
 
 def test_merge_with_a_channel_not_measured_in_the_previous_chunk(app: Any, clients: Any) -> None:
     """A batch longer than a chunk whose last piece never measured a channel, then a batch
-    that continues it and does measure it: appended, nothing lost."""
+    that continues it and does measure it, then one that measures it no more and makes the
+    run of small chunks reach CHUNK_MAX: compacted into one chunk, nothing lost."""
     s = _running(clients.a_admin)
     sid = uuid.UUID(s["id"])
     from backend.models.clinical import TherapySession
@@ -256,10 +261,18 @@ def test_merge_with_a_channel_not_measured_in_the_previous_chunk(app: Any, clien
         cid = db.get(TherapySession, sid).clinic_id
         assert store_batch(db, sid, first, clinic_id=cid).chunks_created == 2
         r = store_batch(db, sid, second, clinic_id=cid)
-        assert r.chunks_extended == 1 and r.stored == n2
+        assert (r.chunks_created, r.chunks_extended, r.stored) == (1, 0, n2)
+        n3 = CHUNK_MAX - 20  # 10 + 10 + n3 = CHUNK_MAX
+        s3 = np.arange(n1 + n2, n1 + n2 + n3)
+        third = SampleBlock(s3, s3 / 500.0, {"q_shoulder": np.full(n3, 2.0)})
+        r = store_batch(db, sid, third, clinic_id=cid)
+        assert (r.chunks_created, r.chunks_extended, r.stored) == (1, 2, n3)
         db.commit()
         back = load_block(db, cid, sid)
-    assert back.n == n1 + n2
+    assert back.n == n1 + n2 + n3
+    np.testing.assert_array_equal(back.seq, np.arange(back.n))
     p = back.values["p_sh_flex"]
     assert p[3] == pytest.approx(1000.0) and p[n1 + 5] == pytest.approx(2000.0)
-    assert int(np.isnan(p).sum()) == n1 + n2 - 2
+    assert int(np.isnan(p).sum()) == n1 + n2 + n3 - 2
+    q = back.values["q_shoulder"]
+    assert q[n1 - 1] == 0.0 and q[n1] == pytest.approx(1.0) and q[-1] == pytest.approx(2.0)
