@@ -1,19 +1,26 @@
-"""The rate form's scalar tick (RateFormController.update) equals its array reference
-(update_reference) within 1e-9 on random inputs, state included, with and without measured
-pressures, feed-forward and co-contraction."""
+"""The rate form's fast tick (RateFormController.update: the numba kernel of
+controller.control.rate_kernel, and its scalar Python fallback) equals the array reference
+(update_reference) within 1e-9 on random inputs, state included: with and without measured
+pressures, feed-forward, inertia, lead, co-contraction and damping, for the fuzzy-pd table law,
+a plain per-joint law and a whole-tick RateLaw."""
 
 from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 
 from controller.control import ControlInput, make_controller
-from controller.control.rate_form import RateFormController
+from controller.control.rate_form import RateFormController, RateLaw
 from controller.model import default_robot
 from controller.model.patient import PatientEnvelope, PatientProfile
 
 ROBOT = default_robot()
 PROFILE = PatientProfile(80.0, ROBOT.l1, ROBOT.l2, PatientEnvelope.machine(ROBOT))
+FloatArray = np.ndarray
 
 
 def pair(**options: object) -> tuple[RateFormController, RateFormController]:
@@ -24,28 +31,59 @@ def pair(**options: object) -> tuple[RateFormController, RateFormController]:
     return ra, rb
 
 
-@pytest.mark.parametrize(
-    ("seed", "pressures", "options"),
-    [
-        (0, False, {}),
-        (1, False, {"feedforward": False}),
-        (2, True, {}),
-        (3, False, {"inertia_ff": False, "rate_lead": 0.0}),
-    ],
-)
-def test_scalar_tick_equals_the_array_reference(
-    seed: int, pressures: bool, options: dict[str, object]
+class Spy:
+    """Counts the calls of the Python fallback of one controller."""
+
+    def __init__(self, c: RateFormController) -> None:
+        self.calls = 0
+        inner = c._update_py
+
+        def spy(inp: ControlInput, l0: float, l1: float) -> FloatArray:
+            self.calls += 1
+            return inner(inp, l0, l1)
+
+        c._update_py = spy  # type: ignore[method-assign]
+
+
+def retype(inp: ControlInput, dtype: type) -> ControlInput:
+    p = inp.pressure
+    return ControlInput(
+        inp.t,
+        inp.dt,
+        inp.q_ref.astype(dtype),
+        inp.qd_ref.astype(dtype),
+        inp.qdd_ref.astype(dtype),
+        inp.q.astype(dtype),
+        inp.qd.astype(dtype),
+        None if p is None else p.astype(dtype),
+        inp.stiffness,
+    )
+
+
+def drive(
+    ref: RateFormController,
+    fast: RateFormController,
+    rng: np.random.Generator,
+    *,
+    pressures: bool,
+    trials: int = 6,
+    ticks: int = 150,
+    between: Callable[[int], None] | None = None,
+    dtype: type = np.float64,
 ) -> None:
-    rng = np.random.default_rng(seed)
-    for _trial in range(6):
-        ref, fast = pair(**options)
+    """Random ticks on both controllers, commands and state compared after each."""
+    for trial in range(trials):
         q = np.array([rng.uniform(-1.3, 0.3), rng.uniform(0.1, 1.9)])
         ref.reset(q)
         fast.reset(q)
-        stiffness = float(rng.uniform(0.0, 1.0)) if _trial % 2 else 0.0
+        stiffness = float(rng.uniform(0.0, 1.0)) if trial % 2 else 0.0
         dt = float(rng.choice([0.002, 0.005]))
-        for k in range(150):
-            p = rng.uniform(0.0, 0.25e6, 4) if pressures and k % 3 else None
+        for k in range(ticks):
+            p = None
+            if pressures and k % 3:
+                p = rng.uniform(0.0, 0.25e6, 4)
+                if k % 7 == 0:
+                    p[k % 4] = np.nan  # not all finite: the estimate is used
             inp = ControlInput(
                 k * dt,
                 dt,
@@ -57,13 +95,148 @@ def test_scalar_tick_equals_the_array_reference(
                 p,
                 stiffness,
             )
-            ua = ref.update_reference(inp)
+            if dtype is not np.float64:  # the same values in arrays the kernel does not take
+                inp = retype(retype(inp, dtype), np.float64)
+                ua = ref.update_reference(inp)
+                inp = retype(inp, dtype)
+            else:
+                ua = ref.update_reference(inp)
+            if between is not None:
+                between(k)
             ub = fast.update(inp)
             np.testing.assert_allclose(ub, ua, rtol=0.0, atol=1e-9)
             np.testing.assert_allclose(fast.queue, ref.queue, rtol=1e-12, atol=1e-6)
             np.testing.assert_allclose(fast.observer.p, ref.observer.p, rtol=1e-12, atol=1e-6)
+            assert fast.observer.volumes is not None and ref.observer.volumes is not None
+            np.testing.assert_allclose(
+                fast.observer.volumes, ref.observer.volumes, rtol=1e-12, atol=0.0
+            )
             np.testing.assert_allclose(fast.last_u_fb, ref.last_u_fb, rtol=0.0, atol=1e-9)
+            np.testing.assert_allclose(fast.last_p_ff, ref.last_p_ff, rtol=1e-12, atol=1e-6)
             q = np.clip(q + rng.normal(0.0, 0.003, 2), [-1.5, 0.0], [0.5, 2.0])
+
+
+VARIANTS = [
+    (0, False, {}),
+    (1, False, {"feedforward": False}),
+    (2, True, {}),
+    (3, False, {"inertia_ff": False, "rate_lead": 0.0}),
+    (4, False, {"rate_damping": 0.0}),
+    (5, True, {"rate_damping": (3e4, 0.0), "rate_damping_band": 0.0, "min_duty": 0.1}),
+    (6, False, {"rate_gain": (0.7, 2.0), "t_q": 0.02, "p_floor": 0.03e6}),
+]
+
+
+@pytest.mark.parametrize("path", ["kernel", "python"])
+@pytest.mark.parametrize(("seed", "pressures", "options"), VARIANTS)
+def test_fast_tick_equals_the_array_reference(
+    path: str, seed: int, pressures: bool, options: dict[str, object]
+) -> None:
+    ref, fast = pair(**options)
+    if path == "python":
+        fast._tick = None
+    spy = Spy(fast)
+    drive(ref, fast, np.random.default_rng(seed), pressures=pressures)
+    # the kernel ran every tick (or never, when switched off)
+    assert spy.calls == (0 if path == "kernel" else 6 * 150)
+
+
+def law_tanh(j: int, e: float, ed: float) -> float:
+    return math.tanh((3.0, 5.0)[j] * e + 0.2 * ed)
+
+
+class Whole(RateLaw):
+    """A whole-tick law with state (a leaky integral of the error)."""
+
+    def __init__(self) -> None:
+        self.i = np.zeros(2)
+
+    def reset(self) -> None:
+        self.i = np.zeros(2)
+
+    def __call__(self, inp: ControlInput) -> FloatArray:
+        e = inp.q_ref - inp.q
+        self.i = 0.99 * self.i + inp.dt * e
+        return np.asarray(np.tanh(4.0 * e + 20.0 * self.i + 0.1 * (inp.qd_ref - inp.qd)))
+
+
+@pytest.mark.parametrize("path", ["kernel", "python"])
+@pytest.mark.parametrize("law", ["joint", "whole"])
+@pytest.mark.parametrize("pressures", [False, True])
+def test_other_laws_and_options(path: str, law: str, pressures: bool) -> None:
+    def make() -> RateFormController:
+        return RateFormController(
+            ROBOT,
+            Whole() if law == "whole" else law_tanh,
+            PROFILE,
+            gain=(1.2, 0.8),
+            lead=0.1,
+            min_duty=0.05,
+            damping=(2e4, 1e4),
+            damping_band=0.02,
+            muscle_gamma=1.4,
+            muscle_k_el=2.0,
+            kernel=path == "kernel",
+        )
+
+    ref, fast = make(), make()
+    spy = Spy(fast)
+    drive(ref, fast, np.random.default_rng(11), pressures=pressures, trials=4, ticks=100)
+    assert spy.calls == (0 if path == "kernel" else 4 * 100)
+
+
+def test_arrays_the_kernel_does_not_take_go_through_the_python_path() -> None:
+    ref, fast = pair()
+    spy = Spy(fast)
+    drive(ref, fast, np.random.default_rng(7), pressures=True, trials=2, ticks=60, dtype=np.float32)
+    # float32 inputs: the kernel refused them (TypeError before it ran), the Python path gave
+    # the reference's commands for the same values
+    assert spy.calls == 2 * 60
+
+
+def test_switching_paths_mid_run_keeps_one_state() -> None:
+    """The kernel and the Python path share the state (queue, observer, previous values):
+    alternating them tick by tick still equals the reference."""
+    ref, fast = pair()
+    kernel = fast._tick
+
+    def between(k: int) -> None:
+        fast._tick = kernel if (k // 3) % 2 else None
+
+    drive(ref, fast, np.random.default_rng(8), pressures=True, trials=3, between=between)
+
+
+def test_a_deep_copy_goes_on_like_the_original() -> None:
+    a, _ = pair()
+    q = np.array([-0.7, 0.9])
+    a.reset(q)
+    rng = np.random.default_rng(9)
+
+    def inp(k: int) -> ControlInput:
+        return ControlInput(
+            k * 0.002, 0.002, q + 0.02, np.full(2, 0.2), np.zeros(2), q + rng.normal(0, 0.01, 2),
+            rng.normal(0.0, 0.2, 2),
+        )  # fmt: skip
+
+    for k in range(50):
+        a.update(inp(k))
+    b = copy.deepcopy(a)
+    assert b._st is not a._st
+    for k in range(50, 120):
+        x = inp(k)
+        np.testing.assert_array_equal(b.update(x), a.update(x))
+        np.testing.assert_array_equal(b.observer.p, a.observer.p)
+    assert not np.shares_memory(b.observer.p, a.observer.p)
+
+
+def test_changing_a_tunable_repacks_the_kernel() -> None:
+    ref, fast = pair()
+    for c in (ref, fast):
+        c.gain = (0.3, 2.5)
+        c.damping = (1e4, 5e4)
+        c.lead = 0.05
+    assert fast._f_pr[-2:].tolist() == [0.3, 2.5]
+    drive(ref, fast, np.random.default_rng(10), pressures=False, trials=2, ticks=80)
 
 
 def test_a_nan_reference_raises_on_both_paths() -> None:
@@ -74,5 +247,8 @@ def test_a_nan_reference_raises_on_both_paths() -> None:
     bad = ControlInput(0.0, 0.002, np.array([np.nan, 0.9]), np.zeros(2), np.zeros(2), q, q * 0)
     with pytest.raises(ValueError):  # the fuzzy table refuses NaN on both paths alike
         ref.update_reference(bad)
+    with pytest.raises(ValueError):
+        fast.update(bad)
+    fast._tick = None
     with pytest.raises(ValueError):
         fast.update(bad)
