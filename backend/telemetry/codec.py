@@ -139,8 +139,10 @@ class SampleBlock:
                 raise CodecError(name, "unknown telemetry channel")
             if arr.shape[0] != n:
                 raise CodecError(name, f"has {arr.shape[0]} values, seq has {n}")
-            if bool(np.any(np.isinf(arr))):
-                raise CodecError(name, "must not be infinite")
+        if self.values and bool(np.isinf(np.stack(list(self.values.values()))).any()):
+            for name, arr in self.values.items():  # one check for all, then name the first
+                if bool(np.any(np.isinf(arr))):
+                    raise CodecError(name, "must not be infinite")
 
     def select(self, mask: npt.NDArray[np.bool_]) -> SampleBlock:
         """The samples where ``mask`` (shape (n,)) is true."""
@@ -321,6 +323,39 @@ def _compress(data: bytes) -> bytes:
     return comp.compress(data) + comp.flush()
 
 
+def _encode_columns(ints: IntArray) -> list[tuple[int, int, list[int], bytes]]:
+    """:func:`_encode_channel` of every row of ``ints`` (shape (columns, n)) at once: the
+    orders' costs, zig-zag and widths are computed for all rows together (a small chunk costs
+    a few numpy calls, not a few per channel); rows of equal (order, width) are narrowed and
+    byte-shuffled together, each row is compressed on its own (the blob layout is unchanged)."""
+    rows, n = ints.shape
+    diffs = [ints]
+    for _ in range(min(2, n)):
+        diffs.append(np.diff(diffs[-1], axis=1))
+    costs = np.zeros((len(diffs), rows))
+    for order, d in enumerate(diffs):
+        if d.shape[1]:
+            costs[order] = np.mean(np.log2(1.0 + np.abs(d)), axis=1)
+    best = np.argmin(costs, axis=0)  # the first minimum: the lowest order on ties
+    compress = _zc().compress if _zstd is not None else _compress
+    out: list[tuple[int, int, list[int], bytes] | None] = [None] * rows
+    for order in np.unique(best).tolist():
+        sel = np.flatnonzero(best == order)
+        d = diffs[order][sel]
+        z = ((d << 1) ^ (d >> 63)).astype(np.uint64)
+        top = z.max(axis=1) if z.shape[1] else np.zeros(sel.shape[0], np.uint64)
+        width = np.where(top < 2**8, 1, np.where(top < 2**16, 2, np.where(top < 2**32, 4, 8)))
+        init = [diffs[k][sel, 0].tolist() for k in range(order)]
+        for w in np.unique(width).tolist():
+            pick = np.flatnonzero(width == w)
+            planes = z[pick].astype(f"<u{w}").view(np.uint8).reshape(pick.shape[0], -1, w)
+            planes = planes.transpose(0, 2, 1)  # (row, byte, sample): byte-shuffled rows
+            for j, i in enumerate(pick.tolist()):
+                payload = compress(planes[j].tobytes())
+                out[int(sel[i])] = (order, w, [init[k][i] for k in range(order)], payload)
+    return [o for o in out if o is not None]
+
+
 def encode_chunk(block: SampleBlock) -> bytes:
     """Encode a validated block into one blob (see the module docstring for the layout)."""
     block.validate()
@@ -328,22 +363,46 @@ def encode_chunk(block: SampleBlock) -> bytes:
     if n == 0:
         raise CodecError("seq", "a chunk needs at least one sample")
     t_q = CHANNEL_BY_NAME["t"].quantum
-    columns: list[tuple[int, float, IntArray, npt.NDArray[np.bool_] | None]] = [
-        (0, 1.0, block.seq, None),
-        (1, t_q, _quantise("t", block.t, t_q), None),
-    ]
-    for name in sorted(block.values, key=lambda k: CHANNEL_BY_NAME[k].id):
-        ch = CHANNEL_BY_NAME[name]
-        raw = block.values[name]
-        if n and bool(np.all(np.isnan(raw))):
-            continue  # not measured at all: not stored
-        filled, mask = _fill_nan(raw)
-        columns.append((ch.id, ch.quantum, _quantise(name, filled, ch.quantum), mask))
+    names = sorted(block.values, key=lambda k: CHANNEL_BY_NAME[k].id)
+    raw = np.empty((len(names), n), dtype=np.float64)
+    for i, name in enumerate(names):
+        raw[i] = block.values[name]
+    nan = np.isnan(raw)
+    if bool(nan.any()):
+        measured = ~nan.all(axis=1)  # a channel not measured at all is not stored
+        if not bool(measured.all()):
+            names = [k for k, m in zip(names, measured.tolist(), strict=True) if m]
+            raw, nan = raw[measured], nan[measured]
+    masks: list[npt.NDArray[np.bool_] | None] = [None] * len(names)
+    for i in np.flatnonzero(nan.any(axis=1)).tolist():
+        raw[i], masks[i] = _fill_nan(raw[i])
+    chans = [CHANNEL_BY_NAME[k] for k in names]
+    quanta = np.array([ch.quantum for ch in chans], dtype=np.float64)
+    ints = np.empty((2 + len(names), n), dtype=np.int64)
+    ints[0] = block.seq
+    ints[1] = _quantise("t", block.t, t_q)
+    if names:
+        scaled = raw / quanta[:, None]
+        bad = ~np.isfinite(scaled).all(axis=1)
+        if bool(bad.any()):
+            raise CodecError(names[int(np.argmax(bad))], "must be finite")
+        big = np.abs(scaled).max(axis=1) >= _LIMIT
+        if bool(big.any()):
+            i = int(np.argmax(big))
+            raise CodecError(names[i], f"magnitude too large for a quantum of {quanta[i]:g}")
+        ints[2:] = np.rint(scaled)
+        big = np.abs(ints[2:]).max(axis=1) >= _LIMIT
+        if bool(big.any()):
+            raise CodecError(names[int(np.argmax(big))], "magnitude too large to store")
+    ids = [0, 1, *(ch.id for ch in chans)]
+    qs = [1.0, t_q, *quanta.tolist()]
+    all_masks = [None, None, *masks]
     flags = _ZSTD if _zstd is not None else 0
-    directory = [_HEADER.pack(_MAGIC, CODEC_VERSION, flags, n, len(columns))]
+    directory = [_HEADER.pack(_MAGIC, CODEC_VERSION, flags, n, len(ids))]
     payloads: list[bytes] = []
-    for cid, quantum, ints, mask in columns:
-        order, width, init, payload = _encode_channel(ints)
+    for cid, quantum, mask, (order, width, init, payload) in zip(
+        ids, qs, all_masks, _encode_columns(ints), strict=True
+    ):
         flags = _HAS_NAN if mask is not None else 0
         packed = _compress(np.packbits(mask).tobytes()) if mask is not None else b""
         i0, i1 = [*init, 0, 0][:2]
