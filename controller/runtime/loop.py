@@ -329,7 +329,7 @@ class Runtime:
         p = self._reading_pressure
         inp = ControlInput(self._t, self.dt, r.q, r.qd, r.qdd, q, qd, p, r.stiffness)
         try:
-            self._u[:] = ctrl.update(inp)
+            self._u[...] = ctrl.update(inp)
         except Exception as exc:  # a controller bug must not take the loop down
             self._u.fill(np.nan)  # closes the valves; a protective stop follows this tick
             self._ctrl_error = f"controller {type(exc).__name__}: {exc}"

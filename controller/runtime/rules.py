@@ -1,5 +1,7 @@
 """The safety rules, one small named function each: ``rule(ctx, cfg, limits, mem) -> Breach |
-None``. Thresholds and rationale: docs/safety.md. Per-tick arithmetic on Python floats."""
+None``. Thresholds and rationale: docs/safety.md. Per-tick arithmetic on Python floats; the
+two-operand ``max`` is written as a conditional (``b if b > a else a``, which is what the
+builtin computes, NaN included) because the builtin's call costs ~0.15 us."""
 
 from __future__ import annotations
 
@@ -45,7 +47,8 @@ def machine_limit(
     worst: Breach | None = None
     for j in (0, 1):
         q = c.q[j]  # NaN compares False: handled by sensor_nonfinite
-        over = max(L.q_min[j] - q, q - L.q_max[j])
+        lo, hi = L.q_min[j] - q, q - L.q_max[j]
+        over = hi if hi > lo else lo  # = max(lo, hi), NaN included, without the call
         if over > k.machine_stop_tolerance:
             return Breach(
                 "machine_limit",
@@ -74,7 +77,8 @@ def patient_rom(
     worst: Breach | None = None
     for j in (0, 1):
         q = c.q[j]
-        over = max(L.rom_min[j] - q, q - L.rom_max[j])
+        lo, hi = L.rom_min[j] - q, q - L.rom_max[j]
+        over = hi if hi > lo else lo  # = max(lo, hi)
         if over > k.rom_stop_margin:
             return Breach(
                 "patient_rom",
@@ -160,7 +164,8 @@ def tracking_error(
     if not c.motion or c.q_ref is None:
         m.track_since = None
         return None
-    e = max(abs(c.q_ref[0] - c.qh[0]), abs(c.q_ref[1] - c.qh[1]))
+    e0, e1 = abs(c.q_ref[0] - c.qh[0]), abs(c.q_ref[1] - c.qh[1])
+    e = e1 if e1 > e0 else e0  # = max(e0, e1)
     m.track_since = _dwell(m.track_since, e > k.tracking_error_bound, c.t)
     if m.track_since is not None and c.t - m.track_since >= k.tracking_dwell:
         return Breach(
@@ -184,7 +189,10 @@ def pressure_limit(
     p = c.pressure
     if p is None:
         return None
-    pmax = max(p)
+    pmax = p[0]  # = max(p), without the call
+    for x in p:
+        if x > pmax:
+            pmax = x
     if pmax > L.max_pressure + k.pressure_tolerance:
         return Breach(
             "pressure_limit",
@@ -290,7 +298,8 @@ def sensor_jump(
     ref = m.jump_ref
     if ref is not None:
         m.jump_ref = None
-        d2 = max(abs(q[0] - ref[0]), abs(q[1] - ref[1]))
+        a0, a1 = abs(q[0] - ref[0]), abs(q[1] - ref[1])
+        d2 = a1 if a1 > a0 else a0  # = max(a0, a1)
         if d2 > lim:
             return Breach(
                 "sensor_jump",
@@ -300,7 +309,8 @@ def sensor_jump(
                 Severity.HIGH,
             )
         return None  # the spike came back: noise
-    d = max(abs(q[0] - prev[0]), abs(q[1] - prev[1]))
+    a0, a1 = abs(q[0] - prev[0]), abs(q[1] - prev[1])
+    d = a1 if a1 > a0 else a0  # = max(a0, a1)
     if d > k.jump_immediate:
         return Breach(
             "sensor_jump",
@@ -322,7 +332,8 @@ def sensor_stale(
         m.fresh_t = c.t
     m.prev_reading_t = c.reading_t
     fresh = c.t if m.fresh_t is None else m.fresh_t
-    age = max(c.t - fresh, c.t - c.reading_t)
+    a0, a1 = c.t - fresh, c.t - c.reading_t
+    age = a1 if a1 > a0 else a0  # = max(a0, a1)
     if not math.isfinite(age) or age > k.stale_timeout:
         return Breach(
             "sensor_stale",
