@@ -6,11 +6,22 @@ Storage invariants (``backend.models.clinical.TelemetryChunk``):
 - a session's chunks never overlap in ``seq``: ``[seq_start, seq_end]`` belongs to one chunk,
   and a sample whose ``seq`` falls in a stored range counts as already stored (replays after a
   reconnect may resend overlapping batches: they are dropped, never duplicated);
-- small batches are appended to the chunk just before them when they continue it (next
-  ``seq``, same channels, no long time gap) while it holds fewer than :data:`CHUNK_MAX`
-  samples, so the robot may send batches of any size and storage stays compact; larger
-  batches are split into chunks of :data:`CHUNK_MAX` samples. A batch that arrives early
-  (after a gap) gets its own chunk, and the missing batch fills the gap when it comes.
+- each fresh run of a batch is written as a chunk of its own, encoded once (O(batch): the
+  chunk before it is never decoded and re-encoded). A run of contiguous small chunks (fewer
+  than :data:`CHUNK_MAX` samples each; next ``seq``, no long time gap) is compacted into
+  chunks of :data:`CHUNK_MAX` samples as soon as it holds that many: decoded once, encoded
+  once, and only full chunks get their plotting summary. Every sample is thus encoded about
+  twice in all whatever the batch size (the robot sends ~50 samples every 0.1 s), only the
+  last < CHUNK_MAX samples of a run stay in small chunks, and larger batches are split into
+  chunks of :data:`CHUNK_MAX` samples. A batch that arrives early (after a gap) gets its own
+  chunk, and the missing batch fills the gap when it comes (then joining the runs on both
+  sides, compacted if they reach CHUNK_MAX);
+- ``through_seq`` (the gap-free prefix from the first stored seq) is computed by the database
+  in one statement; the link skips it (``through=False``: it acknowledges from its own
+  coverage);
+- the ingest statements are SQLAlchemy Core, built once (:mod:`backend.telemetry.repository`):
+  per batch one session lookup (row lock), one chunk-metadata query, one insert and one
+  counter update; everything is checked and encoded before the first write.
 
 Ingest per session is serialised by a row lock on the session (PostgreSQL; SQLite writers are
 serialised by ``BEGIN IMMEDIATE``).
@@ -63,9 +74,10 @@ MERGE_MAX_GAP_S = 2.0  # a batch more than this after the previous chunk starts 
 @dataclass(frozen=True, slots=True)
 class IngestResult:
     """``received`` samples, of which ``stored`` were new and ``duplicates`` already stored;
-    ``chunks_created`` / ``chunks_extended``; ``through_seq``: every seq from the session's
-    first stored one up to this is stored (no gap), what a controller may consider
-    acknowledged; ``max_seq``: the highest stored seq."""
+    ``chunks_created``: chunks written; ``chunks_extended``: small chunks compacted into
+    them (deleted); ``through_seq``: every seq from the session's first stored one up to
+    this is stored (no gap), what a controller may consider acknowledged; ``max_seq``: the
+    highest stored seq (both None with ``through=False``)."""
 
     received: int
     stored: int
@@ -85,7 +97,13 @@ def _mask(names: Sequence[str]) -> int:
 
 def _present(block: SampleBlock) -> SampleBlock:
     """Drop channels that are NaN for every sample (not measured)."""
-    keep = {k: v for k, v in block.values.items() if not bool(np.all(np.isnan(v)))}
+    if not block.values or block.n == 0:
+        return block
+    names = list(block.values)
+    absent = np.isnan(np.stack([block.values[k] for k in names])).all(axis=1)
+    if not bool(absent.any()):
+        return block
+    keep = {k: block.values[k] for k, a in zip(names, absent.tolist(), strict=True) if not a}
     return SampleBlock(block.seq, block.t, keep)
 
 
