@@ -290,7 +290,7 @@ class _Link:
             if job is None:
                 return
             try:
-                out = await self.link.run_db(job)
+                out = await self.link.run_write(job)
             except Exception:
                 log.exception("robot %s: database work failed", self.robot.serial)
                 continue
@@ -336,7 +336,7 @@ async def _handshake(link: LinkService, ws: WebSocket) -> tuple[RobotRef, Hello]
             4403,
         )
     reported = hello.robot_config_version
-    want = await link.run_db(_record_config, link, robot, reported)
+    want = await link.run_write(_record_config, link, robot, reported)
     if want and reported != want:
         raise Refused(
             "rejected",
@@ -375,8 +375,11 @@ def _record_config(link: LinkService, robot: RobotRef, reported: str) -> str:
                 r.reported_config_version = reported[:100]
                 db.commit()
     except Exception as exc:  # OperationalError (locked), 503 from the gate, ...
-        log.warning("robot %s: could not store its reported config version now (%s)",
-                    robot.serial, type(exc).__name__)
+        log.warning(
+            "robot %s: could not store its reported config version now (%s)",
+            robot.serial,
+            type(exc).__name__,
+        )
     return want
 
 
@@ -425,7 +428,7 @@ async def serve_robot(link: LinkService, ws: WebSocket) -> None:
         await link.bus.release(lease)
         link.hub.detach(conn)
         return
-    await link.run_db(mapping.robot_online, link.database, robot, hello.software_version)
+    await link.run_write(mapping.robot_online, link.database, robot, hello.software_version)
     await lk.publish({"type": "link", "robot_id": str(robot.id), "online": True})
     log.info(
         "robot %s online (protocol v%d, %s)",

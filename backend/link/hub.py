@@ -310,6 +310,21 @@ class LinkService:
         """Run blocking database work in a worker thread (the event loop never blocks)."""
         return await anyio.to_thread.run_sync(fn, *args)
 
+    async def run_write(self, fn: Callable[..., T], *args: Any) -> T:
+        """:meth:`run_db` for work that WRITES: on SQLite it first queues for this process's
+        write turn without holding a thread, like the requests and the telemetry ingest do.
+        Outside the turn a writer meets the turn holders in SQLite's busy handler, which polls
+        with back-off and loses every race to them: under 20 robots' ingest such writes (a
+        robot's state mapping, its last-seen stamp) failed with "database is locked" after the
+        10 s busy timeout, and the session changes they carried were lost. No-op on PostgreSQL.
+        """
+        held = await self.database.acquire_turn()
+        try:
+            return await anyio.to_thread.run_sync(fn, *args)
+        finally:
+            if held:
+                self.database.release_turn()
+
     async def request(self, robot_id: uuid.UUID | str, body: dict[str, Any]) -> dict[str, Any]:
         """Send an operator action to the robot's holder (any process). ``{"status":
         "offline"}`` when no process holds the robot."""

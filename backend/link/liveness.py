@@ -56,7 +56,7 @@ async def watchdog(conn: RobotConnection, timeout: float) -> str:
 async def go_offline(link: LinkService, robot: RobotRef, reason: str) -> None:
     """Mark the robot offline, abort its session, and tell the consoles (never raises)."""
     try:
-        live = await link.run_db(robot_offline, link.database, robot, reason)
+        live = await link.run_write(robot_offline, link.database, robot, reason)
     except Exception:
         log.exception("could not record robot %s offline", robot.serial)
         live = [{"type": "link", "robot_id": str(robot.id), "online": False, "reason": reason}]
