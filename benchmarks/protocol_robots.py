@@ -38,7 +38,6 @@ import contextlib
 import json
 import math
 import signal
-import time
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +60,7 @@ __all__ = ["ProtocolRobot", "run_robots", "waveform"]
 
 RATE_HZ = 500.0
 BATCH_S = 0.1
+DRAIN_S = 30.0  # at SIGTERM: how long a robot waits for the acknowledgement of what it sent
 TEMPLATE = 15_000  # samples of the waveform (30 s at 500 Hz), a multiple of every batch size
 
 _RECORDING = ("running", "paused", "holding", "estopped", "armed")
@@ -218,10 +218,14 @@ class ProtocolRobot(FakeRobot):
                 nxt += period
                 await asyncio.sleep(max(0.0, nxt - loop.time()))
                 await self.tick(period)
+            if stop.is_set():  # keep reading (acks) and beating until delivered, then leave
+                deadline = loop.time() + DRAIN_S
+                while self.unacked and self.close_code is None and loop.time() < deadline:
+                    await asyncio.sleep(0.1)
+                return
             for t in self._tasks:
                 t.cancel()
-            if not stop.is_set():
-                await asyncio.sleep(1.0)
+            await asyncio.sleep(1.0)
 
     def _spool_status(self) -> list[SpoolStatus]:
         first: dict[str, tuple[int, int]] = {}
@@ -258,15 +262,13 @@ async def run_robots(server: str, robots: list[dict[str, Any]], log_dir: Path) -
     ]  # fmt: skip
     tasks = [asyncio.create_task(b.live(stop)) for b in bots]
     await stop.wait()
-    deadline = time.monotonic() + 30.0
-    while any(b.unacked for b in bots) and time.monotonic() < deadline:
-        await asyncio.sleep(0.2)
+    await asyncio.wait(tasks, timeout=DRAIN_S + 5.0)  # each robot waits for its last acks
+    for b in bots:  # the record first: closing 20 links may take a while on a busy server
+        b.write_log()
     for t in tasks:
         t.cancel()
-    for b in bots:
-        with contextlib.suppress(Exception):
-            await b.close()
-        b.write_log()
+    with contextlib.suppress(Exception):
+        await asyncio.wait_for(asyncio.gather(*(b.close() for b in bots)), 10.0)
     return sum(len(b.unacked) for b in bots)
 
 

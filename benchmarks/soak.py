@@ -770,6 +770,11 @@ def soak(
             counts = count_sessions(system, sessions, recorded, rate_hz)
         finally:
             system.close()
+            keep = os.environ.get("PNEUMARM_SOAK_KEEP")
+            if keep:  # the logs, spools and database of the run, for a post-mortem
+                import shutil
+
+                shutil.copytree(tmp, keep, dirs_exist_ok=True)
     srv, ctl = load.rss["server"], load.rss["controllers"]
     half = [p for p in srv if p[0] >= run_s / 2]
     metrics: dict[str, Any] = {
