@@ -223,8 +223,8 @@ def store_batch(
     repo = ChunkRepository(db, clinic_id)
     session = repo.lock_session(session_id)
     if session is None or (robot_id is not None and session.robot_id != robot_id):
-        what = "a session of this robot" if robot_id is not None else "found"
-        raise NotFoundError(f"session {session_id} not {what}")
+        what = "is not a session of this robot" if robot_id is not None else "not found"
+        raise NotFoundError(f"session {session_id} {what}")
     if session.status == SessionStatus.PLANNED.value:
         raise ConflictError("the session has not started; start it before sending telemetry")
     block = _normalise(samples)
