@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -38,10 +39,12 @@ from controller.control.pressure import (
     _phi,
     _Pneumatics,
 )
+from controller.fuzzy.compiled import CompiledFuzzy
+from controller.fuzzy.errors import FuzzyInputError
 from controller.model.params import RobotModel
 from controller.model.patient import PatientProfile
 
-__all__ = ["RateFormController", "RateLaw"]
+__all__ = ["RateFormController", "RateLaw", "TableLaw"]
 
 FloatArray = npt.NDArray[np.float64]
 JointLaw = Callable[[int, float, float], float]
@@ -65,6 +68,49 @@ class RateLaw:
 
     def __call__(self, inp: ControlInput) -> FloatArray:  # pragma: no cover - interface
         raise NotImplementedError
+
+
+class TableLaw:
+    """Per-joint feedback ``v_j = F_j(k_e[j] e, k_d[j] e_dot)`` with ``F_j`` output 0 of a
+    two-input compiled fuzzy table (one per joint): a per-joint law ``law(j, e, e_dot)`` that
+    the rate kernel looks up itself (no Python call per joint and tick)."""
+
+    def __init__(
+        self,
+        tables: tuple[CompiledFuzzy, CompiledFuzzy],
+        k_e: tuple[float, float],
+        k_d: tuple[float, float],
+    ) -> None:
+        for j, c in enumerate(tables):
+            if len(c.input_names) != 2:
+                raise ValueError(
+                    f"a table law needs two inputs (error, error rate); table {j} has "
+                    f"{len(c.input_names)}"
+                )
+        self.tables = tables
+        self.k_e = (float(k_e[0]), float(k_e[1]))
+        self.k_d = (float(k_d[0]), float(k_d[1]))
+        self._f = (tables[0].scalar(0), tables[1].scalar(0))
+
+    @classmethod
+    def from_rule_file(
+        cls, rule_file: str | Path, k_e: tuple[float, float], k_d: tuple[float, float]
+    ) -> TableLaw:
+        """The shoulder and elbow systems of a two-input rule file (compiled tables)."""
+        from controller.fuzzy.config import load_compiled
+
+        systems = load_compiled(rule_file)
+        for joint in ("shoulder", "elbow"):
+            if joint not in systems:
+                raise ValueError(f"rule file {rule_file!s} has no system for the {joint}")
+        return cls((systems["shoulder"], systems["elbow"]), k_e, k_d)
+
+    def __call__(self, j: int, e: float, e_dot: float) -> float:
+        return self._f[j](self.k_e[j] * e, self.k_d[j] * e_dot)
+
+    def nan_error(self, j: int, which: int) -> FuzzyInputError:
+        """The error the table's own lookup raises for a NaN input (0 error, 1 error rate)."""
+        return FuzzyInputError(f"input {self.tables[j].input_names[which]!r} is NaN")
 
 
 class RateFormController(Controller):
@@ -117,6 +163,7 @@ class RateFormController(Controller):
         self._st = np.zeros(rk.N_STATE)
         self._bind_state()
         self._no_meas = np.zeros(4)
+        self._no_table = rk.NO_TABLE
         self._tick: rk.RateTick | None = rk.rate_tick if kernel else None
         self.model = model
         self.law = law
@@ -143,6 +190,7 @@ class RateFormController(Controller):
     _PACKED = frozenset(
         {
             "model",
+            "law",
             "gain",
             "use_ff",
             "ff",
@@ -382,6 +430,12 @@ class RateFormController(Controller):
             )
             for jm in self.muscles.joints
         ]
+        law = self.law
+        self._f_tab = (
+            rk.pack_table((law.tables[0].packed(0), law.tables[1].packed(0)), law.k_e, law.k_d)
+            if isinstance(law, TableLaw)
+            else self._no_table
+        )
         self._f_pr = rk.pack_params(
             (
                 P_ATM,
@@ -450,17 +504,13 @@ class RateFormController(Controller):
         (:mod:`controller.control.rate_kernel`; cost in docs/controllers.md). The feedback law
         is evaluated first, in Python (it sees the input only). Inputs the kernel does not take
         (arrays other than float64), or ``kernel=False``, go through the scalar Python path."""
-        law = self.law
-        if isinstance(law, RateLaw):
-            l0, l1 = law(inp).tolist()
-        else:
-            q0, q1 = inp.q.tolist()
-            r0, r1 = inp.q_ref.tolist()
-            w0, w1 = inp.qd_ref.tolist()
-            d0, d1 = inp.qd.tolist()
-            l0 = law(0, r0 - q0, w0 - d0)
-            l1 = law(1, r1 - q1, w1 - d1)
         tick = self._tick
+        law = self.law
+        tab = self._f_tab
+        if tick is not None and tab is not self._no_table:
+            l0 = l1 = 0.0  # the kernel looks the table law up itself
+        else:
+            l0, l1 = self._law_values(inp)
         if tick is None:
             return self._update_py(inp, l0, l1)
         st = self._st
@@ -479,9 +529,10 @@ class RateFormController(Controller):
                 st[self._i_has_v] = 1.0
         meas = inp.pressure
         try:
-            tick(
+            status = tick(
                 st,
                 self._f_pr,
+                tab,
                 inp.q,
                 inp.qd,
                 inp.q_ref,
@@ -495,10 +546,28 @@ class RateFormController(Controller):
                 l1,
             )
         except TypeError:  # argument types outside the kernel's signature (nothing ran)
+            if tab is not self._no_table:
+                l0, l1 = self._law_values(inp)
             return self._update_py(inp, l0, l1)
+        if status != 0:  # a NaN input of the table law (nothing changed)
+            assert isinstance(law, TableLaw)
+            bad = status - 1
+            raise law.nan_error(bad // 2, bad % 2)
         if ov is not self._obs_v and st[self._i_has_v] > 0.5:
             obs._v = self._obs_v
         return self._s_u.copy()
+
+    def _law_values(self, inp: ControlInput) -> tuple[float, float]:
+        """The feedback law's raw outputs per joint (before ``gain``), in Python."""
+        law = self.law
+        if isinstance(law, RateLaw):
+            l0, l1 = law(inp).tolist()
+            return l0, l1
+        q0, q1 = inp.q.tolist()
+        r0, r1 = inp.q_ref.tolist()
+        w0, w1 = inp.qd_ref.tolist()
+        d0, d1 = inp.qd.tolist()
+        return law(0, r0 - q0, w0 - d0), law(1, r1 - q1, w1 - d1)
 
     def _update_py(self, inp: ControlInput, l0: float, l1: float) -> FloatArray:
         """The scalar Python form of :meth:`update_reference` (Python floats instead of 2- and

@@ -29,7 +29,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["N_PARAMS", "N_STATE", "pack_params", "rate_tick"]
+__all__ = ["NO_TABLE", "N_PARAMS", "N_STATE", "pack_params", "pack_table", "rate_tick"]
 
 FloatArray = npt.NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
@@ -84,10 +84,42 @@ R_DAMP_BAND = 64
 R_GAIN = 65  # (2)
 N_PARAMS = 67
 
+# ---------------------------------------------------------------- law table layout (tab)
+T_HAS = 0  # 1.0: the per-joint law is the table lookup below; 0.0: law0/law1 are given
+T_KE = 1  # (2) error gain per joint
+T_KD = 3  # (2) error-rate gain per joint
+T_OFF = 5  # (2) start of each joint's CompiledFuzzy.packed() block
+T_HEAD = 7
+
+#: tick status: OK, or the table input (0 error, 1 error rate) of joint j that was NaN,
+#: as BAD_INPUT + 2 j + input (nothing was changed)
+OK = 0
+BAD_INPUT = 1
+
 _SIG = (
-    "void(float64[::1], float64[::1], float64[:], float64[:], float64[:], float64[:], "
-    "float64[:], float64[:], boolean, float64, float64, float64, float64)"
+    "int64(float64[::1], float64[::1], float64[::1], float64[:], float64[:], float64[:], "
+    "float64[:], float64[:], float64[:], boolean, float64, float64, float64, float64)"
 )
+
+
+def pack_table(
+    tables: Sequence[FloatArray], k_e: Sequence[float], k_d: Sequence[float]
+) -> FloatArray:
+    """The law table vector: per joint ``f_j(k_e[j] e, k_d[j] e_dot)`` with ``tables[j]`` from
+    :meth:`controller.fuzzy.compiled.CompiledFuzzy.packed`."""
+    if len(tables) != 2 or len(k_e) != 2 or len(k_d) != 2:
+        raise ValueError("rate kernel: a table law needs two tables and two gains of each kind")
+    head = np.zeros(T_HEAD)
+    head[T_HAS] = 1.0
+    head[T_KE : T_KE + 2] = k_e
+    head[T_KD : T_KD + 2] = k_d
+    head[T_OFF] = T_HEAD
+    head[T_OFF + 1] = T_HEAD + tables[0].size
+    return np.ascontiguousarray(np.concatenate([head, tables[0], tables[1]]))
+
+
+#: the law table vector of a law the kernel does not evaluate (law0/law1 are given)
+NO_TABLE = np.zeros(T_HEAD)
 
 
 def pack_params(
@@ -135,6 +167,63 @@ def _phi(r: float, b: float) -> float:
     z = (r - b) / (1.0 - b)
     w = 1.0 - z * z
     return math.sqrt(w if w > 0.0 else 0.0)
+
+
+@_njit
+def _lookup(tab: FloatArray, b: int, x: float, y: float) -> tuple[float, int]:
+    """The 2-input table at tab[b:] (CompiledFuzzy.packed) at (x, y): (value, status) with
+    status 0, or 1 / 2 when x / y is NaN (= controller.fuzzy.compiled._make_2d_single)."""
+    lox = tab[b]
+    ihx = tab[b + 1]
+    nx = int(tab[b + 2])
+    loy = tab[b + 3]
+    ihy = tab[b + 4]
+    ny = int(tab[b + 5])
+    z = b + 7
+    tx = (x - lox) * ihx
+    if tx > 0.0:
+        if tx < nx:
+            i = int(tx)
+            fx = tx - i
+        else:
+            i = nx - 1
+            fx = 1.0
+    elif tx <= 0.0:
+        i = 0
+        fx = 0.0
+    else:
+        return 0.0, 1
+    ty = (y - loy) * ihy
+    if ty > 0.0:
+        if ty < ny:
+            j = int(ty)
+            fy = ty - j
+        else:
+            j = ny - 1
+            fy = 1.0
+    elif ty <= 0.0:
+        j = 0
+        fy = 0.0
+    else:
+        return 0.0, 2
+    stride = ny + 1
+    k = z + i * stride + j
+    z00 = tab[k]
+    z11 = tab[k + stride + 1]
+    if tab[b + 6] < 0.5:
+        z10 = tab[k + stride]
+        z01 = tab[k + 1]
+        return z00 + fx * (z10 - z00) + fy * ((z01 - z00) + fx * (z11 - z10 - z01 + z00)), 0
+    if tab[z + (nx + 1) * stride + i * ny + j] > 0.5:
+        if fx >= fy:
+            return z00 + fx * (tab[k + stride] - z00) + fy * (z11 - tab[k + stride]), 0
+        return z00 + fy * (tab[k + 1] - z00) + fx * (z11 - tab[k + 1]), 0
+    if fx + fy <= 1.0:
+        return z00 + fx * (tab[k + stride] - z00) + fy * (tab[k + 1] - z00), 0
+    return (
+        z11 + (1.0 - fx) * (tab[k + 1] - z11) + (1.0 - fy) * (tab[k + stride] - z11),
+        0,
+    )
 
 
 @_njit
@@ -377,6 +466,7 @@ def _deliver(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
 def _rate_tick(
     st: FloatArray,
     pr: FloatArray,
+    tab: FloatArray,
     q: FloatArray,
     qd: FloatArray,
     qr: FloatArray,
@@ -388,14 +478,27 @@ def _rate_tick(
     stiffness: float,
     law0: float,
     law1: float,
-) -> None:
+) -> int:
     """One tick of RateFormController.update on the state ``st`` with parameters ``pr``.
 
-    ``meas`` (4,) are the measured pressures when ``has_meas`` (ignored unless all finite);
-    ``law0``/``law1`` the feedback law's raw outputs per joint (before ``gain``). The
-    commands (4,) are left in st[S_U:S_U + 4]."""
+    ``meas`` (4,) are the measured pressures when ``has_meas`` (ignored unless all finite).
+    The per-joint feedback law's raw outputs (before ``gain``) are the table lookups of ``tab``
+    when tab[T_HAS] is set, else ``law0``/``law1``. The commands (4,) are left in
+    st[S_U:S_U + 4]. Returns OK, or BAD_INPUT + ... for a NaN table input (nothing changed:
+    the law runs first)."""
     q0 = q[0]
     q1 = q[1]
+    if tab[T_HAS] > 0.5:
+        law0, bad = _lookup(
+            tab, int(tab[T_OFF]), tab[T_KE] * (qr[0] - q0), tab[T_KD] * (qdr[0] - qd[0])
+        )
+        if bad != 0:
+            return BAD_INPUT + bad - 1
+        law1, bad = _lookup(
+            tab, int(tab[T_OFF + 1]), tab[T_KE + 1] * (qr[1] - q1), tab[T_KD + 1] * (qdr[1] - qd[1])
+        )
+        if bad != 0:
+            return BAD_INPUT + 2 + bad - 1
     if has_meas and math.isfinite(meas[0] + meas[1] + meas[2] + meas[3]):
         for c in range(4):
             st[S_P + c] = meas[c]
@@ -457,10 +560,12 @@ def _rate_tick(
             st[S_U + c] = -1.0 if x != -math.inf else 0.0
         elif x != x:
             st[S_U + c] = 0.0
+    return OK
 
 
 RateTick = Callable[
     [
+        FloatArray,
         FloatArray,
         FloatArray,
         FloatArray,
@@ -475,7 +580,7 @@ RateTick = Callable[
         float,
         float,
     ],
-    None,
+    int,
 ]
 
 #: The compiled tick. Compiled (or loaded from numba's cache) when this module is imported,

@@ -98,6 +98,33 @@ class CompiledFuzzy:
             return _make_1d_single(self.system.inputs[0], self.axes[0], self.tables[o])
         return _make_2d_single(self.system.inputs, self.axes, self.tables[o], self.diagonal)
 
+    def packed(self, output: str | int = 0) -> FloatArray:
+        """One output of a 2-input table as one float64 vector, for numba kernels that do the
+        lookup of :meth:`scalar` themselves (controller.control.rate_kernel): ``[lo_x,
+        n_x / width_x, n_x, lo_y, n_y / width_y, n_y, has_diagonal, z (row-major, (n_x + 1) x
+        (n_y + 1)), diagonal (n_x x n_y, 1.0 = main) if has_diagonal]``."""
+        if len(self.axes) != 2:
+            raise FuzzyDefinitionError(
+                f"system {self.system.name!r}: only 2-input tables pack (got {len(self.axes)})"
+            )
+        o = output if isinstance(output, int) else self.output_names.index(output)
+        gx, gy = self.axes
+        nx, ny = gx.size - 1, gy.size - 1
+        lox, loy = float(gx[0]), float(gy[0])
+        head = [
+            lox,
+            nx / (float(gx[-1]) - lox),
+            float(nx),
+            loy,
+            ny / (float(gy[-1]) - loy),
+            float(ny),
+            0.0 if self.diagonal is None else 1.0,
+        ]
+        parts = [np.array(head), np.asarray(self.tables[o], dtype=np.float64).ravel()]
+        if self.diagonal is not None:
+            parts.append(self.diagonal.ravel().astype(np.float64))
+        return np.ascontiguousarray(np.concatenate(parts))
+
     def evaluate_array(self, *x: npt.ArrayLike) -> FloatArray:
         """Table outputs for arrays (broadcast, flattened): shape (n_outputs, N)."""
         if len(x) != len(self.axes):

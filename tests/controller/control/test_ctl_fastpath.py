@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 from controller.control import ControlInput, make_controller
-from controller.control.rate_form import RateFormController, RateLaw
+from controller.control.rate_form import RateFormController, RateLaw, TableLaw
+from controller.control.registry import DEFAULTS
+from controller.fuzzy.errors import FuzzyInputError
 from controller.model import default_robot
 from controller.model.patient import PatientEnvelope, PatientProfile
 
@@ -183,6 +185,69 @@ def test_other_laws_and_options(path: str, law: str, pressures: bool) -> None:
     spy = Spy(fast)
     drive(ref, fast, np.random.default_rng(11), pressures=pressures, trials=4, ticks=100)
     assert spy.calls == (0 if path == "kernel" else 4 * 100)
+
+
+def table_pair(**kw: object) -> tuple[RateFormController, RateFormController]:
+    """fuzzy-pd's rate form with its law as a TableLaw (looked up inside the kernel)."""
+    d = DEFAULTS["fuzzy-pd"]
+
+    def make() -> RateFormController:
+        law = TableLaw.from_rule_file(d["rule_file"], d["rate_k_e"], d["rate_k_d"])
+        opts: dict[str, object] = {
+            "gain": d["rate_gain"],
+            "lead": d["rate_lead"],
+            "t_q": d["t_q"],
+            "min_duty": d["min_duty"],
+            "damping": d["rate_damping"],
+            "damping_band": d["rate_damping_band"],
+            **kw,
+        }
+        return RateFormController(ROBOT, law, PROFILE, **opts)  # type: ignore[arg-type]
+
+    return make(), make()
+
+
+@pytest.mark.parametrize("path", ["kernel", "python"])
+@pytest.mark.parametrize("pressures", [False, True])
+def test_table_law_in_the_kernel_equals_the_reference(path: str, pressures: bool) -> None:
+    ref, fast = table_pair(kernel=path == "kernel")
+    assert fast._f_tab.size > 1000  # the tables are packed for the kernel
+    spy = Spy(fast)
+    drive(ref, fast, np.random.default_rng(12), pressures=pressures, trials=4, ticks=120)
+    assert spy.calls == (0 if path == "kernel" else 4 * 120)
+
+
+def test_table_law_gives_the_registry_law_s_commands() -> None:
+    """TableLaw is fuzzy-pd's rate law (registry closure over the same tables and gains)."""
+    _, table = table_pair()
+    closure, _ = pair()
+    rng = np.random.default_rng(13)
+    drive(closure, table, rng, pressures=False, trials=2, ticks=100)
+
+
+@pytest.mark.parametrize(("q_ref", "qd", "which"), [(np.nan, 0.0, 0), (0.1, np.nan, 1)])
+def test_table_law_nan_input_raises_and_changes_nothing(
+    q_ref: float, qd: float, which: int
+) -> None:
+    _, fast = table_pair()
+    q = np.array([-0.8, 0.9])
+    fast.reset(q)
+    good = ControlInput(0.0, 0.002, q + 0.01, np.zeros(2), np.zeros(2), q, np.zeros(2))
+    fast.update(good)
+    before = fast._st.copy()
+    bad = ControlInput(
+        0.002, 0.002, np.array([-0.8, q_ref]), np.zeros(2), np.zeros(2), q, np.array([0.0, qd])
+    )
+    with pytest.raises(FuzzyInputError) as kernel_err:
+        fast.update(bad)
+    np.testing.assert_array_equal(fast._st, before)
+    fast._tick = None
+    with pytest.raises(FuzzyInputError) as python_err:
+        fast.update(bad)
+    assert str(kernel_err.value) == str(python_err.value)
+    assert isinstance(fast.law, TableLaw)
+    name = fast.law.tables[1].input_names[which]  # the elbow's error / error-rate input
+    assert str(kernel_err.value) == f"input {name!r} is NaN"
 
 
 def test_arrays_the_kernel_does_not_take_go_through_the_python_path() -> None:
