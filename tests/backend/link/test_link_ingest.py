@@ -121,3 +121,52 @@ def test_batches_for_foreign_sessions_are_rejected(lw: Any) -> None:
     ok = telemetry_batch(f.next_id(), s["id"], 0, 10)
     f.send(ok)
     assert f.expect(Ack, ref_id=ok.id).through_seq == 9
+
+
+def test_ingest_waits_for_the_sqlite_write_turn(tmp_path: Any) -> None:
+    """The worker queues for the database's write turn (awaited, no thread held) before it
+    stores: while another writer holds the turn nothing is stored, then it is, and acked."""
+    import asyncio
+    import uuid
+
+    from backend.core.db import Database
+    from backend.link.ingest import Ingestor, _Outcome
+    from backend.link.mapping import RobotRef
+
+    database = Database(f"sqlite:///{tmp_path / 'turn.db'}")
+    robot = RobotRef(uuid.uuid4(), uuid.uuid4(), "TURN-1")
+    sid = str(uuid.uuid4())
+    stored: list[int] = []
+    sent: list[Any] = []
+
+    def store(db: Any, ref: Any, groups: dict[str, list[Any]]) -> dict[str, Any]:
+        stored.append(sum(b.n for b in groups[sid]))
+        return {sid: _Outcome(True, stored=stored[-1])}
+
+    async def send(build: Any) -> None:
+        sent.append(build(0))
+
+    async def run_db(fn: Any, *a: Any) -> Any:
+        return fn(*a)
+
+    async def scenario() -> None:
+        ing = Ingestor(database, robot, send, run_db, store=store)
+        assert await database.acquire_turn()  # another writer holds the turn
+        worker = asyncio.create_task(ing.run())
+        ing.submit(telemetry_batch(1, sid, 0, 50))
+        for _ in range(20):
+            await asyncio.sleep(0.01)
+        assert stored == [] and sent == []
+        database.release_turn()
+        for _ in range(500):
+            if sent:
+                break
+            await asyncio.sleep(0.01)
+        worker.cancel()
+        assert stored == [50]
+        assert isinstance(sent[0], Ack) and sent[0].through_seq == 49
+
+    try:
+        asyncio.run(scenario())
+    finally:
+        database.dispose()
