@@ -501,9 +501,11 @@ class RateFormController(Controller):
 
     def update(self, inp: ControlInput) -> FloatArray:
         """Couple commands (4,) for one tick: :meth:`update_reference` in one numba call
-        (:mod:`controller.control.rate_kernel`; cost in docs/controllers.md). The feedback law
-        is evaluated first, in Python (it sees the input only). Inputs the kernel does not take
-        (arrays other than float64), or ``kernel=False``, go through the scalar Python path."""
+        (:mod:`controller.control.rate_kernel`; cost in docs/controllers.md). A
+        :class:`TableLaw` is looked up inside the kernel; any other law is evaluated first, in
+        Python (it sees the input only, so only the state left behind when it raises differs
+        from the reference's order). Inputs the kernel does not take (arrays other than
+        float64), or ``kernel=False``, go through the scalar Python path."""
         tick = self._tick
         law = self.law
         tab = self._f_tab
