@@ -587,4 +587,6 @@ RateTick = Callable[
 #: which :class:`~controller.control.rate_form.RateFormController` does when it is built:
 #: never inside a tick. The signature is fixed (float64 arrays; state and parameters
 #: C-contiguous): other argument types raise TypeError instead of compiling a new version.
-rate_tick = cast(RateTick, numba.njit(_SIG, cache=True, nogil=True)(_rate_tick))
+#: It keeps the GIL (no ``nogil``): releasing it for ~1 us would let another thread take it and
+#: the control loop wait up to the interpreter's switch interval (5 ms) to get it back.
+rate_tick = cast(RateTick, numba.njit(_SIG, cache=True)(_rate_tick))
