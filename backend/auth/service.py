@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import datetime as dt
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,6 +57,21 @@ def cached_principal(request: Request, db: Session) -> Principal | None:
     (:mod:`backend.auth.cache`), or None when the database must be asked
     (:func:`authenticate_request`). No I/O: safe to call in the event loop. Expiry and, for
     unsafe cookie requests, the CSRF header are checked as on the database path."""
+    hit = cached_principal_and_stamp(request)
+    if hit is None:
+        return None
+    principal, stamp = hit
+    if stamp is not None:
+        _side_write(request, db, stamp)
+    return principal
+
+
+def cached_principal_and_stamp(
+    request: Request,
+) -> tuple[Principal, Callable[[Session], object] | None] | None:
+    """:func:`cached_principal` for callers without an ORM session (the read paths of
+    :mod:`backend.core.readpath`): the principal and the last-seen stamp to write after the
+    request's read (or None when the stamp is fresh), or None on a cache miss."""
     auth = request.headers.get("authorization")
     if auth is not None:
         scheme, _, credential = auth.partition(" ")
@@ -64,7 +80,7 @@ def cached_principal(request: Request, db: Session) -> Principal | None:
         entry = cache.get("k:" + hash_token(credential.strip()))
         if entry is None:
             return None
-        stamp = repo.touch_api_key
+        touch = repo.touch_api_key
     else:
         token = request.cookies.get(SESSION_COOKIE)
         if not token:
@@ -74,13 +90,17 @@ def cached_principal(request: Request, db: Session) -> Principal | None:
             return None
         if request.method not in SAFE_METHODS:
             _check_csrf(request, token)
-        stamp = repo.touch_session
+        touch = repo.touch_session
     now = utcnow()
+    stamp: Callable[[Session], object] | None = None
     if entry.last_seen_at is None or now - entry.last_seen_at > TOUCH_EVERY:
         entry.last_seen_at = now
         row_id = entry.row_id
-        _side_write(request, db, lambda s: stamp(s, row_id, now))
-    return entry.principal
+
+        def stamp(s: Session) -> object:
+            return touch(s, row_id, now)
+
+    return entry.principal, stamp
 
 
 def authenticate_request(request: Request, db: Session) -> Principal:
@@ -300,14 +320,26 @@ def login(
     clinic_id = user.clinic_id if user else None
     if not ok or user is None:
         audit.record(
-            db, None, "login.failed", "user", user.id if user else None, request,
-            clinic_id=clinic_id, actor_label=email,
+            db,
+            None,
+            "login.failed",
+            "user",
+            user.id if user else None,
+            request,
+            clinic_id=clinic_id,
+            actor_label=email,
         )
         if len(failures) + 1 >= n:
             audit.record(
-                db, None, "login.lockout", "user", user.id if user else None, request,
+                db,
+                None,
+                "login.lockout",
+                "user",
+                user.id if user else None,
+                request,
                 {"failures": len(failures) + 1, "minutes": settings.login_lockout_minutes},
-                clinic_id=clinic_id, actor_label=email,
+                clinic_id=clinic_id,
+                actor_label=email,
             )
         return LoginRefused(AuthenticationError("wrong email or password", slug="login-failed"))
     if hasher.check_needs_rehash(user.password_hash):
@@ -331,8 +363,16 @@ def login(
         ),
     )
     audit.record(
-        db, None, "login.ok", "user", user.id, request,
-        clinic_id=user.clinic_id, actor_type="user", actor_id=str(user.id), actor_label=user.email,
+        db,
+        None,
+        "login.ok",
+        "user",
+        user.id,
+        request,
+        clinic_id=user.clinic_id,
+        actor_type="user",
+        actor_id=str(user.id),
+        actor_label=user.email,
     )
     csrf = csrf_token_for(token, secret_key)
     return LoginOk(user=user, token=token, csrf=csrf, expires_at=expires)

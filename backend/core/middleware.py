@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import json
 import logging
+import random
 import re
 import time
-import uuid
 from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -85,7 +85,7 @@ class CoreMiddleware:
             return
         t0 = time.perf_counter()
         rid_in = _header(scope, b"x-request-id")
-        rid = rid_in if rid_in and _RID_OK.match(rid_in) else uuid.uuid4().hex
+        rid = rid_in if rid_in and _RID_OK.match(rid_in) else new_request_id()
         scope.setdefault("state", {})["request_id"] = rid
         token = request_id_var.set(rid)
         path: str = scope["path"]
@@ -141,9 +141,7 @@ class CoreMiddleware:
             template = route_template(scope)
             method = scope.get("method", "")
             self.metrics.observe(method, template, status_holder[0], elapsed)
-            access_log.info(
-                "%s %s %d %.1fms", method, template, status_holder[0], elapsed * 1000.0
-            )
+            access_log.info("%s %s %d %.1fms", method, template, status_holder[0], elapsed * 1000.0)
             request_id_var.reset(token)
 
 
@@ -152,13 +150,20 @@ KNOWN_PREFIXES = frozenset({"/api/v1"})
 
 def route_template(scope: Scope) -> str:
     """The matched route's full path template (``/api/v1/robots/{robot_id}``), never the raw
-    path; ``<unmatched>`` when no route matched. A router prefix is taken from the leading
-    segments of the raw path only when it is one of :data:`KNOWN_PREFIXES` (so no raw path
-    segment, which could hold a name, ever reaches a log or a metric label)."""
+    path; ``<unmatched>`` when no route matched.
+
+    FastAPI records the route it selected, with every prefix of the routers it was included
+    through, in the scope (its effective route context): that template is used when present.
+    Otherwise a router prefix is taken from the leading segments of the raw path only when it
+    is one of :data:`KNOWN_PREFIXES` (so no raw path segment, which could hold a name, ever
+    reaches a log or a metric label)."""
     route = scope.get("route")
     fmt = getattr(route, "path_format", None) or getattr(route, "path", None)
     if not isinstance(fmt, str) or not fmt:
         return "<unmatched>"
+    full = _effective_template(scope)
+    if full is not None and full.endswith(fmt):
+        return full
     if ":path}" in fmt:
         return fmt
     path: str = scope.get("path", "")
@@ -168,6 +173,26 @@ def route_template(scope: Scope) -> str:
         return fmt
     prefix = "/".join(segments[: extra + 1])
     return prefix + fmt if prefix in KNOWN_PREFIXES else fmt
+
+
+def _effective_template(scope: Scope) -> str | None:
+    """The full template of the route FastAPI selected (``scope["fastapi"]``), or None."""
+    fastapi_scope = scope.get("fastapi")
+    context = (
+        fastapi_scope.get("effective_route_context") if isinstance(fastapi_scope, dict) else None
+    )
+    if context is None:
+        return None
+    starlette_route = getattr(context, "starlette_route", None)  # WebSocket routes
+    fmt = getattr(starlette_route, "path_format", None) or getattr(context, "path_format", None)
+    return fmt if isinstance(fmt, str) and fmt.startswith("/") else None
+
+
+def new_request_id() -> str:
+    """32 random hex digits (the shape of ``uuid4().hex``) from the process's PRNG, reseeded in
+    forked children: a correlation id, not a secret, so no ``os.urandom`` system call in the
+    event loop (under load each one gives up the GIL to the worker threads and waits for it)."""
+    return f"{random.getrandbits(128):032x}"  # the module's generator: reseeded at fork
 
 
 def _header(scope: Scope, name: bytes) -> str | None:

@@ -6,15 +6,20 @@ patients answer 404."""
 from __future__ import annotations
 
 import uuid
-from typing import Annotated, Literal
+from collections.abc import Sequence
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Query, Request, Response, status
+from pydantic import TypeAdapter
+from sqlalchemy import Connection
 
 from backend.core.deps import DbSession, require_scope
 from backend.core.errors import problem_responses
-from backend.core.pagination import Page, Pagination, sort_param
+from backend.core.pagination import Page, PageParams, Pagination, sort_param
+from backend.core.readpath import ReadScope, read_access
 from backend.core.security import Principal
 from backend.patients import service
+from backend.patients.repository import PatientRepository
 from backend.patients.schemas import PatientCreate, PatientRead, PatientUpdate
 
 router = APIRouter(
@@ -22,6 +27,7 @@ router = APIRouter(
 )
 
 Reader = Annotated[Principal, Depends(require_scope("read:patients"))]
+ReadPatients = Annotated[ReadScope, Depends(read_access("read:patients"))]
 Writer = Annotated[Principal, Depends(require_scope("write:patients"))]
 PatientSort = sort_param(
     ["name", "given_name", "identifier", "birth_date", "created_at", "updated_at"],
@@ -30,10 +36,8 @@ PatientSort = sort_param(
 
 
 @router.get("", response_model=Page[PatientRead], summary="List patients")
-def list_patients(
-    request: Request,
-    db: DbSession,
-    principal: Reader,
+async def list_patients(
+    reader: ReadPatients,
     page: Pagination,
     sort: PatientSort,
     q: Annotated[
@@ -45,21 +49,38 @@ def list_patients(
     sex: Literal["female", "male", "other", "unknown"] | None = None,
     consent_given: bool | None = None,
     include_archived: Annotated[bool, Query(description="Also list archived patients")] = False,
-) -> Page[PatientRead]:
-    items, total = service.list_patients(
-        db,
-        principal,
-        page,
-        sort,
-        request,
-        q=q,
-        identifier=identifier,
-        affected_side=affected_side,
-        sex=sex,
-        consent_given=consent_given,
-        include_archived=include_archived,
+) -> Response:
+    # the read path (backend.core.readpath): Core rows -> Page[PatientRead] JSON in one worker
+    # thread hop; the same rows, body and audit entry as service.list_patients + Page.build
+    clinic_id = reader.principal.clinic_id
+
+    def run(conn: Connection) -> bytes:
+        rows, total = PatientRepository.page_rows(
+            conn, clinic_id, page, sort, q=q, identifier=identifier, affected_side=affected_side,
+            sex=sex, consent_given=consent_given, include_archived=include_archived,
+        )  # fmt: skip
+        ids = [str(r.id) for r in rows]
+        reader.audit(
+            "patient.list", "patient", None, {"count": len(ids), "total": total, "ids": ids}
+        )
+        return patient_page_json(rows, total, page)
+
+    return await reader.respond(await reader.read(run))
+
+
+_PATIENT_PAGE: TypeAdapter[Page[PatientRead]] = TypeAdapter(Page[PatientRead])
+
+
+def patient_page_json(items: Sequence[Any], total: int, page: PageParams) -> bytes:
+    """The JSON body of ``GET /patients`` for ``items`` (Core rows or ORM patients), as FastAPI
+    would dump the ``Page[PatientRead]`` response model."""
+    value = Page[PatientRead](
+        items=[PatientRead.model_validate(i) for i in items],
+        total=total,
+        limit=page.limit,
+        offset=page.offset,
     )
-    return Page.build(items, total, page, PatientRead)
+    return _PATIENT_PAGE.dump_json(value, by_alias=True)
 
 
 @router.post(

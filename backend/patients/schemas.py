@@ -13,6 +13,7 @@ import uuid
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
+from sqlalchemy import Row
 
 from backend.core.schemas import InputSchema, Name, ReadSchema, Text
 from backend.models.clinical import Patient
@@ -250,7 +251,7 @@ class PatientRead(ReadSchema):
     @model_validator(mode="before")
     @classmethod
     def _from_table(cls, data: Any) -> Any:
-        if not isinstance(data, Patient):
+        if not isinstance(data, Patient | Row):  # an ORM object or a Core row of the table
             return data
         p = data
         return {

@@ -7,7 +7,7 @@ import uuid
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
-from sqlalchemy import ColumnElement, select
+from sqlalchemy import ColumnElement, Connection, Row, bindparam, select
 
 from backend.core.errors import NotFoundError
 from backend.core.pagination import PageParams, SortSpec
@@ -16,6 +16,18 @@ from backend.models import Robot, User
 from backend.models.clinical import ExerciseVersion, SessionEvent, TherapySession
 
 __all__ = ["EventRepository", "SessionRepository"]
+
+
+_TS, _EV = TherapySession.__table__, ExerciseVersion.__table__
+_DETAIL = (  # built once (a 25-column statement costs more to build than to run)
+    select(*_TS.c, _EV.c.exercise_id, _EV.c.version)
+    .join(_EV, _EV.c.id == _TS.c.exercise_version_id)
+    .where(
+        _TS.c.clinic_id == bindparam("clinic_id"),
+        _TS.c.id == bindparam("session_id"),
+        _EV.c.clinic_id == bindparam("clinic_id"),
+    )
+)
 
 
 class SessionRepository(TenantRepository[TherapySession]):
@@ -89,6 +101,19 @@ class SessionRepository(TenantRepository[TherapySession]):
         if row is None:
             raise NotFoundError(f"session {session_id} not found")
         return row[0], row[1]
+
+    @staticmethod
+    def detail_row(conn: Connection, clinic_id: uuid.UUID, session_id: uuid.UUID) -> Row[Any]:
+        """:meth:`get_with_version_or_404` as one Core row (the read path of
+        ``GET /sessions/{id}``): every column of the session plus its exercise version's
+        ``exercise_id`` and ``version``, so the row reads like both objects. 404 for other
+        clinics' sessions."""
+        row = conn.execute(
+            _DETAIL, {"clinic_id": clinic_id, "session_id": session_id}
+        ).one_or_none()
+        if row is None:
+            raise NotFoundError(f"session {session_id} not found")
+        return row
 
     def versions_of(self, ids: Sequence[uuid.UUID]) -> dict[uuid.UUID, ExerciseVersion]:
         if not ids:

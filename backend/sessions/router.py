@@ -7,15 +7,19 @@ from __future__ import annotations
 
 import datetime as dt
 import uuid
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Query, Request, Response, status
+from pydantic import TypeAdapter
+from sqlalchemy import Connection
 
 from backend.core.deps import DbSession, require_scope
 from backend.core.errors import problem_responses
 from backend.core.pagination import Page, Pagination, sort_param
+from backend.core.readpath import ReadScope, read_access
 from backend.core.security import Principal
 from backend.sessions import service
+from backend.sessions.repository import SessionRepository
 from backend.sessions.schemas import (
     EventCreate,
     EventKind,
@@ -34,6 +38,7 @@ router = APIRouter(
 )
 
 Reader = Annotated[Principal, Depends(require_scope("read:sessions"))]
+ReadSessions = Annotated[ReadScope, Depends(read_access("read:sessions"))]
 Writer = Annotated[Principal, Depends(require_scope("write:sessions"))]
 SessionSort = sort_param(["scheduled_at", "started_at", "created_at", "status"], "-scheduled_at")
 EventSort = sort_param(["at", "t"], default="at")
@@ -95,10 +100,26 @@ def create_session(
     summary="Read a session",
     responses=problem_responses(404),
 )
-def get_session(
-    request: Request, db: DbSession, principal: Reader, session_id: uuid.UUID
-) -> SessionRead:
-    return SessionRead.of(*service.get_session(db, principal, session_id, request))
+async def get_session(reader: ReadSessions, session_id: uuid.UUID) -> Response:
+    # the read path (backend.core.readpath): one Core row -> SessionRead JSON in one worker
+    # thread hop; the same body and audit entry as service.get_session + SessionRead.of
+    clinic_id = reader.principal.clinic_id
+
+    def run(conn: Connection) -> bytes:
+        row = SessionRepository.detail_row(conn, clinic_id, session_id)  # 404: not this clinic's
+        reader.audit("session.read", "session", row.id)
+        return session_json(row, row)
+
+    return await reader.respond(await reader.read(run))
+
+
+_SESSION: TypeAdapter[SessionRead] = TypeAdapter(SessionRead)
+
+
+def session_json(s: Any, version: Any) -> bytes:
+    """The JSON body of ``GET /sessions/{id}`` (``s``/``version``: ORM objects or one Core row
+    of :meth:`SessionRepository.detail_row`), as FastAPI would dump the response model."""
+    return _SESSION.dump_json(SessionRead.of(s, version), by_alias=True)
 
 
 @router.patch(

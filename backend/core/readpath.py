@@ -1,0 +1,201 @@
+"""Fast read paths for the hottest GET endpoints (issue 4: the patient list, a session's detail).
+
+The general path of an endpoint (``DbSession`` + ``CurrentPrincipal`` dependencies, a sync
+endpoint loading ORM objects, FastAPI validating and serialising the returned model) costs about
+ten times a bare FastAPI endpoint under load, mostly in thread hand-offs, ORM object loading,
+connection churn and response validation. A read path does the same work with less machinery:
+
+- :func:`read_access` is the dependency: the caller from the principal cache in the event loop
+  (:func:`backend.auth.service.cached_principal_and_stamp`; on a miss the database lookup of
+  :func:`~backend.auth.service.authenticate_request` in a worker thread), the same 401/403
+  problems, ``request.state.principal`` set for the refusal audit. No ORM session is opened.
+- :meth:`ReadScope.read` runs one function on a connection of the reader pool in a worker
+  thread: SQLAlchemy Core statements (same tenant ``WHERE clinic_id``, see :func:`tenant_page`)
+  *and* the response's JSON bytes (the endpoint's response model, validated and dumped by
+  pydantic), in one thread hop. The connection is returned at once.
+- :meth:`ReadScope.audit` (called by that function once the rows are read) adds the read's
+  audit entry (the row :func:`backend.audit.record` writes for a read);
+  :meth:`ReadScope.respond` awaits its group
+  commit (and any last-seen stamp) before the answer leaves, exactly as ``get_db`` does.
+
+The endpoint keeps its ``response_model`` (the OpenAPI document is unchanged) and returns the
+prebuilt :class:`~starlette.responses.Response`, which FastAPI sends as is. Errors raised
+anywhere (404 for another clinic's id, ...) are the usual problem+json answers; an error drops
+the deferred writes, as a failed request's session does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Awaitable, Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+from fastapi import Request
+from sqlalchemy import (
+    ColumnElement,
+    Connection,
+    Engine,
+    Integer,
+    Row,
+    Select,
+    bindparam,
+    func,
+    select,
+)
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
+from starlette.responses import Response
+
+from backend.core.db import DEFERRED_KEY, SAFE_METHODS, Database, database_of
+from backend.core.errors import PermissionDeniedError
+from backend.core.pagination import PageParams, SortSpec, apply_sort
+from backend.core.security import SCOPES, Principal
+
+__all__ = ["PageStatements", "ReadScope", "read_access", "tenant_page"]
+
+T = TypeVar("T")
+Write = Callable[[Session], object]
+
+
+@dataclass(slots=True)
+class ReadScope:
+    """One fast read: who is calling, the app's database and the writes to commit before the
+    answer (last-seen stamp, audit entries)."""
+
+    request: Request
+    principal: Principal
+    database: Database
+    writes: list[Write] = field(default_factory=list)
+
+    async def read(self, fn: Callable[[Connection], T]) -> T:
+        """``fn(connection)`` in a worker thread on a reader-pool connection, in one read
+        transaction (ended, writing nothing, when ``fn`` returns). On PostgreSQL the request
+        holds one of the database's admission slots meanwhile, as ``get_db`` does."""
+        slot = await self.database.acquire_slot()
+        try:
+            return await run_in_threadpool(_on_connection, self.database.engine, fn)
+        finally:
+            if slot:
+                self.database.release_slot()
+
+    def audit(
+        self,
+        action: str,
+        entity_type: str,
+        entity_id: Any = None,
+        detail: dict[str, Any] | None = None,
+    ) -> None:
+        """Record the read (the entry :func:`backend.audit.record` writes for it). Call it from
+        the function given to :meth:`read`, after the rows were read: in the worker thread
+        (the entry's ``uuid4`` reads ``os.urandom``, a system call that in the event loop gives
+        the GIL up to the worker threads and waits to get it back)."""
+        from backend.audit.service import read_entry
+
+        self.writes.append(
+            read_entry(self.principal, action, entity_type, entity_id, self.request, detail)
+        )
+
+    async def respond(self, body: bytes) -> Response:
+        """A 200 ``application/json`` answer of ``body``, once this read's writes are
+        committed (group commit; a failure to store them fails the request)."""
+        if self.writes:
+            await self.database.run_deferred(self.writes)
+        return Response(content=body, media_type="application/json")
+
+
+def _on_connection(engine: Engine, fn: Callable[[Connection], T]) -> T:
+    with engine.connect() as conn:  # closing rolls the read transaction back: nothing written
+        return fn(conn)
+
+
+def read_access(scope: str) -> Callable[[Request], Awaitable[ReadScope]]:
+    """The dependency of a read path for callers holding ``scope`` (users pass, API keys need
+    it): the same checks and problems as ``require_scope(scope)`` over ``CurrentPrincipal``."""
+    if scope not in SCOPES:
+        raise ValueError(f"unknown scope {scope!r}; known: {sorted(SCOPES)}")
+
+    async def _read_access(request: Request) -> ReadScope:
+        from backend.auth.service import cached_principal_and_stamp
+
+        if request.method not in SAFE_METHODS:  # the writes below are deferred reads' writes
+            raise RuntimeError("read paths serve safe methods only")
+        database = database_of(request)
+        hit = cached_principal_and_stamp(request)
+        if hit is not None:
+            principal, stamp = hit
+            writes: list[Write] = [stamp] if stamp is not None else []
+        else:
+            principal, writes = await _authenticate(request, database)
+        request.state.principal = principal
+        if not principal.has_scope(scope):
+            raise PermissionDeniedError(f"the API key lacks the scope {scope!r}")
+        return ReadScope(request, principal, database, writes)
+
+    _read_access.__name__ = f"read_access_{scope.replace(':', '_')}"
+    return _read_access
+
+
+async def _authenticate(request: Request, database: Database) -> tuple[Principal, list[Write]]:
+    slot = await database.acquire_slot()
+    try:
+        return await run_in_threadpool(_authenticate_blocking, request, database)
+    finally:
+        if slot:
+            database.release_slot()
+
+
+def _authenticate_blocking(request: Request, database: Database) -> tuple[Principal, list[Write]]:
+    from backend.auth.service import authenticate_request
+
+    with database.reader() as session:
+        session.info["request_method"] = request.method
+        principal = authenticate_request(request, session)
+        writes: list[Write] = session.info.pop(DEFERRED_KEY, None) or []
+    return principal, writes
+
+
+@dataclass(frozen=True, slots=True)
+class PageStatements:
+    """The statements of one page of a tenant table, built once and executed with bound values:
+    ``rows`` (every column of the table, sorted, ``:limit``/``:offset``) and ``count`` (the
+    total), both ``WHERE clinic_id = :clinic_id AND <where>``. Building a statement of a
+    30-column table costs several times more than running it, so read paths keep them."""
+
+    rows: Select[Any]
+    count: Select[Any]
+
+    @classmethod
+    def build(
+        cls,
+        model: type[Any],
+        where: Sequence[ColumnElement[bool]],
+        sort: SortSpec | None,
+        sort_fields: Mapping[str, Any],
+    ) -> PageStatements:
+        table = model.__table__
+        base = select(*table.c).where(table.c.clinic_id == bindparam("clinic_id"), *where)
+        ordered = apply_sort(base, sort, sort_fields, default=table.c.id)
+        rows = ordered.limit(bindparam("limit", type_=Integer)).offset(
+            bindparam("offset", type_=Integer)
+        )
+        count = select(func.count()).select_from(base.order_by(None).subquery())
+        return cls(rows, count)
+
+
+def tenant_page(
+    conn: Connection,
+    stmts: PageStatements,
+    clinic_id: Any,
+    page: PageParams,
+    values: Mapping[str, Any],
+) -> tuple[Sequence[Row[Any]], int]:
+    """Core rows of one page of a tenant table and the total (``values``: the bound values of
+    the statements' filters): the statements and count rule of
+    :meth:`TenantRepository.list <backend.core.repository.TenantRepository.list>` (the count
+    runs only when the page does not tell the total), without ORM objects."""
+    params = {**values, "clinic_id": clinic_id, "limit": page.limit, "offset": page.offset}
+    rows = conn.execute(stmts.rows, params).all()
+    if len(rows) < page.limit and (rows or page.offset == 0):
+        return rows, page.offset + len(rows)  # same read transaction: exact
+    total = conn.execute(stmts.count, params).scalar()
+    return rows, int(total or 0)
