@@ -103,6 +103,19 @@ def cached_principal_and_stamp(
     return entry.principal, stamp
 
 
+def credential_key(request: Request) -> str | None:
+    """The principal cache's key of the credential ``request`` presents (``k:``/``s:`` and the
+    SHA-256 of the API key or session token), or None when it presents none usable."""
+    auth = request.headers.get("authorization")
+    if auth is not None:
+        scheme, _, credential = auth.partition(" ")
+        if scheme.lower() != "bearer" or not credential.strip():
+            return None
+        return "k:" + hash_token(credential.strip())
+    token = request.cookies.get(SESSION_COOKIE)
+    return "s:" + hash_token(token) if token else None
+
+
 def authenticate_request(request: Request, db: Session) -> Principal:
     """The :class:`Principal` of ``request`` or :class:`AuthenticationError` (401).
 

@@ -26,6 +26,7 @@ the deferred writes, as a failed request's session does.
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -135,13 +136,54 @@ def read_access(scope: str) -> Callable[[Request], Awaitable[ReadScope]]:
     return _read_access
 
 
+_lookups: dict[str, asyncio.Future[Principal]] = {}
+"""Database lookups of credentials in flight (key: the principal cache's key), for
+:func:`_authenticate`."""
+
+
 async def _authenticate(request: Request, database: Database) -> tuple[Principal, list[Write]]:
-    slot = await database.acquire_slot()
+    """The database lookup of a credential missing from the principal cache, once per
+    credential at a time: when a cache entry expires every concurrent request of that caller
+    misses at once, and each would run the same lookup (a burst that made the latency tail).
+    Requests arriving while a lookup of the *same credential* runs await its answer (the same
+    principal, or the same refusal); its last-seen stamp is written by the first one."""
+    from backend.auth.service import credential_key
+
+    key = credential_key(request)
+    loop = asyncio.get_running_loop()
+    running = _lookups.get(key) if key is not None else None
+    if running is not None and running.get_loop() is loop:
+        try:
+            return await asyncio.shield(running), []
+        except asyncio.CancelledError:
+            if not running.cancelled():
+                raise  # this request was cancelled
+            # the first request was cancelled before its answer: look up ourselves
+    fut: asyncio.Future[Principal] | None = None
+    if key is not None and key not in _lookups:
+        fut = _lookups[key] = loop.create_future()
     try:
-        return await run_in_threadpool(_authenticate_blocking, request, database)
+        slot = await database.acquire_slot()
+        try:
+            principal, writes = await run_in_threadpool(_authenticate_blocking, request, database)
+        finally:
+            if slot:
+                database.release_slot()
+    except BaseException as exc:
+        if fut is not None:
+            if isinstance(exc, Exception):
+                fut.set_exception(exc)
+                fut.exception()  # retrieved: no "never retrieved" warning without waiters
+            else:
+                fut.cancel()
+        raise
+    else:
+        if fut is not None:
+            fut.set_result(principal)
+        return principal, writes
     finally:
-        if slot:
-            database.release_slot()
+        if fut is not None and key is not None:
+            _lookups.pop(key, None)
 
 
 def _authenticate_blocking(request: Request, database: Database) -> tuple[Principal, list[Write]]:
