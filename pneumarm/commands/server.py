@@ -63,6 +63,27 @@ def _fail(message: str, code: int = 1) -> None:
     raise typer.Exit(code)
 
 
+def _freeze_heap_after_startup(application: Any) -> None:
+    """Once the server has started (migrations, routers' warm-ups), move every object alive into
+    the collector's permanent generation (``gc.freeze``): the app's heap is long-lived, and the
+    full collections that kept re-scanning it paused the event loop for 100-230 ms about once
+    a second under load (issue 4: the latency tail). New objects are collected as before. Only
+    for this one-app process, not for ``create_app`` (tests build many apps)."""
+    import gc
+    from contextlib import asynccontextmanager
+
+    startup = application.router.lifespan_context
+
+    @asynccontextmanager
+    async def lifespan(app: Any) -> Any:
+        async with startup(app) as state:
+            gc.collect()
+            gc.freeze()
+            yield state
+
+    application.router.lifespan_context = lifespan
+
+
 def register(app: typer.Typer) -> None:
     db_app = typer.Typer(help="Database: migrations and backups.", no_args_is_help=True)
     users_app = typer.Typer(help="Console users.", no_args_is_help=True)
@@ -88,6 +109,7 @@ def register(app: typer.Typer) -> None:
 
         settings = load_settings(data_dir, database_url, log_level=log_level.upper())
         application = create_app(settings)
+        _freeze_heap_after_startup(application)
         uvicorn.run(
             application,
             host=host,
