@@ -369,9 +369,9 @@ def encode_chunk(block: SampleBlock) -> bytes:
         raw[i] = block.values[name]
     nan = np.isnan(raw)
     if bool(nan.any()):
-        measured = ~nan.all(axis=1)  # a channel not measured at all is not stored
+        measured = np.asarray(~nan.all(axis=1))  # a channel never measured is not stored
         if not bool(measured.all()):
-            names = [k for k, m in zip(names, measured.tolist(), strict=True) if m]
+            names = [k for k, m in zip(names, measured, strict=True) if bool(m)]
             raw, nan = raw[measured], nan[measured]
     masks: list[npt.NDArray[np.bool_] | None] = [None] * len(names)
     for i in np.flatnonzero(nan.any(axis=1)).tolist():

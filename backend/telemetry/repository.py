@@ -12,7 +12,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 from sqlalchemy import Table, bindparam, delete, func, select, update
-from sqlalchemy.orm import defer
 from sqlalchemy.orm.util import identity_key
 
 from backend.core.repository import TenantRepository
@@ -81,27 +80,6 @@ class SessionRow(NamedTuple):
 class ChunkRepository(TenantRepository[TelemetryChunk]):
     model = TelemetryChunk
     not_found_name = "telemetry chunk"
-
-    def around(self, session_id: uuid.UUID, seq_min: int, seq_max: int) -> list[TelemetryChunk]:
-        """Chunks (blobs deferred) overlapping ``[seq_min, seq_max]`` plus the one just before
-        ``seq_min``, ordered by ``seq_start``."""
-        overlap = (
-            self.select(
-                TelemetryChunk.session_id == session_id,
-                TelemetryChunk.seq_end >= seq_min,
-                TelemetryChunk.seq_start <= seq_max,
-            )
-            .options(defer(TelemetryChunk.blob))
-            .order_by(TelemetryChunk.seq_start)
-        )
-        before = (
-            self.select(TelemetryChunk.session_id == session_id, TelemetryChunk.seq_start < seq_min)
-            .options(defer(TelemetryChunk.blob))
-            .order_by(TelemetryChunk.seq_start.desc())
-            .limit(1)
-        )
-        prev = list(self.db.scalars(before))
-        return prev + [c for c in self.db.scalars(overlap) if not prev or c.id != prev[0].id]
 
     # --- ingest (Core, statements built once) -----------------------------------------------
 
@@ -216,18 +194,6 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
             )
             out.update({i: b for i, b in self.db.execute(stmt)})
         return out
-
-    def ranges(self, session_id: uuid.UUID) -> list[tuple[int, int]]:
-        """(seq_start, seq_end) of every chunk of a session, by seq_start."""
-        stmt = (
-            select(TelemetryChunk.seq_start, TelemetryChunk.seq_end)
-            .where(
-                TelemetryChunk.clinic_id == self.clinic_id,
-                TelemetryChunk.session_id == session_id,
-            )
-            .order_by(TelemetryChunk.seq_start)
-        )
-        return [(int(a), int(b)) for a, b in self.db.execute(stmt)]
 
     def stats(self, session_id: uuid.UUID) -> tuple[int, int, float | None, float | None, int]:
         """(chunks, samples, t_first, t_last, stored bytes: blobs and summaries) of a session."""

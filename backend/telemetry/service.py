@@ -100,10 +100,11 @@ def _present(block: SampleBlock) -> SampleBlock:
     if not block.values or block.n == 0:
         return block
     names = list(block.values)
-    absent = np.isnan(np.stack([block.values[k] for k in names])).all(axis=1)
-    if not bool(absent.any()):
+    stacked = np.stack([block.values[k] for k in names])
+    absent = [bool(a) for a in np.asarray(np.isnan(stacked).all(axis=1))]
+    if not any(absent):
         return block
-    keep = {k: block.values[k] for k, a in zip(names, absent.tolist(), strict=True) if not a}
+    keep = {k: block.values[k] for k, a in zip(names, absent, strict=True) if not a}
     return SampleBlock(block.seq, block.t, keep)
 
 
@@ -148,10 +149,13 @@ def _slice(block: SampleBlock, a: int, b: int) -> SampleBlock:
     return SampleBlock(block.seq[a:b], block.t[a:b], {k: v[a:b] for k, v in block.values.items()})
 
 
-def _decode(blobs: dict[uuid.UUID, bytes | None], c: ChunkMeta) -> SampleBlock:
-    blob = blobs.get(c.id)
+def _block_of(it: _Item, blobs: dict[uuid.UUID, bytes | None]) -> SampleBlock:
+    """The samples of a run item: the batch's part, or a stored chunk decoded."""
+    if it.block is not None:
+        return it.block
+    blob = blobs.get(it.chunk.id) if it.chunk is not None else None
     if blob is None:  # deleted under us: the session row lock makes this impossible
-        raise RuntimeError(f"telemetry chunk {c.id} vanished during ingest")
+        raise RuntimeError("a telemetry chunk vanished during ingest")
     return decode_chunk(blob)
 
 
@@ -257,7 +261,7 @@ def store_batch(
             # the run reached CHUNK_MAX: compact it into full chunks (one decode per sample)
             old = [it.chunk for it in run if it.chunk is not None]
             blobs = repo.columns_of(session_id, [c.id for c in old], "blob")
-            blocks = [it.block if it.block is not None else _decode(blobs, it.chunk) for it in run]
+            blocks = [_block_of(it, blobs) for it in run]
             whole = SampleBlock.concat(_aligned(blocks)) if len(blocks) > 1 else blocks[0]
             for k in range(0, whole.n, CHUNK_MAX):
                 piece = _slice(whole, k, k + CHUNK_MAX)
