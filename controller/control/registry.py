@@ -71,7 +71,11 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "rate_k_e": (4.0, 6.0),
         "rate_k_d": (0.2, 0.2),
         "rate_lead": 0.3,
-        "t_q": 0.05,
+        # delivery time constant of the queued feed-forward / damping increments, s: 0.075
+        # rather than 0.05 (seed 1: circle at 80 mm/s 36.1 -> 30.3 mm, shoulder step 3.87 ->
+        # 3.62 s; no more stick-slip stops in 25 runtime runs; docs/controllers.md "Speed
+        # sweep"); 0.1 or more brings stops back
+        "t_q": 0.075,
         "min_duty": 0.0,
         # velocity damping of the rate form (shoulder, elbow), Pa per rad/s beyond a 0.05 rad/s
         # (2.9 deg/s) dead zone: brakes the stick-slip lurch (docs/controllers.md, "Stick-slip")
