@@ -28,6 +28,11 @@ def test_bench_ingest_quick() -> None:
     assert m["samples_sent"] == 2 * 10 * 500 and m["batches_acked"] == 100
     for key in ("samples_per_s", "bytes_per_sample", "fetch_30min_ms", "db_bytes_per_sample"):
         assert isinstance(m[key], float) and m[key] > 0, key
+    # the small-batch phase: 4 robots x 5 s in 50-sample batches, one ack per batch
+    assert m["small_lost"] == 0 and m["small_samples_sent"] == 4 * 5 * 500
+    assert m["small_batches_acked"] == 4 * 5 * 500 // 50
+    for key in ("small_samples_per_s", "small_cpu_s_per_1e6", "small_bytes_per_sample"):
+        assert isinstance(m[key], float) and m[key] > 0, key
 
 
 @pytest.mark.timeout(300)
