@@ -119,12 +119,16 @@ def _normalise(block: SampleBlock) -> SampleBlock:
 
 
 def _aligned(blocks: list[SampleBlock]) -> list[SampleBlock]:
-    """The blocks with the union of their channels (NaN = not measured where one lacks it)."""
-    names = set().union(*(b.values for b in blocks))
+    """The blocks with the union of their channels (NaN = not measured where one lacks it);
+    new blocks where a channel is added (a caller's batch is never modified)."""
+    names: set[str] = set().union(*(b.values for b in blocks))
+    out = []
     for b in blocks:
-        for k in names - set(b.values):
-            b.values[k] = np.full(b.n, np.nan)
-    return blocks
+        missing = names - set(b.values)
+        if missing:
+            b = SampleBlock(b.seq, b.t, {**b.values, **{k: np.full(b.n, np.nan) for k in missing}})
+        out.append(b)
+    return out
 
 
 def _row(block: SampleBlock, *, summary: bool) -> dict[str, Any]:

@@ -267,6 +267,7 @@ def test_merge_with_a_channel_not_measured_in_the_previous_chunk(app: Any, clien
         third = SampleBlock(s3, s3 / 500.0, {"q_shoulder": np.full(n3, 2.0)})
         r = store_batch(db, sid, third, clinic_id=cid)
         assert (r.chunks_created, r.chunks_extended, r.stored) == (1, 2, n3)
+        assert set(third.values) == {"q_shoulder"}  # the caller's batch is not modified
         db.commit()
         back = load_block(db, cid, sid)
     assert back.n == n1 + n2 + n3
