@@ -4,8 +4,10 @@ The real server (``pneumarm serve``: uvicorn, one worker, SQLite in a fresh data
 ``backend.demo.seed``) and a bare FastAPI app with one trivial JSON endpoint run as separate
 processes on 127.0.0.1, each on a random free port, with the same uvicorn settings. A small
 asyncio HTTP/1.1 keep-alive load generator (50 connections, bounded by count and time) drives,
-in the same run: GET /api/v1/patients (logged in as the demo therapist: session cookie lookup,
-list + count queries, audit entry), GET /api/v1/sessions/{id}, then the bare endpoint.
+in the same run: GET /api/v1/patients (logged in as the demo therapist: the session cookie
+checked against the principal cache, the list query, the audit entry committed before the
+answer; see the read paths of ``backend.core.readpath``), GET /api/v1/sessions/{id} (the same,
+one joined query), then the bare endpoint.
 
 The same client, concurrency and request count drive all three, in interleaved rounds
 (:data:`ROUNDS`); every figure is the median over the rounds.
