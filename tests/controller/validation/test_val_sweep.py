@@ -42,7 +42,7 @@ def test_quick_sweep_shape_and_sanity() -> None:
         assert r["meets_goal"] == (r["max_abs_error_mm"] <= CIRCLE_GOAL_MM)
         assert r["shoulder_max_abs_error_deg"] >= 0.0
     slow, fast = circle["runs"][0], circle["runs"][-1]
-    # the flow-limited plant follows the slow circle better (seed 1: 11.5 vs 23.1 mm)
+    # the flow-limited plant follows the slow circle better (seed 1: 10.9 vs 17.3 mm)
     assert slow["max_abs_error_mm"] < fast["max_abs_error_mm"]
     v = circle["highest_speed_meeting_goal_mm_s"]
     assert v is None or v in speeds
@@ -55,7 +55,7 @@ def test_quick_sweep_shape_and_sanity() -> None:
             assert abs(p["peak_speed_deg_s"] - 40.0 * 3.141592653589793 / p["period_s"]) < 1e-2
             runs = [r for r in tr["runs"] if r["period_s"] == p["period_s"]]
             assert p["max_abs_error_deg"] == max(r["max_abs_error_deg"] for r in runs)
-    # the shoulder's slow cosine is tracked better than the fast one (seed 1: 4.1 vs 15.0 deg)
+    # the shoulder's slow cosine is tracked better than the fast one (seed 1: 3.7 vs 14.2 deg)
     sh = sw["track_shoulder"]["by_period"]
     assert sh[0]["max_abs_error_deg"] < sh[-1]["max_abs_error_deg"]
 
