@@ -25,12 +25,12 @@ from typing import Any
 
 from controller.control.base import ControlInput, Controller
 from controller.control.cascade import CascadeController
-from controller.control.fuzzy_pd import FuzzyPdLaw, pd_evaluators
+from controller.control.fuzzy_pd import FuzzyPdLaw
 from controller.control.gpc import GpcDesign, GpcLaw
 from controller.control.gpc_models import identified_models
 from controller.control.paper_fuzzy import PaperFuzzyController
 from controller.control.pid import PidController, PidGains, PidLaw
-from controller.control.rate_form import RateFormController
+from controller.control.rate_form import RateFormController, TableLaw
 from controller.model.params import RobotModel
 from controller.model.patient import PatientProfile
 
@@ -179,12 +179,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
     cas_opts = {"lead": 0.5, "tau_p": 0.04, "hold_band": 1500.0, **cas}
     c = CascadeController(model, law, profile, inner=cascade_inner, **cas_opts)  # type: ignore[arg-type]
     c.name = "fuzzy-pd"
-    evals = pd_evaluators(p["rule_file"])
-    ke, kd = _pair(p["rate_k_e"]), _pair(p["rate_k_d"])
-
-    def rate_law(j: int, e: float, ed: float) -> float:
-        return evals[j](ke[j] * e, kd[j] * ed)
-
+    # the per-joint fuzzy table, looked up inside the rate kernel (no Python call per tick)
+    rate_law = TableLaw.from_rule_file(p["rule_file"], _pair(p["rate_k_e"]), _pair(p["rate_k_d"]))
     rate_opts = {
         k: cas[k]
         for k in ("feedforward", "inertia_ff", "p_floor", "muscle_gamma", "muscle_k_el")
