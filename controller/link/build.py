@@ -84,6 +84,11 @@ def build_agent(opts: ControllerOptions) -> Agent:
             f"--rate {opts.rate_hz:g} Hz is above what the {caps.kind} hardware supports"
             f" ({caps.max_rate_hz:g} Hz)"
         )
+    # the rate form's numba kernel is compiled (or loaded from numba's cache: 0.5-1 s holding
+    # the GIL) when its module is imported: here, before the control thread runs, not when the
+    # first job's controller is built beside a running loop
+    import controller.control.rate_kernel  # noqa: F401
+
     controllers = ControllerCache(_factory)
     runtime = Runtime(
         hw,

@@ -22,3 +22,16 @@ def test_a_simulated_robot_does_not_busy_wait(tmp_path: Path) -> None:
 
 def test_the_wall_clock_keeps_its_hardware_spin_by_default() -> None:
     assert WallClock().spin == WallClock.HARDWARE_SPIN_S > 0.0
+
+
+def test_the_rate_kernel_is_loaded_before_the_loop_runs(tmp_path: Path) -> None:
+    import sys
+
+    sys.modules.pop("controller.control.rate_kernel", None)
+    link = LinkConfig(server="ws://127.0.0.1:1", robot_id="R", token="t")
+    agent = build_agent(ControllerOptions(link=link, spool=tmp_path / "k.db"))
+    try:
+        assert "controller.control.rate_kernel" in sys.modules
+        assert not agent.control.alive  # built, not started: nothing compiles beside the loop
+    finally:
+        agent.spool.close()
