@@ -8,6 +8,7 @@ and a torque cascade built on it inherits that drift as a torque error; the rate
 model only for INCREMENTS:
 
     p_ff(t) = ApproxMuscleModel.pressures(q_ref(t + lead), tau_ff(t + lead), stiffness)
+    tau_ff  = G(q) + M(q) qdd + C(q, qd) qd + tau_c tanh(qd / v_eps)   (at the lead point)
     Q      += p_ff(t) - p_ff(t - dt)          pressure still to be delivered per couple, Pa
     u_ff    = valve-model inverse of Q / t_q  (flow at the estimated pressure), Q -= delivered
     u_fb    = +-g F(k_e e, k_d e_dot)          flexion +, extension - (the paper's mirror)
@@ -16,6 +17,11 @@ model only for INCREMENTS:
 A wrong valve or muscle model changes how much of an increment arrives, never accumulates:
 the position feedback integrates whatever is missing. The pressure estimate only sets the
 flow-inversion gain (and is clipped to [0, supply]).
+
+The last term is a Coulomb friction / hysteresis guess (``friction`` = tau_c per joint, N m,
+default 0; ``friction_v`` = v_eps, rad/s): it follows the reference's velocity ``lead`` s ahead,
+so a reversal of the reference queues a pressure step of 2 tau_c through the same increment
+path, pre-loading the friction before the arm has to move the other way.
 """
 
 from __future__ import annotations
@@ -144,10 +150,16 @@ class RateFormController(Controller):
         muscle_k_el: float = 1.5,
         damping: tuple[float, float] = (0.0, 0.0),
         damping_band: float = 0.0,
+        friction: tuple[float, float] = (0.0, 0.0),
+        friction_v: float = 0.01,
         kernel: bool = True,
     ) -> None:
         if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
             raise ValueError(f"damping must be two finite numbers >= 0 Pa s/rad, got {damping}")
+        if len(friction) != 2 or not all(math.isfinite(f) and f >= 0.0 for f in friction):
+            raise ValueError(f"friction must be two finite torques >= 0 N m, got {friction}")
+        if not (math.isfinite(friction_v) and 1e-4 <= friction_v <= 1.0):
+            raise ValueError(f"friction_v must be a rate in [1e-4, 1] rad/s, got {friction_v!r}")
         for name, v, lo, hi in (
             ("lead", lead, 0.0, 2.0),
             ("t_q", t_q, 1e-3, 2.0),
@@ -183,6 +195,8 @@ class RateFormController(Controller):
             raise ValueError(f"damping_band must be a rate >= 0 rad/s, got {damping_band!r}")
         self.damping = (float(damping[0]), float(damping[1]))
         self.damping_band = float(damping_band)
+        self.friction = (float(friction[0]), float(friction[1]))
+        self.friction_v = float(friction_v)
         self._prepare_fast()
 
     # ------------------------------------------------------------------ state (views of _st)
@@ -203,6 +217,8 @@ class RateFormController(Controller):
             "e_deadband",
             "damping",
             "damping_band",
+            "friction",
+            "friction_v",
         }
     )
 
@@ -320,6 +336,8 @@ class RateFormController(Controller):
             q_ff = inp.q_ref + self.lead * (inp.qd_ref + 0.5 * self.lead * inp.qdd_ref)
             qd_ff = inp.qd_ref + self.lead * inp.qdd_ref
         tau = self.ff.torque(q_ff, qd_ff, inp.qdd_ref)
+        if self.friction != (0.0, 0.0):
+            tau = tau + np.asarray(self.friction) * np.tanh(qd_ff / self.friction_v)
         p, _ = self.muscles.pressures(q_ff, tau, inp.stiffness, self.p_floor)
         return p
 
@@ -462,6 +480,9 @@ class RateFormController(Controller):
                 self.damping[0],
                 self.damping[1],
                 self.damping_band,
+                self.friction[0],
+                self.friction[1],
+                self.friction_v,
                 self.gain[0],
                 self.gain[1],
             ),
@@ -709,6 +730,11 @@ class RateFormController(Controller):
             h = h0 * math.sin(r1)
             t1 = t1 + (m11 * a0 + m12 * a1) + -h * (2.0 * v0 * v1 + v1 * v1)
             t2 = t2 + (m12 * a0 + m22 * a1) + h * v0 * v0
+        f0, f1 = self.friction
+        if f0 != 0.0 or f1 != 0.0:
+            ve = self.friction_v
+            t1 = t1 + f0 * math.tanh(v0 / ve)
+            t2 = t2 + f1 * math.tanh(v1 / ve)
         j0, j1 = self.muscles.joints
         s = inp.stiffness
         pf = self.p_floor

@@ -81,8 +81,10 @@ R_MIN_DUTY = 60
 R_E_BAND = 61
 R_DAMP = 62  # (2)
 R_DAMP_BAND = 64
-R_GAIN = 65  # (2)
-N_PARAMS = 67
+R_FRIC = 65  # (2) Coulomb friction feed-forward per joint, N m
+R_FRIC_V = 67  # its tanh velocity scale, rad/s
+R_GAIN = 68  # (2)
+N_PARAMS = 70
 
 # ---------------------------------------------------------------- law table layout (tab)
 T_HAS = 0  # 1.0: the per-joint law is the table lookup below; 0.0: law0/law1 are given
@@ -135,7 +137,8 @@ def pack_params(
     conductance rho0, n R T, polytropic, supply, dead duty); ``vol`` per joint the 11 numbers of
     RateFormController._f_vol; ``muscles`` per joint (q_min, q_max, x_max, a0, gamma, p_max,
     k_el, slack_fraction, n, r); ``tunables`` = (use_ff, lead, t_q, p_floor, min_duty,
-    e_deadband, damping0, damping1, damping_band, gain0, gain1)."""
+    e_deadband, damping0, damping1, damping_band, friction0, friction1, friction_v, gain0,
+    gain1)."""
     if len(pneumatics) != 8 or pneumatics[0] != P_ATM_K:
         raise ValueError(f"rate kernel assumes P_ATM = {P_ATM_K} Pa, got {pneumatics[0]}")
     pr = np.zeros(N_PARAMS)
@@ -388,7 +391,8 @@ def _predict(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
 def _p_ff(
     pr: FloatArray, st: FloatArray, qr: FloatArray, qdr: FloatArray, qddr: FloatArray, s: float
 ) -> None:
-    """Feed-forward couple pressures (4,) ``lead`` s ahead into st[S_LAST_PFF:] (= _p_ff_fast)."""
+    """Feed-forward couple pressures (4,) ``lead`` s ahead into st[S_LAST_PFF:] (= _p_ff_fast):
+    gravity + inertia + the Coulomb friction guess f_j tanh(qd_j / v_eps)."""
     r0 = qr[0]
     r1 = qr[1]
     v0 = qdr[0]
@@ -414,6 +418,12 @@ def _p_ff(
         h = h0 * math.sin(r1)
         t1 = t1 + (m11 * a0 + m12 * a1) + -h * (2.0 * v0 * v1 + v1 * v1)
         t2 = t2 + (m12 * a0 + m22 * a1) + h * v0 * v0
+    f0 = pr[R_FRIC]
+    f1 = pr[R_FRIC + 1]
+    if f0 != 0.0 or f1 != 0.0:
+        ve = pr[R_FRIC_V]
+        t1 = t1 + f0 * math.tanh(v0 / ve)
+        t2 = t2 + f1 * math.tanh(v1 / ve)
     pf = pr[R_PFLOOR]
     p0, p1 = _pressures_for_torque(pr, 0, r0, t1, s, pf)
     p2, p3 = _pressures_for_torque(pr, 1, r1, t2, s, pf)

@@ -81,6 +81,12 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         # (2.9 deg/s) dead zone: brakes the stick-slip lurch (docs/controllers.md, "Stick-slip")
         "rate_damping": (4e4, 2e4),
         "rate_damping_band": 0.05,
+        # Coulomb friction / hysteresis feed-forward of the rate form (shoulder, elbow), N m:
+        # tau_c tanh(qd_ref(t + lead) / rate_friction_v). A controller-side GUESS (round
+        # numbers, never the twin's parameters); 0 = off until measured better
+        # (docs/controllers.md "Speed sweep", "Friction feed-forward")
+        "rate_friction": (0.0, 0.0),
+        "rate_friction_v": 0.01,
     },
     "pid": {
         "mode": "direct",
@@ -162,6 +168,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "min_duty",
         "rate_damping",
         "rate_damping_band",
+        "rate_friction",
+        "rate_friction_v",
     )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
@@ -196,6 +204,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         min_duty=float(p["min_duty"]),
         damping=_pair(p["rate_damping"]),
         damping_band=float(p["rate_damping_band"]),
+        friction=_pair(p["rate_friction"]),
+        friction_v=float(p["rate_friction_v"]),
         **rate_opts,
     )
     return AutoInner("fuzzy-pd", inner, c, r)

@@ -1,8 +1,8 @@
 """The rate form's fast tick (RateFormController.update: the numba kernel of
 controller.control.rate_kernel, and its scalar Python fallback) equals the array reference
 (update_reference) within 1e-9 on random inputs, state included: with and without measured
-pressures, feed-forward, inertia, lead, co-contraction and damping, for the fuzzy-pd table law,
-a plain per-joint law and a whole-tick RateLaw."""
+pressures, feed-forward, inertia, lead, co-contraction, damping and the Coulomb friction
+feed-forward, for the fuzzy-pd table law, a plain per-joint law and a whole-tick RateLaw."""
 
 from __future__ import annotations
 
@@ -126,6 +126,11 @@ VARIANTS = [
     (4, False, {"rate_damping": 0.0}),
     (5, True, {"rate_damping": (3e4, 0.0), "rate_damping_band": 0.0, "min_duty": 0.1}),
     (6, False, {"rate_gain": (0.7, 2.0), "t_q": 0.02, "p_floor": 0.03e6}),
+    # Coulomb friction feed-forward: the random reference speeds (sd 0.3 rad/s) cross the tanh
+    # scale both ways (0.5 rad/s: mostly inside it; 0.01: mostly saturated)
+    (7, False, {"rate_friction": (1.0, 0.5), "rate_friction_v": 0.5}),
+    (8, True, {"rate_friction": (2.0, 0.2)}),
+    (9, False, {"rate_friction": (0.0, 0.5), "inertia_ff": False, "rate_lead": 0.0}),
 ]
 
 
@@ -317,3 +322,42 @@ def test_a_nan_reference_raises_on_both_paths() -> None:
     fast._tick = None
     with pytest.raises(ValueError):
         fast.update(bad)
+
+
+def test_friction_feedforward_changes_the_pressures_by_the_expected_torque() -> None:
+    """With the friction guess on, the feed-forward pressures differ from the same controller
+    without it exactly as the muscle model's pressures for tau_ff + tau_c tanh(qd_ff / v_eps)
+    (so the tests above compare a term that is really there), on all three paths; and the
+    increments of a reversal of the reference go to the queue."""
+    base, fric = pair()[0], pair(rate_friction=(1.0, 0.5), rate_friction_v=0.02)[0]
+    py = pair(rate_friction=(1.0, 0.5), rate_friction_v=0.02)[0]
+    py._tick = None
+    q = np.array([-0.9, 0.6])
+    for c in (base, fric, py):
+        c.reset(q)
+    qd = np.array([0.05, -0.1])
+    inp = ControlInput(0.0, 0.005, q, qd, np.zeros(2), q, np.zeros(2))
+    base.update_reference(inp)
+    fric.update(inp)
+    py.update(inp)
+    lead = fric.lead
+    q_ff = q + lead * qd
+    tau = fric.ff.torque(q_ff, qd, np.zeros(2)) + np.array([1.0, 0.5]) * np.tanh(qd / 0.02)
+    want, _ = fric.muscles.pressures(q_ff, tau, 0.0, fric.p_floor)
+    np.testing.assert_allclose(fric.last_p_ff, want, rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(py.last_p_ff, want, rtol=1e-12, atol=1e-6)
+    # the shoulder moves up (flexion): more flexion pressure than without friction, elbow down
+    d = fric.last_p_ff - base.last_p_ff
+    assert d[0] > 1e3 and d[1] <= 0.0 and d[2] < -1e3 and d[3] >= 0.0
+    # a reversal of the reference queues the step (about twice the friction's share)
+    before = fric.queue.copy()
+    rev = ControlInput(0.005, 0.005, q, -qd, np.zeros(2), q, np.zeros(2))
+    fric.update(rev)
+    assert fric.queue[0] - before[0] < -1.5 * d[0] * 0.9
+
+
+def test_friction_options_are_checked() -> None:
+    with pytest.raises(ValueError, match="friction"):
+        pair(rate_friction=(-1.0, 0.0))
+    with pytest.raises(ValueError, match="friction_v"):
+        pair(rate_friction_v=0.0)
