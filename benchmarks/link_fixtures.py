@@ -31,5 +31,5 @@ EXERCISE: dict[str, Any] = {
         "timing": {"max_ee_speed": 0.06},
     },
     "mode": "passive",
-    "controller": "paper-fuzzy",
+    "controller": "fuzzy-pd",
 }

@@ -34,7 +34,7 @@ class ExerciseCreate(InputSchema):
     description: Text = ""
     spec: ExerciseSpec
     mode: Mode = "passive"
-    controller: ControllerName = "paper-fuzzy"
+    controller: ControllerName = "fuzzy-pd"  # the best on the twin (docs/controllers.md)
 
 
 class ExerciseUpdate(InputSchema):

@@ -1802,7 +1802,7 @@ export interface components {
         ExerciseCreate: {
             /**
              * Controller
-             * @default paper-fuzzy
+             * @default fuzzy-pd
              * @enum {string}
              */
             controller?: "paper-fuzzy" | "fuzzy-pd" | "pid" | "gpc";

@@ -93,7 +93,7 @@ export function Designer({ patientId: initialPatient, exerciseId }: { patientId:
   const [shape, setShape] = useState<Shape | null>(null);
   const [timing, setTiming] = useState<TimingForm>(DEFAULT_TIMING);
   const [mode, setMode] = useState<ExerciseMode>("passive");
-  const [controller, setController] = useState<ControllerName>("paper-fuzzy");
+  const [controller, setController] = useState<ControllerName>("fuzzy-pd");
   const [name, setName] = useState("");
   const [description, setDescription] = useState("");
   const [selected, setSelected] = useState<number | null>(null);
