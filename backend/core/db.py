@@ -49,6 +49,7 @@ from starlette.concurrency import run_in_threadpool
 from backend.core.gate import Gate, GateTimeout
 
 SQLITE_BUSY_TIMEOUT_MS = 10_000
+SQLITE_POOL_SIZE = 24
 ADMISSION_TIMEOUT_S = 30.0  # queueing for the write turn / a slot, then 503
 PG_POOL_SIZE = 5
 PG_MAX_OVERFLOW = 20
@@ -395,7 +396,9 @@ def make_engine(
         if u.database and u.database != ":memory:":
             Path(u.database).parent.mkdir(parents=True, exist_ok=True)
         kwargs["connect_args"] = {"check_same_thread": False, "timeout": 10}
-        kwargs["pool_size"] = 10
+        # kept open: at least one per worker thread (settings.worker_threads, 16 by default),
+        # else the overflow connections are opened (4 PRAGMAs) and closed on every request
+        kwargs["pool_size"] = SQLITE_POOL_SIZE
         # never exhausted: a request thread waiting for a connection would hold a worker thread
         # that the connection's holder may need to finish (SQLite connections are cheap)
         kwargs["max_overflow"] = -1
