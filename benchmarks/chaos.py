@@ -36,8 +36,10 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import random
 import re
+import shutil
 import sys
 import tempfile
 import threading
@@ -351,6 +353,9 @@ def chaos(
                 p.close()
             ch.api.close()
             system.close()
+            keep = os.environ.get("PNEUMARM_SOAK_KEEP")
+            if keep:  # the logs, spools and database of the run, for a post-mortem
+                shutil.copytree(tmp, keep, dirs_exist_ok=True)
     return _report(ch, schedule, counted, lost_killed, untruthful, replays, len(sessions),
                    load_start, seed)  # fmt: skip
 
