@@ -162,12 +162,12 @@ class Database:
         finally:
             self._turn.release()
 
-    async def _enter(self, gate: Gate | None, busy: str) -> bool:
+    async def _enter(self, gate: Gate | None, busy: str, bulk: bool = False) -> bool:
         """Wait (holding no thread) for a permit of ``gate``; 503 after the admission timeout."""
         if gate is None:
             return False
         try:
-            await gate.acquire(ADMISSION_TIMEOUT_S)
+            await gate.acquire(ADMISSION_TIMEOUT_S, bulk=bulk)
         except GateTimeout:
             from backend.core.errors import ServiceUnavailableError
 
@@ -188,8 +188,10 @@ class Database:
         if self._writers is not None:
             self._writers.release()
 
-    async def acquire_turn(self) -> bool:
-        return await self._enter(self._turn, "the database is busy; retry shortly")
+    async def acquire_turn(self, *, bulk: bool = False) -> bool:
+        """The SQLite write turn (False, at once, on PostgreSQL). ``bulk``: queue behind the
+        requests (the robots' telemetry ingest, see :class:`~backend.core.gate.Gate`)."""
+        return await self._enter(self._turn, "the database is busy; retry shortly", bulk)
 
     def release_turn(self) -> None:
         if self._turn is not None:

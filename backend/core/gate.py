@@ -4,6 +4,12 @@ Waiting coroutines hold no worker thread and no executor thread (a release hands
 to the next waiter through its loop's ``call_soon_threadsafe``), so queueing requests can never
 starve the permit holders of the threads they need to finish. Works across event loops (each
 TestClient request runs its own).
+
+Two classes of waiters: ``acquire(bulk=True)`` (the robots' telemetry ingest: many, each a
+few ms, latency-tolerant because the robot keeps what is not acknowledged) queues behind the
+ordinary waiters (requests and their audit entries: short, and a person is waiting). A release
+serves the ordinary queue first, but after :data:`BULK_EVERY` ordinary grants in a row with
+bulk waiters queued it serves one bulk waiter, so neither class can starve the other.
 """
 
 from __future__ import annotations
@@ -18,6 +24,9 @@ class GateTimeout(TimeoutError):
     """The permit did not come within the timeout."""
 
 
+BULK_EVERY = 4  # ordinary grants in a row before a waiting bulk waiter gets its turn
+
+
 class Gate:
     def __init__(self, permits: int) -> None:
         if permits < 1:
@@ -25,23 +34,26 @@ class Gate:
         self._free = permits
         self._lock = threading.Lock()
         self._waiters: deque[Any] = deque()  # (loop, future) or threading.Event
+        self._bulk: deque[Any] = deque()  # the same, for bulk waiters
+        self._streak = 0  # ordinary grants in a row while bulk waiters waited
 
-    async def acquire(self, timeout: float) -> None:
+    async def acquire(self, timeout: float, *, bulk: bool = False) -> None:
         loop = asyncio.get_running_loop()
+        queue = self._bulk if bulk else self._waiters
         with self._lock:
-            if self._free > 0 and not self._waiters:
+            if self._free > 0 and not self._waiters and not self._bulk:
                 self._free -= 1
                 return
             fut: asyncio.Future[None] = loop.create_future()
             entry = (loop, fut)
-            self._waiters.append(entry)
+            queue.append(entry)
         try:
             await asyncio.wait_for(asyncio.shield(fut), timeout)
         except BaseException as exc:  # timeout or cancellation
             with self._lock:
-                granted = entry not in self._waiters
+                granted = entry not in queue
                 if not granted:
-                    self._waiters.remove(entry)
+                    queue.remove(entry)
             if granted:  # the permit arrived meanwhile: pass it on
                 self.release()
             if isinstance(exc, asyncio.TimeoutError):
@@ -51,7 +63,7 @@ class Gate:
     def acquire_blocking(self, timeout: float) -> None:
         """The same from a thread (blocks it)."""
         with self._lock:
-            if self._free > 0 and not self._waiters:
+            if self._free > 0 and not self._waiters and not self._bulk:
                 self._free -= 1
                 return
             event = threading.Event()
@@ -68,8 +80,13 @@ class Gate:
 
     def release(self) -> None:
         with self._lock:
-            while self._waiters:
-                entry = self._waiters.popleft()
+            while self._waiters or self._bulk:
+                if self._bulk and (not self._waiters or self._streak >= BULK_EVERY):
+                    entry = self._bulk.popleft()
+                    self._streak = 0
+                else:
+                    entry = self._waiters.popleft()
+                    self._streak = self._streak + 1 if self._bulk else 0
                 if isinstance(entry, threading.Event):
                     entry.set()
                     return

@@ -232,7 +232,7 @@ class Ingestor:
             # once, in order) instead of meeting the other writers in SQLite's busy handler,
             # which sleeps with back-off up to 100 ms (20 links then spend most of their time
             # asleep); no-op on PostgreSQL
-            held = await self.database.acquire_turn()
+            held = await self.database.acquire_turn(bulk=True)  # behind the requests
             try:
                 outcomes = await self._run_db(self._store, self.database, self.robot, groups)
             finally:

@@ -92,3 +92,48 @@ def test_threads_and_loops_share_one_gate() -> None:
     gate.acquire_blocking(0.1)
     with pytest.raises(GateTimeout):
         gate.acquire_blocking(0.05)
+
+
+def test_bulk_waiters_queue_behind_ordinary_ones_but_are_not_starved() -> None:
+    from backend.core.gate import BULK_EVERY
+
+    async def go() -> list[str]:
+        gate = Gate(1)
+        await gate.acquire(1.0)  # held
+        order: list[str] = []
+
+        async def take(name: str, bulk: bool) -> None:
+            await gate.acquire(5.0, bulk=bulk)
+            order.append(name)
+            await asyncio.sleep(0)
+            gate.release()
+
+        tasks = [asyncio.create_task(take(f"b{k}", True)) for k in range(2)]
+        await asyncio.sleep(0.01)
+        tasks += [asyncio.create_task(take(f"o{k}", False)) for k in range(BULK_EVERY + 2)]
+        await asyncio.sleep(0.01)
+        gate.release()
+        await asyncio.wait_for(asyncio.gather(*tasks), 5.0)
+        return order
+
+    order = asyncio.run(go())
+    # the ordinary waiters go first although they queued later, BULK_EVERY in a row at most
+    assert order[:BULK_EVERY] == [f"o{k}" for k in range(BULK_EVERY)]
+    assert order[BULK_EVERY] == "b0"
+    assert sorted(order) == sorted(
+        [f"b{k}" for k in range(2)] + [f"o{k}" for k in range(BULK_EVERY + 2)]
+    )
+    assert order.index("b1") > order.index("b0")
+
+
+def test_a_bulk_waiter_that_times_out_leaves_the_queue() -> None:
+    async def go() -> None:
+        gate = Gate(1)
+        await gate.acquire(1.0)
+        with pytest.raises(GateTimeout):
+            await gate.acquire(0.05, bulk=True)
+        gate.release()
+        await asyncio.wait_for(gate.acquire(0.5), 1.0)  # free again: nobody stale in the queue
+        gate.release()
+
+    asyncio.run(go())
