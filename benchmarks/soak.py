@@ -443,6 +443,7 @@ class Load:
         self.start_refused = 0
         self.stop_flag = asyncio.Event()
         self.rss: dict[str, list[tuple[float, float]]] = {"server": [], "controllers": []}
+        self.lat_at: list[tuple[float, float]] = []  # (s since t0, ms) of every console request
         self.t0 = time.monotonic()
         self.paused = asyncio.Event()  # cleared: every driver and user waits
         self.paused.set()
@@ -465,7 +466,10 @@ class Load:
         except Exception as exc:
             self.errors[f"{key}: {type(exc).__name__}"] += 1
             return None
-        table[key].append((time.perf_counter() - t0) * 1e3)
+        ms = (time.perf_counter() - t0) * 1e3
+        table[key].append(ms)
+        if table is self.lat:
+            self.lat_at.append((time.monotonic() - self.t0, ms))
         if r.status_code >= 400:
             self.errors[f"{key}: {r.status_code}"] += 1
             if len(self.error_samples) < 8:
@@ -666,6 +670,10 @@ class Load:
             "api_max_ms": pct(every, 100),
             "api_rps": round(len(every) / max(time.monotonic() - self.t0, 1e-9), 1),
         }
+        minutes: dict[int, list[float]] = defaultdict(list)
+        for t, ms in self.lat_at:
+            minutes[int(t // 60)].append(ms)
+        out["api_p99_ms_by_minute"] = [pct(minutes[m], 99) for m in sorted(minutes)]
         for k in sorted(self.lat):
             out[f"api_{k}_p50_ms"] = pct(self.lat[k], 50)
             out[f"api_{k}_p99_ms"] = pct(self.lat[k], 99)
