@@ -68,7 +68,7 @@ bench-quick: install
 # ~2.4 cores); real twin controllers at the count this 2-core machine holds.
 verify: install
 	PNEUMARM_LINK_CUT_S=30 $(BIN)/pytest -m slow tests
-	$(BIN)/python -m benchmarks.soak --name load20 --robots 20 --minutes 2 --users 0 --viewers 20 --reps 3 --robot-kind protocol --check
+	$(BIN)/python -m benchmarks.soak --name load20 --robots 20 --minutes 2 --users 10 --viewers 20 --reps 3 --robot-kind protocol --check
 	$(BIN)/python -m benchmarks.soak --robots 20 --minutes 10 --users 50 --viewers 20 --robot-kind protocol --check
 	$(BIN)/python -m benchmarks.soak --name soak-twin --robots 5 --minutes 3 --users 10 --viewers 5 --robot-kind twin --check
 	$(BIN)/python -m benchmarks.chaos --robots 4 --faults 12 --check

@@ -9,7 +9,8 @@ traffic with a fraction of the CPU:
 - the real handshake (``Hello`` with the robot's token and config version, ``Welcome``),
   heartbeats both ways at the server's interval, a ``StateMsg`` on every change;
 - every ``Job`` is planned with the controller's own planner (:func:`controller.link.jobs.
-  runtime_job`) for its duration, and refused with the planner's reasons like a controller;
+  runtime_job`) for its duration, and refused with the planner's reasons like a controller
+  (once per distinct exercise: all robots share the process);
 - commands follow the console-facing part of the runtime's state table (arm, start, pause,
   resume, stop, estop, rearm) and are acknowledged;
 - from the first ``running`` until back in ``idle`` it records 500 samples per second of every
@@ -63,6 +64,7 @@ BATCH_S = 0.1
 DRAIN_S = 30.0  # at SIGTERM: how long a robot waits for the acknowledgement of what it sent
 TEMPLATE = 15_000  # samples of the waveform (30 s at 500 Hz), a multiple of every batch size
 
+_PLANS: dict[str, float | str] = {}  # exercise -> planned duration (s) or the refusal
 _RECORDING = ("running", "paused", "holding", "estopped", "armed")
 
 
@@ -135,18 +137,29 @@ class ProtocolRobot(FakeRobot):
             from controller.link.jobs import JobRejected, runtime_job
             from controller.model.params import default_robot
 
-            try:
-                prepared = await asyncio.to_thread(
-                    runtime_job, msg, default_robot(), issued_at=None
-                )
-            except JobRejected as exc:
+            # one plan per distinct exercise (the soak runs one exercise on every robot): the
+            # planner is CPU-heavy, and 20 robots planning at once in ONE process would delay
+            # the acks by seconds, which a real controller (its own process) does not
+            key = json.dumps(
+                [msg.trajectory, msg.timing, msg.mode, msg.envelope.model_dump(),
+                 msg.patient.model_dump() if msg.patient else None], sort_keys=True
+            )  # fmt: skip
+            plan = _PLANS.get(key)
+            if plan is None:
+                try:
+                    prepared = await asyncio.to_thread(
+                        runtime_job, msg, default_robot(), issued_at=None
+                    )
+                    plan = _PLANS[key] = prepared.duration
+                except JobRejected as exc:
+                    plan = _PLANS[key] = "; ".join(exc.reasons)[:500]
+            if isinstance(plan, str):
                 self.refused_jobs += 1
-                text = "; ".join(exc.reasons)[:500]
                 await self.send(
-                    ErrorMsg(id=self.next_id(), code="rejected", message=text, ref_id=msg.id)
+                    ErrorMsg(id=self.next_id(), code="rejected", message=plan, ref_id=msg.id)
                 )
                 return
-            self.duration = prepared.duration
+            self.duration = plan
             self.run_time = 0.0
         was = self.state
         await super()._answer(msg)
