@@ -224,7 +224,7 @@ class _Link:
         return True
 
     async def _state(self, msg: StateMsg) -> None:
-        prev = self.conn.state
+        prev, prev_sid = self.conn.state, self.conn.session_id
         changed = msg.state != prev or msg.session_id != self.conn.session_id
         self.conn.state, self.conn.session_id, self.conn.job_id = (
             msg.state,
@@ -243,8 +243,13 @@ class _Link:
             }
         )
         if changed:
+            named = msg
+            if msg.state == "idle" and msg.session_id is None and prev_sid is not None:
+                # a controller drops the job when it ends (running -> idle): its idle report
+                # names no session, so the change belongs to the session it was running
+                named = msg.model_copy(update={"session_id": prev_sid})
             self._db_q.put_nowait(
-                lambda: mapping.apply_state(self.link.database, self.robot, prev, msg)
+                lambda: mapping.apply_state(self.link.database, self.robot, prev, named)
             )
 
     async def _live_telemetry(self, b: TelemetryBatch) -> None:
