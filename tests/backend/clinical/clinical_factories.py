@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import uuid
 from typing import Any
 
 _counter = itertools.count(1)
@@ -88,6 +89,18 @@ def make_exercise(client: Any, **over: Any) -> dict[str, Any]:
 def make_session(client: Any, patient_id: str, exercise_id: str, **over: Any) -> dict[str, Any]:
     body = {"patient_id": patient_id, "exercise_id": exercise_id, **over}
     return ok(client.post("/api/v1/sessions", json=body), 201)  # type: ignore[no-any-return]
+
+
+def started_session(app: Any, clients: Any) -> tuple[uuid.UUID, uuid.UUID]:
+    """(session id, clinic id) of a new session of clinic A, started (telemetry accepted)."""
+    from backend.models.clinical import TherapySession
+
+    c = clients.a_admin
+    p, e = make_patient(c), make_exercise(c)
+    s = ok(c.post(f"/api/v1/sessions/{make_session(c, p['id'], e['id'])['id']}/start"))
+    sid = uuid.UUID(s["id"])
+    with app.state.db.reader() as db:
+        return sid, db.get(TherapySession, sid).clinic_id
 
 
 def batch(

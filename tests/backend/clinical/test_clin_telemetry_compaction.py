@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from clinical_factories import make_exercise, make_patient, make_session, ok
+from clinical_factories import started_session
 
 from backend.telemetry.codec import SampleBlock
 from backend.telemetry.repository import ChunkMeta, ChunkRepository
@@ -20,17 +20,6 @@ from backend.telemetry.service import CHUNK_MAX, load_block, store_batch
 from backend.telemetry.synthetic import synthetic_session
 
 B = 50  # samples per batch, as a controller sends every 0.1 s at 500 Hz
-
-
-def _session(app: Any, clients: Any) -> tuple[uuid.UUID, uuid.UUID]:
-    from backend.models.clinical import TherapySession
-
-    c = clients.a_admin
-    p, e = make_patient(c), make_exercise(c)
-    s = ok(c.post(f"/api/v1/sessions/{make_session(c, p['id'], e['id'])['id']}/start"))
-    sid = uuid.UUID(s["id"])
-    with app.state.db.reader() as db:
-        return sid, db.get(TherapySession, sid).clinic_id
 
 
 def _ramp(lo: int, hi: int) -> SampleBlock:
@@ -56,7 +45,7 @@ def _samples(db: Any, sid: uuid.UUID) -> int:
 def test_small_batches_are_compacted_and_replays_after_it_store_nothing(
     app: Any, clients: Any
 ) -> None:
-    sid, cid = _session(app, clients)
+    sid, cid = started_session(app, clients)
     n = 3 * CHUNK_MAX + 700
     with app.state.db.writer() as db:
         results = [store_batch(db, sid, _ramp(k, min(k + B, n)), clinic_id=cid)
@@ -85,7 +74,7 @@ def test_small_batches_are_compacted_and_replays_after_it_store_nothing(
 
 
 def test_a_gap_filled_after_compaction(app: Any, clients: Any) -> None:
-    sid, cid = _session(app, clients)
+    sid, cid = started_session(app, clients)
     n = 45 * B  # 2250 samples
     missing = range(20 * B, 21 * B)  # one batch lost, resent later
     with app.state.db.writer() as db:
@@ -120,7 +109,7 @@ def test_a_gap_filled_after_compaction(app: Any, clients: Any) -> None:
 def test_through_seq_with_random_batches_gaps_and_replays(app: Any, clients: Any) -> None:
     """Random batches (sizes 1..300, any order, replays, overlaps, some spanning several
     stored chunks and gaps) against a reference set of stored seqs."""
-    sid, cid = _session(app, clients)
+    sid, cid = started_session(app, clients)
     rng = np.random.default_rng(3)
     n = 6000
     have = np.zeros(n, dtype=bool)
@@ -150,7 +139,7 @@ def test_bytes_per_sample_at_small_batches(app: Any, clients: Any) -> None:
     """60 s of realistic 500 Hz telemetry (wire dtypes: float32 channels) in 50-sample
     batches: at most 24 stored bytes per sample (blobs and plotting summaries), small tail
     included; every full chunk has its summary."""
-    sid, cid = _session(app, clients)
+    sid, cid = started_session(app, clients)
     full = synthetic_session(60.0, 500.0, seed=21)
     values = {k: v.astype(np.float32).astype(np.float64) for k, v in full.values.items()}
     with app.state.db.writer() as db:
@@ -174,7 +163,7 @@ def test_robot_check(app: Any, clients: Any, world: Any, robot: str) -> None:
     from backend.robots.schemas import RobotCreate
     from backend.robots.service import create_robot
 
-    sid, cid = _session(app, clients)
+    sid, cid = started_session(app, clients)
     with app.state.db.writer() as db:
         r, _ = create_robot(db, cid, RobotCreate(serial=f"CMP-{robot}"))
         db.get(TherapySession, sid).robot_id = r.id

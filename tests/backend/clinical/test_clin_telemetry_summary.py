@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from clinical_factories import make_exercise, make_patient, make_session, ok
+from clinical_factories import started_session
 from sqlalchemy import text
 
 from backend.telemetry.codec import CodecError, SampleBlock, decode_chunk, encode_chunk
@@ -88,19 +88,8 @@ def test_corrupt_summary_is_refused() -> None:
             decode_summary(bad)
 
 
-def _session(app: Any, clients: Any) -> tuple[uuid.UUID, uuid.UUID]:
-    from backend.models.clinical import TherapySession
-
-    c = clients.a_admin
-    p, e = make_patient(c), make_exercise(c)
-    s = ok(c.post(f"/api/v1/sessions/{make_session(c, p['id'], e['id'])['id']}/start"))
-    sid = uuid.UUID(s["id"])
-    with app.state.db.reader() as db:
-        return sid, db.get(TherapySession, sid).clinic_id
-
-
 def test_long_window_reads_summaries_with_exact_ends_and_extremes(app: Any, clients: Any) -> None:
-    sid, cid = _session(app, clients)
+    sid, cid = started_session(app, clients)
     full = synthetic_session(120.0, seed=11)  # 60 000 samples, 30 chunks
     full.values["q_elbow"][33_333] = 2.6  # a one-sample spike in an interior chunk
     full.values["p_sh_flex"][40_000:41_000] = np.nan
@@ -113,8 +102,9 @@ def test_long_window_reads_summaries_with_exact_ends_and_extremes(app: Any, clie
     with app.state.db.reader() as db:
         ref = load_block(db, cid, sid, names)
         for t_from, t_to in ((None, None), (13.37, 101.5)):
-            w = query_window(db, cid, sid, channels=names, t_from=t_from, t_to=t_to,
-                             max_points=200)  # fmt: skip (200 * BUCKET < samples)
+            w = query_window(
+                db, cid, sid, channels=names, t_from=t_from, t_to=t_to, max_points=200
+            )  # fmt: skip (200 * BUCKET < samples)
             keep = np.ones(ref.n, bool)
             if t_from is not None:
                 keep = (ref.t >= t_from) & (ref.t <= t_to)
@@ -143,7 +133,7 @@ def test_long_window_reads_summaries_with_exact_ends_and_extremes(app: Any, clie
 def test_chunks_without_summary_are_decoded(app: Any, clients: Any) -> None:
     """Chunks stored before revision 0004 have no summary: the long-window path decodes them
     and answers the same as with summaries."""
-    sid, cid = _session(app, clients)
+    sid, cid = started_session(app, clients)
     full = synthetic_session(40.0, seed=12)  # 20 000 samples
     with app.state.db.writer() as db:
         store_batch(db, sid, full, clinic_id=cid)
@@ -188,8 +178,6 @@ def test_migration_0004_adds_summary_and_reported_config(tmp_path: Path) -> None
     with engine.connect() as conn:
         cols = {r[1] for r in conn.execute(text("PRAGMA table_info(telemetry_chunks)"))}
         assert "summary" in cols
-        row = conn.execute(
-            text("SELECT config_version, reported_config_version FROM robots")
-        ).one()
+        row = conn.execute(text("SELECT config_version, reported_config_version FROM robots")).one()
         assert tuple(row) == ("pneumarm-2022", None)
     engine.dispose()
