@@ -167,24 +167,27 @@ def run_validation(
     exps = experiments(model, cfg.rate_hz, quick=cfg.quick)
     records, simulated = run_experiments(cfg, exps, factory, model, cal, progress)
     results = score(exps, records, model)
-    report: dict[str, Any] = {
+    report = report_header(cfg, cal is not None)
+    report.update(results=results, simulated_s=simulated, wall_s=time.perf_counter() - wall0)
+    if cal is not None:
+        report["calibration_table"] = cal.to_dict()
+        report.update(cal_info)
+    return ValidationRun(report, exps, records)
+
+
+def report_header(cfg: ValidationConfig, calibrated: bool) -> dict[str, Any]:
+    """The run's settings, first in every validation report (the experiments' and the sweep's)."""
+    return {
         "controller": cfg.controller,
         "patient": cfg.patient,
         "body_mass_kg": cfg.body_mass,
         "seed": cfg.seed,
         "quick": cfg.quick,
         "rate_hz": cfg.rate_hz,
-        "calibration": "measured" if cal is not None else "none",
+        "calibration": "measured" if calibrated else "none",
         "pressure_sensors": cfg.pressure_sensors,
         "options": {k: _jsonable(v) for k, v in cfg.options.items()},
-        "results": results,
-        "simulated_s": simulated,
-        "wall_s": time.perf_counter() - wall0,
     }
-    if cal is not None:
-        report["calibration_table"] = cal.to_dict()
-        report.update(cal_info)
-    return ValidationRun(report, exps, records)
 
 
 def _jsonable(v: Any) -> Any:

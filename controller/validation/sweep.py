@@ -28,9 +28,9 @@ from controller.validation.experiments import Experiment, sweep_experiments
 from controller.validation.run import (
     PlantFactory,
     ValidationConfig,
-    _jsonable,
     calibrate,
     plant_factory,
+    report_header,
     run_experiments,
 )
 from controller.validation.scoring import score
@@ -143,20 +143,10 @@ def run_sweep(
     cal, cal_info = calibrate(cfg, factory, model, progress)
     records, simulated = run_experiments(cfg, exps, factory, model, cal, progress)
     results = score(exps, records, model)
-    report: dict[str, Any] = {
-        "controller": cfg.controller,
-        "patient": cfg.patient,
-        "body_mass_kg": cfg.body_mass,
-        "seed": cfg.seed,
-        "quick": cfg.quick,
-        "rate_hz": cfg.rate_hz,
-        "calibration": "measured" if cal is not None else "none",
-        "pressure_sensors": cfg.pressure_sensors,
-        "options": {k: _jsonable(v) for k, v in cfg.options.items()},
-        "sweep": _summarise(exps, results),
-        "simulated_s": simulated,
-        "wall_s": time.perf_counter() - wall0,
-    }
+    report = report_header(cfg, cal is not None)
+    report.update(
+        sweep=_summarise(exps, results), simulated_s=simulated, wall_s=time.perf_counter() - wall0
+    )
     report.update(cal_info)
     return report
 
