@@ -6,15 +6,6 @@ Events with IEC 60601-1-8 priorities, keeps them in a bounded outbox while the l
 the loaded job and its session, the estimated angles and the alarms in force (the active rules,
 plus what caused the stop while the robot is stopped).
 
-A protective stop always names its cause on the session: the runtime's alarm filter reports a
-rule again only after it was clear for ``ALARM_REPEAT`` s, so a stop by a rule that was active
-shortly before (the link watchdog is active at start-up until the first heartbeat; a second
-stop soon after a re-arm) comes without an alarm event, and so does a warning that escalates to
-a stop without clearing in between. For every rule that stops the robot and had no stopping
-(high / medium) alarm event since the robot was last armed or started, the Reporter sends the
-alarm itself, with the breach's text (e.g. "no heartbeat for 203 ms") and the state it stopped
-from.
-
 Thread use: :meth:`Reporter.on_runtime_event` is the runtime's callback and may run in the
 control thread: it only puts a tuple on a ``queue.SimpleQueue``. Everything else runs on the
 asyncio side.
@@ -32,7 +23,6 @@ from controller.link.telemetry import TelemetryRing
 from controller.protocol import Event, Message, StateMsg
 from controller.runtime.config import RuntimeEvent
 from controller.runtime.loop import Runtime
-from controller.runtime.safety_types import Breach
 from controller.runtime.states import STOP_STATES, State
 
 __all__ = ["Reporter"]
@@ -50,12 +40,8 @@ class Reporter:
         self.outbox: deque[Callable[[int], Message]] = deque(maxlen=outbox)
         self.dropped = 0
         self.job_sessions: dict[str, str] = {}  # job id -> the console's session id
-        self._queue: queue.SimpleQueue[tuple[RuntimeEvent, tuple[Breach, ...]]] = (
-            queue.SimpleQueue()
-        )
+        self._queue: queue.SimpleQueue[tuple[RuntimeEvent, tuple[str, ...]]] = queue.SimpleQueue()
         self._stop_cause: tuple[str, ...] = ()
-        self._state = runtime.state  # the state of the last transition drained
-        self._alarmed: set[str] = set()  # rules with a stopping alarm since the last arm / start
 
     def loaded_session(self) -> str | None:
         """The session of the job the runtime holds, or None."""
@@ -64,30 +50,27 @@ class Reporter:
 
     def on_runtime_event(self, ev: RuntimeEvent) -> None:
         """The runtime's callback (control thread or a command's thread): never blocks."""
-        stops: tuple[Breach, ...] = ()
+        rules: tuple[str, ...] = ()
         if ev.kind == "transition" and ev.state is State.HOLDING:
-            stops = self.rt.supervisor.stopping()  # this tick's: the stop's cause
-        self._queue.put((ev, stops))
+            rules = tuple(b.rule for b in self.rt.supervisor.stopping())
+        self._queue.put((ev, rules))
 
     def drain_runtime_events(self) -> None:
         """Runtime events -> Events in the outbox (asyncio side)."""
         while True:
             try:
-                ev, stops = self._queue.get_nowait()
+                ev, rules = self._queue.get_nowait()
             except queue.Empty:
                 return
             sid = self.loaded_session() or self.ring.recording
             if ev.kind == "alarm":
-                self._alarm(ev.rule, ev.severity, ev.message, ev.state, sid)
+                kind = "limit_hit" if ev.rule in _LIMIT_RULES else "alarm"
+                prio = ev.severity if ev.severity in _PRIORITIES else "medium"
+                self.event(kind, prio, ev.message, sid, {"rule": ev.rule, "state": ev.state.value})
             elif ev.kind == "transition":
                 st = ev.state
-                if st in (State.ARMED, State.RUNNING):
-                    self._alarmed.clear()
                 if st is State.HOLDING:
-                    self._stop_cause = tuple(b.rule for b in stops) or ("protective_stop",)
-                    for b in stops:  # the cause the runtime's alarm filter kept quiet about
-                        if b.rule not in self._alarmed:
-                            self._alarm(b.rule, b.severity.value, b.message, self._state, sid)
+                    self._stop_cause = rules or ("protective_stop",)
                 elif st is State.ESTOPPED:
                     self._stop_cause = ("estop",)
                 elif st is State.FAULT:
@@ -97,14 +80,6 @@ class Reporter:
                     self._stop_cause = ()
                 prio = "high" if st in STOP_STATES else "info"
                 self.event("state_change", prio, ev.message, sid, {"state": st.value})
-                self._state = st
-
-    def _alarm(self, rule: str, severity: str, message: str, state: State, sid: str | None) -> None:
-        if severity != "low":  # a warning that escalates to a stop is not the stop's alarm
-            self._alarmed.add(rule)
-        kind = "limit_hit" if rule in _LIMIT_RULES else "alarm"
-        prio = severity if severity in _PRIORITIES else "medium"
-        self.event(kind, prio, message, sid, {"rule": rule, "state": state.value})
 
     def event(
         self,

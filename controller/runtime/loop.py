@@ -122,7 +122,7 @@ class Runtime:
         self.sm = StateMachine(
             {
                 S.IDLE: StateActions(entry=self._enter_idle, during=self._during_closed),
-                S.ARMED: StateActions(during=self._during_closed),
+                S.ARMED: StateActions(entry=self._enter_armed, during=self._during_closed),
                 S.RUNNING: StateActions(entry=self._enter_running, during=self._during_run),
                 S.PAUSED: StateActions(entry=self._enter_paused, during=self._during_run),
                 S.HOLDING: StateActions(entry=self._enter_stop, during=self._during_stop),
@@ -264,6 +264,9 @@ class Runtime:
         self._ref = None
         self.supervisor.set_limits(self._limits(None))
 
+    def _enter_armed(self, tr: Transition) -> None:
+        self._alarm_filter.forget()  # the next stop names its cause, whatever came before
+
     def _enter_running(self, tr: Transition) -> None:
         if tr.source is State.PAUSED and self.reference is not None:
             self.reference.shift(self._t - self._paused_at)
@@ -276,6 +279,7 @@ class Runtime:
         self.reference = job_reference(vj, q, self._t, m.l1, m.l2, self.config.approach_min_time)
         ctrl.reset(q)
         self.supervisor.reset_timers()
+        self._alarm_filter.forget()
 
     def _enter_paused(self, tr: Transition) -> None:
         self._paused_at = self._t

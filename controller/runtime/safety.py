@@ -115,11 +115,20 @@ ALARM_REPEAT = 1.0
 class AlarmFilter:
     """Which breaches deserve an alarm event: a rule that becomes active, unless it was active
     less than ALARM_REPEAT s ago at the same or a higher priority (a flickering warning is one
-    event; an escalation to a stop is always reported)."""
+    event). An escalation to a stop is always reported, also while the rule stays active (a
+    warning growing into a stop), and :meth:`forget` (the runtime calls it when the robot is
+    armed and when a job starts) forgets the past, so the first stop of a job always names its
+    cause: the link watchdog, active at start-up until the first heartbeat, used to silence a
+    heartbeat stop less than ALARM_REPEAT s after the link came up."""
 
     def __init__(self) -> None:
         self._active: frozenset[str] = frozenset()
         self._seen: dict[str, tuple[float, bool]] = {}  # rule -> (last active t, stopped)
+
+    def forget(self) -> None:
+        """Report every rule anew (a new arm / job: what happened before is not its cause)."""
+        self._active = frozenset()
+        self._seen.clear()
 
     def new(self, t: float, breaches: tuple[Breach, ...]) -> list[Breach]:
         names = frozenset(b.rule for b in breaches)
@@ -130,9 +139,15 @@ class AlarmFilter:
             last = self._seen.get(b.rule)
             sticky = last is not None and last[1] and t - last[0] < ALARM_REPEAT
             self._seen[b.rule] = (t, b.stops or sticky)
-            if b.rule not in rising:
+            escalated = b.stops and last is not None and not last[1]
+            if b.rule not in rising and not escalated:
                 continue
-            if last is not None and t - last[0] <= ALARM_REPEAT and (last[1] or not b.stops):
+            if (
+                not escalated
+                and last is not None
+                and t - last[0] <= ALARM_REPEAT
+                and (last[1] or not b.stops)
+            ):
                 continue
             out.append(b)
         return out

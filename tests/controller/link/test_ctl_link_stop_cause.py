@@ -1,8 +1,9 @@
-"""A protective stop's cause reaches the console as an alarm Event of the stopped session, even
-when the runtime's alarm filter keeps quiet about it: the heartbeat watchdog is active at
-start-up, before the first heartbeat, and the runtime reports a rule again only after
-ALARM_REPEAT s clear, so a link lost within ~1 s of the link coming up stopped the robot without
-a "no heartbeat for N ms" alarm (issue #9: chaos ``server_kill`` -> ``missing_safe_stop``).
+"""A protective stop's cause reaches the console as an alarm Event of the stopped session: the
+heartbeat watchdog is active at start-up, before the first heartbeat, and the runtime's alarm
+filter reports a rule again only after ALARM_REPEAT s clear, so a link lost within ~1 s of the
+link coming up used to stop the robot without a "no heartbeat for N ms" alarm (issue #9: chaos
+``server_kill`` -> ``missing_safe_stop``). The filter now forgets the past on arm / start and
+always reports an escalation to a stop (controller.runtime.safety.AlarmFilter).
 
 Simulated time (explicit tick times, explicit heartbeats): no wall clock involved."""
 
