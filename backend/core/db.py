@@ -38,15 +38,17 @@ from collections import deque
 from collections.abc import AsyncIterator, Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 from fastapi import Depends, Request
-from sqlalchemy import Engine, Table, create_engine, event, insert
+from sqlalchemy import Connection, Engine, Table, create_engine, event, insert
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
 from backend.core.gate import Gate, GateTimeout
+
+T = TypeVar("T")
 
 SQLITE_BUSY_TIMEOUT_MS = 10_000
 SQLITE_POOL_SIZE = 24
@@ -136,6 +138,8 @@ class Database:
         self._writers: Gate | None = None
         self._committer: GroupCommitter | None = None
         self._committer_lock = threading.Lock()
+        self._own_readers = threading.local()  # see read_here
+        self._own_reader_conns: list[Connection] = []
 
     def limit_writers(self, n: int) -> None:
         """On PostgreSQL, let at most ``n`` unsafe requests run at once; ``n`` must be below the
@@ -224,7 +228,25 @@ class Database:
                 c = self._committer
         return c
 
-    def _apply(self, writes: list[Callable[[Session], object]]) -> None:
+    def read_here(self, fn: Callable[[Connection], T]) -> T:
+        """``fn(connection)`` in the calling thread, in one read transaction on a connection
+        this thread keeps (SQLite only: see :meth:`ReadScope.read
+        <backend.core.readpath.ReadScope.read>`). Never waits for a pool: a thread has its own
+        connection, and an event loop runs one read at a time."""
+        conn: Connection | None = getattr(self._own_readers, "conn", None)
+        if conn is None or conn.closed or conn.invalidated:
+            conn = self._own_readers.conn = self.engine.connect()
+            self._own_reader_conns.append(conn)
+        try:
+            return fn(conn)
+        finally:
+            conn.rollback()  # ends the read transaction: nothing written, the WAL can reset
+
+    def _apply(
+        self,
+        writes: list[Callable[[Session], object]],
+        inserts: SqliteInserts | None = None,
+    ) -> None:
         rows: dict[Table, list[dict[str, Any]]] = {}
         others: list[Callable[[Session], object]] = []
         for fn in writes:
@@ -233,6 +255,9 @@ class Database:
             else:
                 others.append(fn)
         if not others:  # only rows to insert (the usual case): no ORM session needed
+            if inserts is not None and inserts.covers(rows):
+                inserts.apply(rows)
+                return
             with self.write_engine.begin() as conn:
                 for table, values in rows.items():
                     conn.execute(insert(table), values)
@@ -247,6 +272,10 @@ class Database:
     def dispose(self) -> None:
         if self._committer is not None:  # commits what is queued, then stops
             self._committer.stop()
+        for conn in self._own_reader_conns:
+            with contextlib.suppress(Exception):
+                conn.close()
+        self._own_reader_conns.clear()
         if self._checkpointer is not None:
             self._checkpointer.stop()
         self.engine.dispose()
@@ -254,6 +283,70 @@ class Database:
 
 
 _Job = tuple[list[Callable[[Session], object]], asyncio.AbstractEventLoop, "asyncio.Future[None]"]
+
+
+class SqliteInserts:
+    """Inserts of whole rows on SQLite straight through the driver, on one connection that its
+    owner (the group-commit thread) keeps: ``BEGIN IMMEDIATE``, one ``executemany`` per table,
+    ``COMMIT``.
+
+    The statement and the columns' bind processors are SQLAlchemy's own
+    (``insert(table)`` compiled for the engine's dialect, ``TypeEngine.bind_processor``), built
+    once per table, so the stored values are those of ``conn.execute(insert(table), rows)``;
+    what is skipped is the per-commit machinery (pool checkout and reset, transaction and
+    execution contexts): 0.18 ms -> 0.07 ms of CPU for a one-row commit. Only rows that name
+    every column are taken (:meth:`covers`): SQLAlchemy's column defaults are not applied here.
+    Not thread-safe: one owner thread."""
+
+    def __init__(self, engine: Engine) -> None:
+        self.engine = engine
+        self._raw: Any = None  # the pool's connection proxy, kept
+        self._statements: dict[Table, tuple[str, tuple[str, ...], list[Any]]] = {}
+
+    def covers(self, rows: dict[Table, list[dict[str, Any]]]) -> bool:
+        for table, values in rows.items():
+            names = set(table.c.keys())
+            if any(v.keys() != names for v in values):
+                return False
+        return True
+
+    def apply(self, rows: dict[Table, list[dict[str, Any]]]) -> None:
+        if self._raw is None:
+            self._raw = self.engine.raw_connection()
+        driver = self._raw.driver_connection
+        try:
+            driver.execute("BEGIN IMMEDIATE")
+            for table, values in rows.items():
+                sql, order, procs = self._statement(table)
+                params = [
+                    tuple(v[k] if p is None else p(v[k]) for k, p in zip(order, procs, strict=True))
+                    for v in values
+                ]
+                driver.executemany(sql, params)
+            driver.execute("COMMIT")
+        except BaseException:
+            try:
+                if driver.in_transaction:
+                    driver.execute("ROLLBACK")
+            except Exception:
+                self.close()  # a broken connection: the next batch opens another
+            raise
+
+    def _statement(self, table: Table) -> tuple[str, tuple[str, ...], list[Any]]:
+        stmt = self._statements.get(table)
+        if stmt is None:
+            dialect = self.engine.dialect
+            compiled = insert(table).compile(dialect=dialect)
+            order = tuple(compiled.positiontup or ())
+            procs = [table.c[k].type.bind_processor(dialect) for k in order]
+            stmt = self._statements[table] = (str(compiled), order, procs)
+        return stmt
+
+    def close(self) -> None:
+        raw, self._raw = self._raw, None
+        if raw is not None:
+            with contextlib.suppress(Exception):
+                raw.close()
 
 
 class GroupCommitter:
@@ -278,6 +371,11 @@ class GroupCommitter:
         self._jobs: deque[_Job] = deque()
         self._cond = threading.Condition()
         self._stopping = False
+        # jobs submitted during one pass of an event loop, handed over together at its next
+        # pass (key: the loop; each list is touched only by its loop's thread)
+        self._gathering: dict[asyncio.AbstractEventLoop, list[_Job]] = {}
+        # the thread's own connection for batches of full rows (SQLite), see SqliteInserts
+        self._inserts = SqliteInserts(database.write_engine) if database.is_sqlite else None
         self._thread = threading.Thread(target=self._run, name="db-group-commit", daemon=True)
         self._thread.start()
 
@@ -287,35 +385,63 @@ class GroupCommitter:
         loop: asyncio.AbstractEventLoop,
         fut: asyncio.Future[None],
     ) -> bool:
-        """Queue a job; False once :meth:`stop` was called (the caller applies it itself)."""
-        with self._cond:
-            if self._stopping:
-                return False
-            self._jobs.append((writes, loop, fut))
-            self._cond.notify()
+        """Queue a job (from ``loop``'s thread); False once :meth:`stop` was called (the caller
+        applies it itself).
+
+        The jobs that requests of one loop submit during one pass of the loop are handed to the
+        thread together, at the loop's next pass (``call_soon``: no timer, no added latency
+        beyond that pass). Otherwise a committer that is idle when each job arrives commits
+        every job alone, and under load group commit would not group: measured at 50
+        concurrent patient-list readers, 1.1 jobs per commit and 0.33 ms of CPU per commit."""
+        if self._stopping:
+            return False
+        gathering = self._gathering.get(loop)
+        if gathering is None:
+            gathering = self._gathering[loop] = []
+            loop.call_soon(self._hand_over, loop)
+        gathering.append((writes, loop, fut))
         return True
 
-    def _run(self) -> None:
-        while True:
-            with self._cond:
-                while not self._jobs and not self._stopping:
-                    self._cond.wait()
-                if not self._jobs:  # stopping and drained
-                    return
-                n = min(len(self._jobs), self.max_batch)
-                batch = [self._jobs.popleft() for _ in range(n)]
-            self._commit(batch)
+    def _hand_over(self, loop: asyncio.AbstractEventLoop) -> None:
+        jobs = self._gathering.pop(loop, [])
+        with self._cond:
+            if not self._stopping:
+                self._jobs.extend(jobs)
+                self._cond.notify()
+                return
+        # stopped between submit and this pass (the thread may be gone): commit them here,
+        # without the thread's connection
+        for i in range(0, len(jobs), self.max_batch):
+            self._commit(jobs[i : i + self.max_batch], own_connection=False)
 
-    def _commit(self, batch: list[_Job]) -> None:
+    def _run(self) -> None:
+        try:
+            while True:
+                with self._cond:
+                    while not self._jobs and not self._stopping:
+                        self._cond.wait()
+                    if not self._jobs:  # stopping and drained
+                        return
+                    n = min(len(self._jobs), self.max_batch)
+                    batch = [self._jobs.popleft() for _ in range(n)]
+                self._commit(batch)
+        finally:
+            if self._inserts is not None:
+                self._inserts.close()
+
+    def _commit(self, batch: list[_Job], *, own_connection: bool = True) -> None:
+        """Commit ``batch`` (from the thread; ``own_connection`` False from another thread)."""
+        inserts = self._inserts if own_connection else None
         try:
             with self.database.write_turn():
                 try:
-                    self.database._apply([fn for writes, _, _ in batch for fn in writes])
+                    writes = [fn for job_writes, _, _ in batch for fn in job_writes]
+                    self.database._apply(writes, inserts)
                     results: list[BaseException | None] = [None] * len(batch)
                 except Exception:
                     if len(batch) == 1:
                         raise
-                    results = [self._apply_one(writes) for writes, _, _ in batch]
+                    results = [self._apply_one(job, inserts) for job, _, _ in batch]
         except Exception as exc:  # the turn timed out, or a lone job failed
             results = [exc] * len(batch)
         by_loop: dict[asyncio.AbstractEventLoop, list[tuple[Any, BaseException | None]]] = {}
@@ -325,9 +451,11 @@ class GroupCommitter:
             with contextlib.suppress(RuntimeError):  # a closed loop: nobody waits any more
                 loop.call_soon_threadsafe(_settle, settled)
 
-    def _apply_one(self, writes: list[Callable[[Session], object]]) -> BaseException | None:
+    def _apply_one(
+        self, writes: list[Callable[[Session], object]], inserts: SqliteInserts | None
+    ) -> BaseException | None:
         try:
-            self.database._apply(writes)
+            self.database._apply(writes, inserts)
         except Exception as exc:
             return exc
         return None

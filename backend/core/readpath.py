@@ -69,9 +69,18 @@ class ReadScope:
     writes: list[Write] = field(default_factory=list)
 
     async def read(self, fn: Callable[[Connection], T]) -> T:
-        """``fn(connection)`` in a worker thread on a reader-pool connection, in one read
-        transaction (ended, writing nothing, when ``fn`` returns). On PostgreSQL the request
-        holds one of the database's admission slots meanwhile, as ``get_db`` does."""
+        """``fn(connection)`` in one read transaction (ended, writing nothing, when ``fn``
+        returns).
+
+        On SQLite it runs right here in the event loop, on the loop thread's own connection
+        (:meth:`Database.read_here <backend.core.db.Database.read_here>`): a read path's query
+        is a bounded page or one row, in WAL mode a reader never waits for a writer, and the
+        hop to a worker thread and back cost more than the query (measured at 50 concurrent
+        session-detail readers: 0.27x -> 0.46x of the bare endpoint's throughput). On
+        PostgreSQL (a network round trip per statement) it runs in a worker thread, holding one
+        of the database's admission slots as ``get_db`` does."""
+        if self.database.is_sqlite:
+            return self.database.read_here(fn)
         slot = await self.database.acquire_slot()
         try:
             return await run_in_threadpool(_on_connection, self.database.engine, fn)
