@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -23,6 +24,7 @@ from starlette.routing import Match, Mount
 
 from backend.core.db import Database
 from backend.core.errors import PROBLEM_MEDIA_TYPE, FieldError, Problem, install_error_handlers
+from backend.core.gate import Gate
 from backend.core.logging import setup_logging
 from backend.core.metrics import Metrics
 from backend.core.middleware import BODY_LIMIT_KEY, CoreMiddleware
@@ -73,6 +75,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.db = database
     app.state.secret_key = secret_key
     app.state.hasher = make_password_hasher(settings)
+    # concurrent argon2 verifications (each takes a core for 100+ ms): one core stays free
+    app.state.hash_gate = Gate(max(1, (os.cpu_count() or 2) - 1))
     app.state.metrics = Metrics()
     app.state.login_limiter = SlidingWindowLimiter(settings.login_ip_per_minute, 60.0)
 

@@ -2,21 +2,27 @@
 
 from __future__ import annotations
 
+from typing import Annotated
 from urllib.parse import urlsplit
 
-from fastapi import APIRouter, Request, Response
+from argon2 import PasswordHasher
+from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
 from backend.audit.service import client_ip
 from backend.auth import service
 from backend.auth.schemas import LoginRead, LoginRequest, MeRead
+from backend.core.db import ADMISSION_TIMEOUT_S, Database, database_of
 from backend.core.deps import AppSettings, CurrentPrincipal, DbSession
 from backend.core.errors import (
     PermissionDeniedError,
     RateLimitedError,
+    ServiceUnavailableError,
     problem_response,
     problem_responses,
 )
+from backend.core.gate import Gate, GateTimeout
 from backend.core.security import CSRF_COOKIE, SESSION_COOKIE, Principal
 from backend.core.settings import Settings
 from backend.models import Clinic, User
@@ -65,15 +71,17 @@ def me_of(db: DbSession, principal: Principal) -> MeRead:
     return me
 
 
-@router.post(
-    "/login",
-    response_model=LoginRead,
-    summary="Log in (sets the session and CSRF cookies)",
-    responses=problem_responses(401, 403, 422, 429),
-)
-def login(
-    body: LoginRequest, request: Request, response: Response, db: DbSession, settings: AppSettings
-) -> LoginRead | JSONResponse:
+async def checked_credentials(
+    body: LoginRequest, request: Request, settings: AppSettings
+) -> service.CredentialCheck | service.LoginRefused:
+    """The login's first phase, before its write transaction (a dependency declared before
+    ``DbSession``, so it runs first): origin and per-address limits, then the password check
+    (:func:`service.check_credentials`) in a worker thread with no write turn held. Hashing
+    holds a permit of the app's hashing gate, so a burst of logins (a clinic starting its
+    day, a brute-force attempt) queues there without a worker thread and keeps a core for
+    everything else. Before, each login held the SQLite write turn through its argon2
+    verification (100+ ms), stalling every write of the server: audit entries of reads, the
+    robots' telemetry."""
     _check_origin(request, settings)
     limiter = request.app.state.login_limiter
     wait = limiter.hit(client_ip(request) or "?")
@@ -81,15 +89,47 @@ def login(
         raise RateLimitedError(
             "too many login requests from this address", headers={"Retry-After": str(int(wait) + 1)}
         )
-    result = service.login(
-        db,
-        request,
-        settings,
-        request.app.state.hasher,
-        request.app.state.secret_key,
-        body.email,
-        body.password,
-    )
+    gate: Gate = request.app.state.hash_gate
+    try:
+        await gate.acquire(ADMISSION_TIMEOUT_S)
+    except GateTimeout:
+        raise ServiceUnavailableError("too many logins at once; retry shortly") from None
+    try:
+        return await run_in_threadpool(
+            _check, database_of(request), settings, request.app.state.hasher, body
+        )
+    finally:
+        gate.release()
+
+
+def _check(
+    database: Database, settings: Settings, hasher: PasswordHasher, body: LoginRequest
+) -> service.CredentialCheck | service.LoginRefused:
+    with database.reader() as s:
+        return service.check_credentials(s, settings, hasher, body.email, body.password)
+
+
+CheckedCredentials = Annotated[
+    service.CredentialCheck | service.LoginRefused, Depends(checked_credentials)
+]
+
+
+@router.post(
+    "/login",
+    response_model=LoginRead,
+    summary="Log in (sets the session and CSRF cookies)",
+    responses=problem_responses(401, 403, 422, 429),
+)
+def login(
+    check: CheckedCredentials,  # before db: the password check holds no write turn
+    request: Request,
+    response: Response,
+    db: DbSession,
+    settings: AppSettings,
+) -> LoginRead | JSONResponse:
+    if isinstance(check, service.LoginRefused):  # locked out: nothing to record
+        return problem_response(check.error, request)
+    result = service.login(db, request, settings, request.app.state.secret_key, check)
     if isinstance(result, service.LoginRefused):
         return problem_response(result.error, request)  # returned, so the attempt is committed
     _set_cookies(response, settings, result.token, result.csrf)
@@ -124,8 +164,6 @@ def logout(
     return response
 
 
-@router.get(
-    "/me", response_model=MeRead, summary="Who am I", responses=problem_responses(401)
-)
+@router.get("/me", response_model=MeRead, summary="Who am I", responses=problem_responses(401))
 def me(db: DbSession, principal: CurrentPrincipal) -> MeRead:
     return me_of(db, principal)

@@ -296,39 +296,89 @@ def normalize_email(email: str) -> str:
     return email.strip().lower()
 
 
+@dataclass(frozen=True)
+class CredentialCheck:
+    """The password check of a login, made before the login's write transaction (see
+    :func:`check_credentials`): for whom, whether the password was right, and the new hash
+    when the stored one needs a rehash."""
+
+    email: str
+    user_id: uuid.UUID | None
+    password_ok: bool
+    new_hash: str | None = None
+
+
+def _failures(db: Session, email: str, settings: Settings, now: dt.datetime) -> list[LoginAttempt]:
+    """The failed logins of ``email`` since its last success inside the lockout window."""
+    window = dt.timedelta(minutes=settings.login_lockout_minutes)
+    failures: list[LoginAttempt] = []
+    for a in repo.recent_attempts(db, email, now - window):
+        failures = [] if a.success else [*failures, a]
+    return failures
+
+
+def _lockout(
+    failures: list[LoginAttempt], settings: Settings, now: dt.datetime
+) -> LoginRefused | None:
+    """The refusal of a login while its account is locked out (``login_max_failures`` of
+    ``failures``), else None."""
+    n = settings.login_max_failures
+    if len(failures) < n:
+        return None
+    window = dt.timedelta(minutes=settings.login_lockout_minutes)
+    retry = failures[len(failures) - n].at + window - now
+    seconds = max(1, int(retry.total_seconds()) + 1)
+    return LoginRefused(
+        RateLimitedError(
+            "too many failed logins for this account; try again later",
+            slug="login-locked",
+            headers={"Retry-After": str(seconds)},
+        )
+    )
+
+
+def check_credentials(
+    db: Session, settings: Settings, hasher: PasswordHasher, email: str, password: str
+) -> CredentialCheck | LoginRefused:
+    """The first phase of a login, in a read session: the lockout check and the argon2
+    verification (100+ ms of CPU at the default cost), which therefore never hold the SQLite
+    write turn; :func:`login` records the outcome. Writes nothing."""
+    email = normalize_email(email)
+    now = utcnow()
+    locked = _lockout(_failures(db, email, settings, now), settings, now)
+    if locked is not None:
+        return locked
+    user = repo.user_by_email(db, email)
+    ok = verify_password(hasher, user.password_hash if user else _dummy_hash(hasher), password)
+    new_hash = None
+    if ok and user is not None and hasher.check_needs_rehash(user.password_hash):
+        new_hash = hasher.hash(password)
+    return CredentialCheck(email, user.id if user else None, ok, new_hash)
+
+
 def login(
     db: Session,
     request: Request,
     settings: Settings,
-    hasher: PasswordHasher,
     secret_key: str,
-    email: str,
-    password: str,
+    check: CredentialCheck,
 ) -> LoginOk | LoginRefused:
-    """Check the credentials and open a session. Failures are *returned* (so the attempt and
-    its audit entry are committed with the request) and never say whether the email exists."""
-    email = normalize_email(email)
+    """Record a checked login (:func:`check_credentials`) and open a session. Failures are
+    *returned* (so the attempt and its audit entry are committed with the request) and never
+    say whether the email exists.
+
+    The lockout is checked again here, in the write transaction: failures recorded by
+    concurrent logins since the check count, so a lockout reached meanwhile refuses even the
+    right password (whose check is then never revealed)."""
+    email = check.email
     ip = audit.service.client_ip(request)
     now = utcnow()
-    window = dt.timedelta(minutes=settings.login_lockout_minutes)
-    attempts = repo.recent_attempts(db, email, now - window)
-    failures: list[LoginAttempt] = []
-    for a in attempts:  # failures since the last success inside the window
-        failures = [] if a.success else [*failures, a]
-    n = settings.login_max_failures
-    if len(failures) >= n:
-        retry = failures[len(failures) - n].at + window - now
-        seconds = max(1, int(retry.total_seconds()) + 1)
-        return LoginRefused(
-            RateLimitedError(
-                "too many failed logins for this account; try again later",
-                slug="login-locked",
-                headers={"Retry-After": str(seconds)},
-            )
-        )
-    user = repo.user_by_email(db, email)
-    ok = verify_password(hasher, user.password_hash if user else _dummy_hash(hasher), password)
-    ok = ok and user is not None and user.is_active
+    failures = _failures(db, email, settings, now)
+    locked = _lockout(failures, settings, now)
+    if locked is not None:
+        return locked
+    user = db.get(User, check.user_id) if check.user_id is not None else None
+    ok = check.password_ok and user is not None and user.is_active
     repo.add_attempt(db, LoginAttempt(at=now, email=email, ip=ip, success=ok))
     clinic_id = user.clinic_id if user else None
     if not ok or user is None:
@@ -342,7 +392,7 @@ def login(
             clinic_id=clinic_id,
             actor_label=email,
         )
-        if len(failures) + 1 >= n:
+        if len(failures) + 1 >= settings.login_max_failures:
             audit.record(
                 db,
                 None,
@@ -355,8 +405,8 @@ def login(
                 actor_label=email,
             )
         return LoginRefused(AuthenticationError("wrong email or password", slug="login-failed"))
-    if hasher.check_needs_rehash(user.password_hash):
-        user.password_hash = hasher.hash(password)
+    if check.new_hash is not None:
+        user.password_hash = check.new_hash
     old = request.cookies.get(SESSION_COOKIE)
     if old:  # no fixation: whatever session the browser had ends here
         repo.revoke_session_by_hash(db, hash_token(old), now)
