@@ -20,13 +20,15 @@ LTTB; only the two end chunks are decoded. No peer: no other open project ingest
 telemetry.
 
 Small batches (``small_*``): the link's real pattern at the 20-robot load of issues 5/9. Each
-controller sends a batch of :data:`SMALL_BATCH` samples every 0.1 s, so a link's ingest queue
-holds one batch when its worker wakes: one ``store_group`` (one transaction) per 50-sample
-batch. Reproduced in lockstep rounds: every robot submits its next batch, then the round waits
-for every robot's ack (the robots' workers run concurrently in threads, as in the server).
-``small_cpu_s_per_1e6`` = CPU seconds of this process (all threads: frame decode, ingest,
-SQLite) per million samples; ``small_samples_per_s`` the rate over the rounds' wall time;
-``small_bytes_per_sample`` the stored bytes afterwards; ``small_lost`` must be 0.
+controller sends a batch of :data:`SMALL_BATCH` samples every 0.1 s and a link's ingest waits
+``ingest_gather_s`` (link settings, 0.5 s) after a batch for the next ones, so one
+``store_group`` (one transaction) takes gather_s / 0.1 s batches of each robot. Reproduced in
+lockstep rounds, without the wait: every robot submits that many batches, then the round waits
+for every robot's acks (the robots' workers run concurrently in threads, as in the server).
+``small_ungrouped_cpu_s_per_1e6``: the same with one batch per transaction (no gather, as
+before the window). ``small_cpu_s_per_1e6`` = CPU seconds of this process (all threads: frame
+decode, ingest, SQLite) per million samples; ``small_samples_per_s`` the rate over the rounds'
+wall time; ``small_bytes_per_sample`` the stored bytes afterwards; ``small_lost`` must be 0.
 ``python -m benchmarks.ingest --small [--robots N --seconds S]`` runs only this phase.
 """
 
@@ -163,7 +165,10 @@ async def _ingest(
 
 
 async def _ingest_lockstep(
-    database: Any, robots: list[tuple[Any, uuid.UUID]], frames: list[list[bytes]]
+    database: Any,
+    robots: list[tuple[Any, uuid.UUID]],
+    frames: list[list[bytes]],
+    per_round: int = 1,
 ) -> tuple[float, float, int]:
     """Round k: every robot submits its batch k, then the round waits for all their acks.
     Returns (wall s, CPU s of this process, acks)."""
@@ -187,10 +192,10 @@ async def _ingest_lockstep(
     ingestors = [Ingestor(database, ref, send, run_db) for ref, _ in robots]
     workers = [asyncio.create_task(i.run()) for i in ingestors]
     c0, t0 = time.process_time(), time.perf_counter()
-    for k in range(max(len(f) for f in frames)):
+    for k0 in range(0, max(len(f) for f in frames), per_round):
         round_done.clear()
         for ing, fr in zip(ingestors, frames, strict=True):
-            if k < len(fr):
+            for k in range(k0, min(k0 + per_round, len(fr))):
                 acked[1] += 1
                 ing.submit(decode(fr[k]))  # type: ignore[arg-type]
         await asyncio.wait_for(round_done.wait(), 60)
@@ -217,8 +222,16 @@ def _stored(database: Any) -> tuple[int, int]:
     return int(samples), int(blob)
 
 
-def run_small(robots_n: int = 20, seconds: float = 30.0) -> dict[str, Any]:
-    """The small-batch phase (see the module doc) in a fresh SQLite database."""
+def batches_per_transaction() -> int:
+    """How many 0.1-s batches of one robot the link's ingest puts in one transaction."""
+    from backend.link.config import LinkSettings
+
+    return max(1, round(LinkSettings().ingest_gather_s / 0.1))
+
+
+def run_small(robots_n: int = 20, seconds: float = 30.0, per_round: int = 1) -> dict[str, Any]:
+    """The small-batch phase (see the module doc) in a fresh SQLite database, ``per_round``
+    batches of each robot per transaction."""
     _warm_up()
     with tempfile.TemporaryDirectory() as tmp:
         database, robots = _setup(f"sqlite:///{Path(tmp) / 'small.db'}", robots_n)
@@ -227,7 +240,7 @@ def run_small(robots_n: int = 20, seconds: float = 30.0) -> dict[str, Any]:
             f, n = _frames(sid, seconds, seed=100 + k, batch=SMALL_BATCH)
             frames.append(f)
             sent += n
-        wall, cpu, acks = asyncio.run(_ingest_lockstep(database, robots, frames))
+        wall, cpu, acks = asyncio.run(_ingest_lockstep(database, robots, frames, per_round))
         samples, blob = _stored(database)
         database.dispose()
     return {
@@ -300,7 +313,9 @@ def run(quick: bool = False) -> dict[str, Any]:
             else 0
         )
         fetch = _fetch(f"sqlite:///{Path(tmp) / 'fetch.db'}", fetch_minutes, 3 if quick else 7)
-    small = run_small(small_robots, small_seconds)
+    per_tx = batches_per_transaction()
+    small = run_small(small_robots, small_seconds, per_tx)
+    ungrouped = run_small(small_robots, small_seconds, 1)
     metrics = {
         "samples_per_s": sent / elapsed,
         "bytes_per_sample": int(blob) / samples if samples else float("nan"),
@@ -312,6 +327,9 @@ def run(quick: bool = False) -> dict[str, Any]:
         "robots": robots_n,
         "batch_samples": BATCH,
         **small,
+        "small_batches_per_transaction": per_tx,
+        "small_ungrouped_cpu_s_per_1e6": ungrouped["small_cpu_s_per_1e6"],
+        "small_ungrouped_bytes_per_sample": ungrouped["small_bytes_per_sample"],
     }
     notes = [
         f"{robots_n} robots x {seconds:g} s of 500 Hz telemetry in batches of {BATCH} samples,"
@@ -323,10 +341,11 @@ def run(quick: bool = False) -> dict[str, Any]:
         " windows under 128 x max_points samples decode the full-rate data), median of the"
         " warm runs",
         f"small batches: {small_robots} robots x {small_seconds:g} s in batches of"
-        f" {SMALL_BATCH} samples, lockstep rounds (each robot's next batch after all acks of"
-        " the round): one store_group transaction per batch, as the link sees a controller"
-        " sending every 0.1 s; small_cpu_s_per_1e6 is this process's CPU time per million"
-        " samples",
+        f" {SMALL_BATCH} samples, lockstep rounds (each robot's next {per_tx} batches after all"
+        f" acks of the round): {per_tx} batches per store_group transaction, as the link's"
+        " ingest_gather_s groups a controller sending every 0.1 s (ungrouped: 1 per"
+        " transaction, as before that window); small_cpu_s_per_1e6 is this process's CPU time"
+        " per million samples",
         "goals: samples_per_s >= 50,000, bytes_per_sample <= 24, lost = 0, fetch_30min_ms < 300",
         "no peer: no other open project ingests this robot's telemetry format",
     ]
@@ -346,7 +365,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
-    res = run_small(args.robots, args.seconds) if args.small else run(args.quick)
+    res = (
+        run_small(args.robots, args.seconds, batches_per_transaction())
+        if args.small
+        else run(args.quick)
+    )
     print(json.dumps(res))
 
 

@@ -33,6 +33,12 @@ class LinkSettings(BaseSettings):
     live_rate_hz: float = Field(default=50.0, gt=0, le=1000)
     # ingest: most samples written in one transaction (group commit of queued batches)
     ingest_group_samples: int = Field(default=50_000, ge=1)
+    # ingest: after a batch arrives, wait this long for the robot's next ones to join its
+    # transaction (a controller sends every 0.1 s; each transaction has a fixed cost, so 5
+    # batches in one cost about a third of the CPU per sample of 5 alone, benchmarks/ingest.py).
+    # Acks come this much later; the controller keeps the samples spooled until then. Must stay
+    # well below the controllers' resend_after (5 s).
+    ingest_gather_s: float = Field(default=0.5, ge=0, le=2.0)
     # stamp robots.last_seen_at at most this often
     seen_every_s: float = Field(default=10.0, gt=0)
 

@@ -134,7 +134,12 @@ class _Link:
         self._live_session: str | None = None
         self._last_seen = 0.0
         self.ingest = Ingestor(
-            link.database, robot, self._send_built, link.run_db, self.s.ingest_group_samples
+            link.database,
+            robot,
+            self._send_built,
+            link.run_db,
+            self.s.ingest_group_samples,
+            gather_s=self.s.ingest_gather_s,
         )
         for sp in hello.spool:
             self.ingest.expect(sp.session_id, sp.first_unacked_seq)

@@ -1,11 +1,11 @@
 """Telemetry ingest of one robot link: decode -> store (idempotent) -> commit -> Ack.
 
 The receive loop hands every validated :class:`TelemetryBatch` to :meth:`Ingestor.submit`
-(never blocking); a worker task takes everything queued (group commit, at most
-``ingest_group_samples`` samples), waits for the database's write turn (SQLite; awaited, no
-thread held), stores each session's samples with one
-:func:`backend.telemetry.service.store_batch` call in a worker thread, commits ONE transaction,
-and only then acknowledges each batch with ``Ack(ref_id=batch id, through_seq=...)``.
+(never blocking); a worker task waits ``ingest_gather_s`` after a batch arrives, takes
+everything queued by then (group commit, at most ``ingest_group_samples`` samples), waits for
+the database's write turn (SQLite; awaited, no thread held), stores each session's samples with
+one :func:`backend.telemetry.service.store_batch` call in a worker thread, commits ONE
+transaction, and only then acknowledges each batch with ``Ack(ref_id=batch id, through_seq=...)``.
 
 Gaps and order: the server stores whatever arrives (a batch after a gap gets its own chunk and
 the missing one fills the gap when it comes) and acknowledges the *contiguous prefix* only:
@@ -165,6 +165,8 @@ class Ingestor:
         run_db: Callable[..., Awaitable[Any]],
         group_samples: int = 50_000,
         store: Callable[..., dict[str, _Outcome]] = store_group,
+        *,
+        gather_s: float = 0.0,
     ) -> None:
         self.database = database
         self.robot = robot
@@ -172,6 +174,7 @@ class Ingestor:
         self._run_db = run_db
         self._store = store
         self.group_samples = group_samples
+        self.gather_s = gather_s
         self.queue: asyncio.Queue[_Item] = asyncio.Queue()
         self.coverage: dict[str, Coverage] = {}
         self.samples_stored = 0
@@ -192,9 +195,12 @@ class Ingestor:
         self.queue.put_nowait(_Item(batch))
 
     async def run(self) -> None:
-        """The worker: until cancelled."""
+        """The worker: until cancelled. After the first batch of a transaction arrives it waits
+        ``gather_s`` for the robot's next batches to join (not when the group is full)."""
         while True:
             first = await self.queue.get()
+            if self.gather_s > 0 and first.batch.n < self.group_samples:
+                await asyncio.sleep(self.gather_s)
             await self._process(self._take(first))
 
     async def drain(self) -> None:

@@ -170,3 +170,51 @@ def test_ingest_waits_for_the_sqlite_write_turn(tmp_path: Any) -> None:
         asyncio.run(scenario())
     finally:
         database.dispose()
+
+
+def test_batches_arriving_within_the_gather_window_share_one_transaction(tmp_path: Any) -> None:
+    """A robot's batches that arrive within ``gather_s`` of the first are stored in one
+    transaction (the link's default groups a controller's 0.1-s batches), then all acked."""
+    import asyncio
+    import uuid
+
+    from backend.core.db import Database
+    from backend.link.config import LinkSettings
+    from backend.link.ingest import Ingestor, _Outcome
+    from backend.link.mapping import RobotRef
+
+    assert LinkSettings().ingest_gather_s >= 0.3  # several 0.1-s batches per transaction
+    database = Database(f"sqlite:///{tmp_path / 'gather.db'}")
+    robot = RobotRef(uuid.uuid4(), uuid.uuid4(), "GATHER-1")
+    sid = str(uuid.uuid4())
+    stored: list[int] = []
+    sent: list[Any] = []
+
+    def store(db: Any, ref: Any, groups: dict[str, list[Any]]) -> dict[str, Any]:
+        stored.append(sum(b.n for b in groups[sid]))
+        return {sid: _Outcome(True, stored=stored[-1])}
+
+    async def send(build: Any) -> None:
+        sent.append(build(0))
+
+    async def run_db(fn: Any, *a: Any) -> Any:
+        return fn(*a)
+
+    async def scenario() -> None:
+        ing = Ingestor(database, robot, send, run_db, store=store, gather_s=0.3)
+        worker = asyncio.create_task(ing.run())
+        for k in range(3):  # a controller's rhythm: a batch every 0.05 s here
+            ing.submit(telemetry_batch(k + 1, sid, 50 * k, 50))
+            await asyncio.sleep(0.05)
+        for _ in range(500):
+            if len(sent) == 3:
+                break
+            await asyncio.sleep(0.01)
+        worker.cancel()
+        assert stored == [150]  # one transaction; without the window: [50, 50, 50]
+        assert [m.through_seq for m in sent] == [149, 149, 149]
+
+    try:
+        asyncio.run(scenario())
+    finally:
+        database.dispose()
