@@ -113,6 +113,7 @@ def _serve_in_thread(settings: Any, host: str, port: int) -> tuple[Any, threadin
     import uvicorn
 
     from backend.main import create_app
+    from pneumarm.commands.server import UVICORN_OPTIONS
 
     app = create_app(settings)
     config = uvicorn.Config(
@@ -120,9 +121,7 @@ def _serve_in_thread(settings: Any, host: str, port: int) -> tuple[Any, threadin
         host=host,
         port=port,
         log_level="warning",
-        access_log=False,
-        proxy_headers=True,
-        server_header=False,
+        **UVICORN_OPTIONS,
     )
     server = uvicorn.Server(config)
     thread = threading.Thread(target=lambda: asyncio.run(server.serve()), daemon=True)

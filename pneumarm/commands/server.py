@@ -63,6 +63,18 @@ def _fail(message: str, code: int = 1) -> None:
     raise typer.Exit(code)
 
 
+#: uvicorn settings of every console server this CLI starts (``serve``, ``run``)
+UVICORN_OPTIONS: dict[str, Any] = {
+    "access_log": False,  # ours logs route templates, never raw paths or queries
+    "proxy_headers": True,
+    "server_header": False,
+    # No permessage-deflate on WebSockets: the robots' msgpack float arrays barely compress, a
+    # viewer's chart stream is ~15 kB/s, and deflating every frame took 7 % of the event
+    # loop's time at 20 robots and 20 viewers (py-spy, benchmarks.soak)
+    "ws_per_message_deflate": False,
+}
+
+
 def _freeze_heap_after_startup(application: Any) -> None:
     """Once the server has started (migrations, routers' warm-ups), move every object alive into
     the collector's permanent generation (``gc.freeze``): the app's heap is long-lived, and the
@@ -115,9 +127,7 @@ def register(app: typer.Typer) -> None:
             host=host,
             port=port,
             log_level=log_level.lower(),
-            access_log=False,  # ours logs route templates, never raw paths or queries
-            proxy_headers=True,
-            server_header=False,
+            **UVICORN_OPTIONS,
         )
 
     @db_app.command("upgrade")
