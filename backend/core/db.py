@@ -598,6 +598,13 @@ async def get_db(request: Request) -> AsyncIterator[Session]:
             database.release_slot()
 
 
+request_session = contextlib.asynccontextmanager(get_db)
+"""``async with request_session(request) as db``: the request's session as :func:`get_db` gives
+it (the write turn taken on entry for an unsafe request on SQLite, commit on exit), for
+endpoints that open their write transaction late (see
+:func:`backend.link.dispatch.transition_phased`)."""
+
+
 def defer_write(
     db: Session, fn: Callable[[Session], object], *, after_commit: bool = False
 ) -> None:

@@ -52,7 +52,7 @@ from backend.core.errors import PermissionDeniedError
 from backend.core.pagination import PageParams, SortSpec, apply_sort
 from backend.core.security import SCOPES, Principal
 
-__all__ = ["PageStatements", "ReadScope", "read_access", "tenant_page"]
+__all__ = ["PageStatements", "ReadScope", "read_access", "tenant_page", "unlocked_access"]
 
 T = TypeVar("T")
 Write = Callable[[Session], object]
@@ -105,12 +105,17 @@ class ReadScope:
             read_entry(self.principal, action, entity_type, entity_id, self.request, detail)
         )
 
-    async def respond(self, body: bytes) -> Response:
-        """A 200 ``application/json`` answer of ``body``, once this read's writes are
+    async def finish(self, value: T) -> T:
+        """``value``, once this request's deferred writes (last-seen stamp, audit entries) are
         committed (group commit; a failure to store them fails the request)."""
         if self.writes:
             await self.database.run_deferred(self.writes)
-        return Response(content=body, media_type="application/json")
+        return value
+
+    async def respond(self, body: bytes) -> Response:
+        """A 200 ``application/json`` answer of ``body``, once this read's writes are
+        committed (group commit; a failure to store them fails the request)."""
+        return Response(content=await self.finish(body), media_type="application/json")
 
 
 def _on_connection(engine: Engine, fn: Callable[[Connection], T]) -> T:
@@ -121,28 +126,58 @@ def _on_connection(engine: Engine, fn: Callable[[Connection], T]) -> T:
 def read_access(scope: str) -> Callable[[Request], Awaitable[ReadScope]]:
     """The dependency of a read path for callers holding ``scope`` (users pass, API keys need
     it): the same checks and problems as ``require_scope(scope)`` over ``CurrentPrincipal``."""
+    check = _scope_check(scope)
+
+    async def _read_access(request: Request) -> ReadScope:
+        if request.method not in SAFE_METHODS:  # the writes below are deferred reads' writes
+            raise RuntimeError("read paths serve safe methods only")
+        principal, writes = await check(request)
+        return ReadScope(request, principal, database_of(request), writes)
+
+    _read_access.__name__ = f"read_access_{scope.replace(':', '_')}"
+    return _read_access
+
+
+def unlocked_access(scope: str) -> Callable[[Request], Awaitable[ReadScope]]:
+    """:func:`read_access` for an UNSAFE request that manages its own write transactions
+    (e.g. a session transition that waits for the robot between its read and its write, see
+    :func:`backend.link.dispatch.transition_phased`): the caller is checked as
+    ``require_scope(scope)`` checks it (CSRF included, on the cached path as on the database
+    path) without ``DbSession``, which on SQLite would hold the process's write turn for the
+    whole request. The last-seen stamp comes back in :attr:`ReadScope.writes`:
+    :meth:`ReadScope.respond` (or ``Database.run_deferred``) commits it."""
+    check = _scope_check(scope)
+
+    async def _unlocked_access(request: Request) -> ReadScope:
+        principal, writes = await check(request)
+        return ReadScope(request, principal, database_of(request), writes)
+
+    _unlocked_access.__name__ = f"unlocked_access_{scope.replace(':', '_')}"
+    return _unlocked_access
+
+
+def _scope_check(scope: str) -> Callable[[Request], Awaitable[tuple[Principal, list[Write]]]]:
+    """The caller of a request holding ``scope``: from the principal cache in the event loop,
+    else the database lookup (:func:`_authenticate`); 401/403 problems as usual; the deferred
+    writes of the lookup (last-seen stamps) returned, not applied."""
     if scope not in SCOPES:
         raise ValueError(f"unknown scope {scope!r}; known: {sorted(SCOPES)}")
 
-    async def _read_access(request: Request) -> ReadScope:
+    async def check(request: Request) -> tuple[Principal, list[Write]]:
         from backend.auth.service import cached_principal_and_stamp
 
-        if request.method not in SAFE_METHODS:  # the writes below are deferred reads' writes
-            raise RuntimeError("read paths serve safe methods only")
-        database = database_of(request)
         hit = cached_principal_and_stamp(request)
         if hit is not None:
             principal, stamp = hit
             writes: list[Write] = [stamp] if stamp is not None else []
         else:
-            principal, writes = await _authenticate(request, database)
+            principal, writes = await _authenticate(request, database_of(request))
         request.state.principal = principal
         if not principal.has_scope(scope):
             raise PermissionDeniedError(f"the API key lacks the scope {scope!r}")
-        return ReadScope(request, principal, database, writes)
+        return principal, writes
 
-    _read_access.__name__ = f"read_access_{scope.replace(':', '_')}"
-    return _read_access
+    return check
 
 
 _lookups: dict[str, asyncio.Future[Principal]] = {}

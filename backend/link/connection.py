@@ -39,7 +39,7 @@ import numpy as np
 from starlette.websockets import WebSocket
 
 from backend.core.errors import AuthenticationError
-from backend.link import liveness, mapping
+from backend.link import liveness, mapping, session_locks
 from backend.link.hub import LinkService, RobotConnection
 from backend.link.ingest import Ingestor
 from backend.link.mapping import RobotRef
@@ -129,7 +129,8 @@ class _Link:
         self._recent: deque[int] = deque(maxlen=4096)
         self._recent_set: set[int] = set()
         self._errors: deque[float] = deque()
-        self._db_q: asyncio.Queue[Callable[[], Any] | None] = asyncio.Queue()
+        # database work in order: (job, the session whose console transition it waits for)
+        self._db_q: asyncio.Queue[tuple[Callable[[], Any], str | None] | None] = asyncio.Queue()
         self._live_next_t: float = -1.0
         self._live_session: str | None = None
         self._last_seen = 0.0
@@ -214,7 +215,8 @@ class _Link:
         elif isinstance(msg, StateMsg):
             await self._state(msg)
         elif isinstance(msg, Event):
-            self._db_q.put_nowait(lambda: mapping.record_event(self.link.database, self.robot, msg))
+            db = self.link.database
+            self._db_q.put_nowait((lambda: mapping.record_event(db, self.robot, msg), None))
         elif isinstance(msg, Hello):
             return await self.error("rejected", "hello was already received on this link", msg.id)
         else:
@@ -225,7 +227,8 @@ class _Link:
         if now - self._last_seen > self.s.seen_every_s:
             self._last_seen = now
             state = self.conn.state
-            self._db_q.put_nowait(lambda: mapping.seen(self.link.database, self.robot, state))
+            db = self.link.database
+            self._db_q.put_nowait((lambda: mapping.seen(db, self.robot, state), None))
         return True
 
     async def _state(self, msg: StateMsg) -> None:
@@ -254,7 +257,10 @@ class _Link:
                 # names no session, so the change belongs to the session it was running
                 named = msg.model_copy(update={"session_id": prev_sid})
             self._db_q.put_nowait(
-                lambda: mapping.apply_state(self.link.database, self.robot, prev, named)
+                (
+                    lambda: mapping.apply_state(self.link.database, self.robot, prev, named),
+                    named.session_id,  # mapped after a console transition of it in flight
+                )
             )
 
     async def _live_telemetry(self, b: TelemetryBatch) -> None:
@@ -296,9 +302,11 @@ class _Link:
     async def db_worker(self) -> None:
         """Run queued database work in order, in a worker thread; publish what it returns."""
         while True:
-            job = await self._db_q.get()
-            if job is None:
+            item = await self._db_q.get()
+            if item is None:
                 return
+            job, session_id = item
+            await session_locks.settled(session_id)
             try:
                 out = await self.link.run_write(job)
             except Exception:

@@ -27,18 +27,24 @@ Sessions without a robot are console-only records: their transitions are unchang
 
 from __future__ import annotations
 
+import contextlib
 import time
 import uuid
-from typing import Any
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import anyio.from_thread
 from fastapi import Request
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from backend.audit import record
+from backend.core.db import Database, database_of
 from backend.core.errors import ConflictError, ServiceUnavailableError, ValidationProblem
 from backend.core.security import Principal
 from backend.link import repository as link_repo
+from backend.link import session_locks
 from backend.link.hub import get_link
 from backend.models import utcnow
 from backend.models.clinical import SessionEvent, TherapySession
@@ -47,7 +53,12 @@ from backend.patients.service import patient_envelope
 from backend.robots.repository import RobotRepository
 from backend.sessions import service
 from backend.sessions.repository import EventRepository, SessionRepository
-from backend.sessions.state import SessionAction
+from backend.sessions.state import (
+    IllegalTransitionError,
+    SessionAction,
+    SessionStatus,
+    next_state,
+)
 from controller.protocol import Job
 
 __all__ = [
@@ -57,7 +68,10 @@ __all__ = [
     "robot_estop_fast",
     "robot_status",
     "transition",
+    "transition_phased",
 ]
+
+T = TypeVar("T")
 
 _TOLERANT = {SessionAction.COMPLETE, SessionAction.ABORT}
 
@@ -151,11 +165,89 @@ def _add_event(
     )
 
 
-def _estop(
-    request: Request, db: Session, principal: Principal, s: TherapySession, **kw: Any
+@dataclass(frozen=True)
+class _Plan:
+    """What a transition will tell the robot (read before the robot is asked)."""
+
+    session_id: uuid.UUID
+    robot_id: uuid.UUID | None
+    body: dict[str, Any]
+    target: SessionStatus | None = None  # the state the transition leads to (not e-stop)
+
+
+def _plan(
+    db: Session, principal: Principal, session_id: uuid.UUID, act: SessionAction, *, lock: bool
+) -> _Plan:
+    """The session (404 for another clinic's), the transition's legality (409 naming the
+    current state, before the robot is asked; the e-stop is never refused) and the message for
+    the robot (``start`` carries the Job). ``lock``: row lock (one-transaction path)."""
+    repo = SessionRepository(db, principal.clinic_id)
+    s = repo.get_for_update(session_id) if lock else repo.get_or_404(session_id)
+    if s.robot_id is None:
+        return _Plan(s.id, None, {})
+    target = None
+    if act != SessionAction.ESTOP:
+        try:
+            target = next_state(SessionStatus(s.status), act)
+        except IllegalTransitionError as exc:
+            raise ConflictError(str(exc), field="status") from None
+    body: dict[str, Any] = {"op": "action", "action": act.value, "session_id": str(s.id)}
+    if act == SessionAction.START:
+        body["job"] = build_job(db, principal.clinic_id, s)
+    return _Plan(s.id, s.robot_id, body, target)
+
+
+def _check_answer(act: SessionAction, answer: dict[str, Any]) -> None:
+    """Raise the robot's refusal (409/503) unless the action goes ahead without it."""
+    if act != SessionAction.ESTOP and act not in _TOLERANT:
+        _raise_for(answer, act.value)
+
+
+def _record(
+    request: Request,
+    db: Session,
+    principal: Principal,
+    plan: _Plan,
+    act: SessionAction,
+    answer: dict[str, Any],
+    **kw: Any,
 ) -> service.WithVersion:
-    assert s.robot_id is not None
-    answer = _ask(request, s.robot_id, {"op": "action", "action": "estop", "session_id": str(s.id)})
+    """Record a transition the robot was asked about (``answer``)."""
+    _check_answer(act, answer)
+    s = SessionRepository(db, principal.clinic_id).get_for_update(plan.session_id)
+    if act == SessionAction.ESTOP:
+        return _record_estop(request, db, principal, s, answer, **kw)
+    acked = answer.get("status") == "acked"
+    if acked and plan.target is not None and s.status == plan.target.value:
+        # the robot's report of this very change was mapped onto the session first (phased
+        # path: the link writes while the robot is asked); record who asked for it
+        note = f"{act.value} asked by {principal.label}; the robot had already reported it"
+        _add_event(db, principal, s, "note", "info", note)
+        detail = {"from": s.status, "to": s.status}
+        record(db, principal, f"session.{act.value}", "session", s.id, request, detail)
+        return service.get_session(db, principal, s.id, request)
+    out = service.apply_action(db, service.Actor.of(principal), s.id, act, request, **kw)
+    if act in _TOLERANT and answer.get("status") != "acked":
+        _add_event(
+            db,
+            principal,
+            s,
+            "note",
+            "medium",
+            f"the robot was not told to stop ({answer.get('status')})",
+            {"robot_answer": answer.get("status")},
+        )
+    return out
+
+
+def _record_estop(
+    request: Request,
+    db: Session,
+    principal: Principal,
+    s: TherapySession,
+    answer: dict[str, Any],
+    **kw: Any,
+) -> service.WithVersion:
     delivered = answer.get("status") == "acked"
     data = {
         "delivered": delivered,
@@ -192,32 +284,84 @@ def transition(
     action: SessionAction | str,
     **kw: Any,
 ) -> service.WithVersion:
-    """``service.apply_action`` plus the robot (see the module doc)."""
+    """``service.apply_action`` plus the robot, in ONE transaction that stays open (row lock)
+    until the robot answered (see the module doc): for PostgreSQL, where that transaction
+    blocks no other writer."""
     act = SessionAction(action)
-    s = SessionRepository(db, principal.clinic_id).get_for_update(session_id)
-    if s.robot_id is None:
+    plan = _plan(db, principal, session_id, act, lock=True)
+    if plan.robot_id is None:
         return service.apply_action(db, service.Actor.of(principal), session_id, act, request, **kw)
-    if act == SessionAction.ESTOP:
-        return _estop(request, db, principal, s, **kw)
-    job = build_job(db, principal.clinic_id, s) if act == SessionAction.START else None
-    out = service.apply_action(db, service.Actor.of(principal), session_id, act, request, **kw)
-    body: dict[str, Any] = {"op": "action", "action": act.value, "session_id": str(s.id)}
-    if job is not None:
-        body["job"] = job
-    answer = _ask(request, s.robot_id, body)
-    if act in _TOLERANT and answer.get("status") != "acked":
-        _add_event(
-            db,
-            principal,
-            s,
-            "note",
-            "medium",
-            f"the robot was not told to stop ({answer.get('status')})",
-            {"robot_answer": answer.get("status")},
-        )
-        return out
-    _raise_for(answer, act.value)
-    return out
+    answer = _ask(request, plan.robot_id, plan.body)
+    try:
+        return _record(request, db, principal, plan, act, answer, **kw)
+    except BaseException:
+        stop = _undo(plan, act, answer)
+        if stop is not None:
+            with contextlib.suppress(Exception):
+                _ask(request, plan.robot_id, stop)
+        raise
+
+
+def _undo(plan: _Plan, act: SessionAction, answer: dict[str, Any]) -> dict[str, Any] | None:
+    """The message that undoes a start the robot acknowledged but the records refused."""
+    if act == SessionAction.START and answer.get("status") == "acked":
+        return {"op": "action", "action": "stop", "session_id": str(plan.session_id)}
+    return None
+
+
+async def transition_phased(
+    request: Request,
+    principal: Principal,
+    session_id: uuid.UUID,
+    action: SessionAction | str,
+    record: Callable[[Callable[[Session], service.WithVersion]], Awaitable[T]],
+    **kw: Any,
+) -> T:
+    """:func:`transition` on SQLite, in three phases so that no write transaction is open
+    while the robot is asked: (1) :func:`_plan` in a read session; (2) the robot's answer, with
+    no transaction open (a refusal ends here: nothing written); (3) ``record(fn)`` runs ``fn``
+    in a write transaction of the caller's (which takes the write turn only now).
+
+    SQLite has one writer per database: a transaction kept open through the robot's answer
+    (up to a second while a controller plans its job) held the process's write turn and
+    stalled every other write, the audit entries of all reads included (measured with 20
+    robots: turn holds up to 1.09 s, which made the console's p99 latency). Transitions of one
+    session are serialised by a per-session lock held through the three phases (SQLite runs
+    one server process), so a stop pressed during a start still waits for the start, as the
+    row lock made it wait. If recording a start the robot acknowledged fails (the session was
+    deleted meanwhile), the robot is told to stop."""
+    act = SessionAction(action)
+    database = database_of(request)
+    async with session_locks.holding(str(session_id)):
+
+        def read(db: Session) -> _Plan:
+            return _plan(db, principal, session_id, act, lock=False)
+
+        plan = await run_in_threadpool(_in_reader, database, read)
+        if plan.robot_id is None:
+            return await record(
+                lambda db: service.apply_action(
+                    db, service.Actor.of(principal), session_id, act, request, **kw
+                )
+            )
+        link = get_link(request.app)
+        t0 = time.perf_counter()
+        answer: dict[str, Any] = await link.request(plan.robot_id, plan.body)
+        answer.setdefault("round_trip_ms", (time.perf_counter() - t0) * 1e3)
+        _check_answer(act, answer)
+        try:
+            return await record(lambda db: _record(request, db, principal, plan, act, answer, **kw))
+        except BaseException:
+            stop = _undo(plan, act, answer)
+            if stop is not None:
+                with contextlib.suppress(Exception):
+                    await link.request(plan.robot_id, stop)
+            raise
+
+
+def _in_reader(database: Database, fn: Callable[[Session], _Plan]) -> _Plan:
+    with database.reader() as db:
+        return fn(db)
 
 
 def arm_session(

@@ -96,11 +96,13 @@ class FakeRobot:
         refuse: Sequence[str] = (),
         auto_state: bool = True,
         spool: Sequence[SpoolStatus] = (),
+        answer_delay: float = 0.0,
     ) -> None:
         self.url, self.token, self.robot_id = url, token, robot_id
         self.config_version, self.protocol_version = config_version, protocol_version
         self.refuse = set(refuse)
         self.auto_state = auto_state
+        self.answer_delay = answer_delay  # seconds before each job/command is answered
         self.spool = tuple(spool)
         self.state = "idle"
         self.session_id: str | None = None
@@ -204,6 +206,8 @@ class FakeRobot:
 
     async def _answer(self, msg: Job | Command) -> None:
         kind = "job" if isinstance(msg, Job) else msg.type
+        if self.answer_delay > 0:  # a controller planning its job, a slow link
+            await asyncio.sleep(self.answer_delay)
         if kind in self.refuse:
             await self.send(
                 ErrorMsg(

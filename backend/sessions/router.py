@@ -7,16 +7,20 @@ from __future__ import annotations
 
 import datetime as dt
 import uuid
+from collections.abc import Callable
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Query, Request, Response, status
 from pydantic import TypeAdapter
 from sqlalchemy import Connection
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
+from backend.core.db import request_session
 from backend.core.deps import DbSession, require_scope
 from backend.core.errors import problem_responses
 from backend.core.pagination import Page, Pagination, sort_param
-from backend.core.readpath import ReadScope, read_access
+from backend.core.readpath import ReadScope, read_access, unlocked_access
 from backend.core.security import Principal
 from backend.sessions import service
 from backend.sessions.repository import SessionRepository
@@ -40,6 +44,8 @@ router = APIRouter(
 Reader = Annotated[Principal, Depends(require_scope("read:sessions"))]
 ReadSessions = Annotated[ReadScope, Depends(read_access("read:sessions"))]
 Writer = Annotated[Principal, Depends(require_scope("write:sessions"))]
+# transitions open their write transaction themselves (backend.link.dispatch.transition_phased)
+Transitioner = Annotated[ReadScope, Depends(unlocked_access("write:sessions"))]
 SessionSort = sort_param(["scheduled_at", "started_at", "created_at", "status"], "-scheduled_at")
 EventSort = sort_param(["at", "t"], default="at")
 
@@ -164,21 +170,33 @@ _DESCRIPTIONS = {
 
 
 def _transition_route(action: SessionAction) -> None:
-    def endpoint(
+    async def endpoint(
         request: Request,
-        db: DbSession,
-        principal: Writer,
+        access: Transitioner,
         session_id: uuid.UUID,
         body: Annotated[TransitionIn | None, Body()] = None,
     ) -> SessionRead:
-        b = body or TransitionIn()
-        from backend.link.dispatch import transition  # the robot link (issue 5)
+        from backend.link.dispatch import transition, transition_phased  # the robot link
 
-        s, v = transition(
-            request, db, principal, session_id, action,
-            message=b.message, outcome=b.outcome, pain_after=b.pain_after,
-        )  # fmt: skip
-        return SessionRead.of(s, v)
+        b = body or TransitionIn()
+        kw: dict[str, Any] = {
+            "message": b.message,
+            "outcome": b.outcome,
+            "pain_after": b.pain_after,
+        }
+        principal = access.principal
+
+        async def record(fn: Callable[[Session], service.WithVersion]) -> SessionRead:
+            async with request_session(request) as db:  # the write turn from here on
+                return await run_in_threadpool(lambda: SessionRead.of(*fn(db)))
+
+        if access.database.is_sqlite:  # no write transaction open while the robot answers
+            out = await transition_phased(request, principal, session_id, action, record, **kw)
+        else:  # PostgreSQL: one transaction with the row locked until the robot answered
+            out = await record(
+                lambda db: transition(request, db, principal, session_id, action, **kw)
+            )
+        return await access.finish(out)
 
     endpoint.__name__ = f"{action.value}_session"
     router.add_api_route(

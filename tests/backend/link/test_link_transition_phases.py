@@ -1,0 +1,95 @@
+"""Session transitions that wait for the robot hold no write transaction meanwhile on SQLite
+(backend.link.dispatch.transition_phased): other writes of the server go on while a slow
+robot answers; transitions of one session still run one after the other; a refusal writes
+nothing; a robot that reports the change first makes the record a note."""
+
+from __future__ import annotations
+
+import threading
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import pytest
+
+from backend.models.clinical import TherapySession
+
+pytestmark = pytest.mark.timeout(90)
+URL = "/api/v1/sessions"
+
+
+def _sqlite_only(lw: Any) -> None:
+    if not lw.app.state.db.is_sqlite:
+        pytest.skip("PostgreSQL keeps the one-transaction path (row lock, no process-wide turn)")
+
+
+def test_other_writes_go_on_while_the_robot_answers_a_start(lw: Any) -> None:
+    _sqlite_only(lw)
+    r = lw.robot()
+    lw.fake(r, answer_delay=0.5)  # each of job, arm, start answered 0.5 s late
+    s = lw.session(r)
+    c = lw.clients.a_therapist
+    database = lw.app.state.db
+
+    def start() -> int:
+        return int(c.post(f"{URL}/{s['id']}/start").status_code)
+
+    def other_write() -> str:
+        with database.write_turn(), database.reader() as db:  # e.g. a read's audit entry
+            return str(db.get(TherapySession, uuid.UUID(s["id"])).status)  # when the turn came
+
+    with ThreadPoolExecutor(2) as pool:
+        started = pool.submit(start)
+        # once the robot is being asked (the job is out), write from elsewhere
+        for _ in range(200):
+            if any(type(m).__name__ == "Job" for _, m in lw.fakes[-1].received):
+                break
+            threading.Event().wait(0.01)
+        seen = pool.submit(other_write).result(timeout=30)
+        assert started.result(timeout=60) == 200
+    # the other write got the turn while the robot was still being asked; before, the start
+    # held the turn until it had committed "running"
+    assert seen == "planned"
+    assert lw.status(s["id"]) == "running"
+
+
+def test_a_stop_pressed_during_a_start_waits_for_it(lw: Any) -> None:
+    r = lw.robot()
+    lw.fake(r, answer_delay=0.3)
+    s = lw.session(r)
+    c = lw.clients.a_therapist
+    with ThreadPoolExecutor(2) as pool:
+        start = pool.submit(lambda: c.post(f"{URL}/{s['id']}/start"))
+        for _ in range(200):
+            if any(type(m).__name__ == "Job" for _, m in lw.fakes[-1].received):
+                break
+            threading.Event().wait(0.01)
+        stop = pool.submit(lambda: c.post(f"{URL}/{s['id']}/stop"))
+        assert start.result(timeout=60).status_code == 200
+        out = stop.result(timeout=60)
+    assert out.status_code == 200, out.text  # not "cannot stop a planned session"
+    assert lw.status(s["id"]) == "stopped"
+
+
+def test_a_refused_start_writes_nothing(lw: Any) -> None:
+    r = lw.robot()
+    lw.fake(r, refuse=["start"])
+    s = lw.session(r)
+    before = len(lw.events(s["id"]))
+    out = lw.clients.a_therapist.post(f"{URL}/{s['id']}/start")
+    assert out.status_code == 409 and out.json()["type"].endswith("robot-rejected")
+    assert lw.status(s["id"]) == "planned"
+    assert len(lw.events(s["id"])) == before
+
+
+def test_a_pause_the_robot_reported_first_is_recorded_as_a_note(lw: Any) -> None:
+    r = lw.robot()
+    lw.fake(r)  # reports "paused" right after its ack
+    s = lw.session(r)
+    c = lw.clients.a_therapist
+    assert c.post(f"{URL}/{s['id']}/start").status_code == 200
+    out = c.post(f"{URL}/{s['id']}/pause")
+    assert out.status_code == 200, out.text
+    assert out.json()["status"] == "paused"
+    changes = [e for e in lw.events(s["id"]) if e["kind"] == "state_change"]
+    assert [e["message"].split(":")[0] for e in changes].count("running -> paused") == 1
