@@ -51,6 +51,8 @@ from backend.core.gate import Gate, GateTimeout
 T = TypeVar("T")
 
 SQLITE_BUSY_TIMEOUT_MS = 10_000
+#: busy timeout of the connections read in the event loop (Database.read_here)
+READ_HERE_BUSY_TIMEOUT_MS = 20
 SQLITE_POOL_SIZE = 24
 ADMISSION_TIMEOUT_S = 30.0  # queueing for the write turn / a slot, then 503
 PG_POOL_SIZE = 5
@@ -232,10 +234,15 @@ class Database:
         """``fn(connection)`` in the calling thread, in one read transaction on a connection
         this thread keeps (SQLite only: see :meth:`ReadScope.read
         <backend.core.readpath.ReadScope.read>`). Never waits for a pool: a thread has its own
-        connection, and an event loop runs one read at a time."""
+        connection, and an event loop runs one read at a time. The connection's busy timeout
+        is :data:`READ_HERE_BUSY_TIMEOUT_MS`: in WAL mode a reader meets a lock only in rare
+        moments (WAL recovery after a crash, another process resetting the WAL), and then it
+        fails fast (``OperationalError``) instead of waiting up to the busy timeout."""
         conn: Connection | None = getattr(self._own_readers, "conn", None)
         if conn is None or conn.closed or conn.invalidated:
             conn = self._own_readers.conn = self.engine.connect()
+            conn.exec_driver_sql(f"PRAGMA busy_timeout={READ_HERE_BUSY_TIMEOUT_MS}")
+            conn.commit()
             self._own_reader_conns.append(conn)
         try:
             return fn(conn)
@@ -272,7 +279,10 @@ class Database:
     def dispose(self) -> None:
         if self._committer is not None:  # commits what is queued, then stops
             self._committer.stop()
-        for conn in self._own_reader_conns:
+        for conn in self._own_reader_conns:  # back to the pool with the usual busy timeout
+            with contextlib.suppress(Exception):
+                conn.exec_driver_sql(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
+                conn.commit()
             with contextlib.suppress(Exception):
                 conn.close()
         self._own_reader_conns.clear()

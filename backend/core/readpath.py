@@ -43,6 +43,7 @@ from sqlalchemy import (
     func,
     select,
 )
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
@@ -76,11 +77,21 @@ class ReadScope:
         (:meth:`Database.read_here <backend.core.db.Database.read_here>`): a read path's query
         is a bounded page or one row, in WAL mode a reader never waits for a writer, and the
         hop to a worker thread and back cost more than the query (measured at 50 concurrent
-        session-detail readers: 0.27x -> 0.46x of the bare endpoint's throughput). On
-        PostgreSQL (a network round trip per statement) it runs in a worker thread, holding one
-        of the database's admission slots as ``get_db`` does."""
+        session-detail readers: 0.27x -> 0.46x of the bare endpoint's throughput). That
+        connection fails fast on a lock (``Database.read_here``): the read is then done again
+        in a worker thread, with the usual busy timeout, so the loop (which also carries the
+        robots' e-stop traffic) never waits on SQLite. On PostgreSQL (a network round trip per
+        statement) it runs in a worker thread, holding one of the database's admission slots
+        as ``get_db`` does."""
         if self.database.is_sqlite:
-            return self.database.read_here(fn)
+            n_writes = len(self.writes)
+            try:
+                return self.database.read_here(fn)
+            except OperationalError as exc:
+                if "locked" not in str(exc) and "busy" not in str(exc):
+                    raise
+                del self.writes[n_writes:]  # what fn recorded before it failed
+            return await run_in_threadpool(_on_connection, self.database.engine, fn)
         slot = await self.database.acquire_slot()
         try:
             return await run_in_threadpool(_on_connection, self.database.engine, fn)

@@ -137,3 +137,39 @@ def test_read_here_ends_its_read_transaction(database: Database) -> None:
     # a read transaction left open would still see its old snapshot (0)
     assert database.read_here(count) == 1
     assert database.read_here(lambda conn: conn) is database.read_here(lambda conn: conn)
+
+
+def test_reads_in_the_loop_fail_fast_on_a_lock(database: Database) -> None:
+    from backend.core.db import READ_HERE_BUSY_TIMEOUT_MS, SQLITE_BUSY_TIMEOUT_MS
+
+    def timeout(conn: Any) -> int:
+        return int(conn.exec_driver_sql("PRAGMA busy_timeout").scalar() or 0)
+
+    assert database.read_here(timeout) == READ_HERE_BUSY_TIMEOUT_MS
+    with database.engine.connect() as other:  # the pool's other connections keep theirs
+        assert timeout(other) == SQLITE_BUSY_TIMEOUT_MS
+
+
+def test_a_locked_read_in_the_loop_is_done_again_in_a_thread(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import threading
+
+    from sqlalchemy.exc import OperationalError
+
+    from backend.core.readpath import ReadScope
+
+    loop_thread = threading.get_ident()
+    ran_in: list[int] = []
+    scope = ReadScope(request=None, principal=None, database=database)  # type: ignore[arg-type]
+
+    def fn(conn: Any) -> int:
+        scope.writes.append(lambda s: None)  # as ReadScope.audit does, once the rows are read
+        ran_in.append(threading.get_ident())
+        if len(ran_in) == 1:
+            raise OperationalError("SELECT", {}, Exception("database is locked"))
+        return int(conn.execute(text("SELECT 1")).scalar() or 0)
+
+    assert asyncio.run(scope.read(fn)) == 1
+    assert ran_in[0] == loop_thread and ran_in[1] != loop_thread
+    assert len(scope.writes) == 1  # the failed attempt's entry was dropped
