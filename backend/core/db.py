@@ -151,14 +151,15 @@ class Database:
             self._writers = Gate(max(1, n))
 
     @contextlib.contextmanager
-    def write_turn(self) -> Iterator[None]:
+    def write_turn(self, *, first: bool = False) -> Iterator[None]:
         """Hold this process's SQLite write turn from a thread (no-op on PostgreSQL). Blocks
-        the thread: not for request threads (see the module doc). Not re-entrant."""
+        the thread: not for request threads (see the module doc). Not re-entrant. ``first``:
+        before every other waiter (the group commit, see :class:`~backend.core.gate.Gate`)."""
         if self._turn is None:
             yield
             return
         try:
-            self._turn.acquire_blocking(ADMISSION_TIMEOUT_S)
+            self._turn.acquire_blocking(ADMISSION_TIMEOUT_S, first=first)
         except GateTimeout:
             from backend.core.errors import ServiceUnavailableError
 
@@ -443,7 +444,9 @@ class GroupCommitter:
         """Commit ``batch`` (from the thread; ``own_connection`` False from another thread)."""
         inserts = self._inserts if own_connection else None
         try:
-            with self.database.write_turn():
+            # before the requests and the ingest: the answers of the reads in this batch wait
+            # for nothing but this commit (their audit entries), so it waits only for the holder
+            with self.database.write_turn(first=True):
                 try:
                     writes = [fn for job_writes, _, _ in batch for fn in job_writes]
                     self.database._apply(writes, inserts)

@@ -5,11 +5,15 @@ to the next waiter through its loop's ``call_soon_threadsafe``), so queueing req
 starve the permit holders of the threads they need to finish. Works across event loops (each
 TestClient request runs its own).
 
-Two classes of waiters: ``acquire(bulk=True)`` (the robots' telemetry ingest: many, each a
+Three classes of waiters: ``acquire(bulk=True)`` (the robots' telemetry ingest: many, each a
 few ms, latency-tolerant because the robot keeps what is not acknowledged) queues behind the
-ordinary waiters (requests and their audit entries: short, and a person is waiting). A release
+ordinary waiters (requests, the links' state writes: a person or a robot is waiting). A release
 serves the ordinary queue first, but after :data:`BULK_EVERY` ordinary grants in a row with
 bulk waiters queued it serves one bulk waiter, so neither class can starve the other.
+``acquire_blocking(first=True)`` (the group commit of the reads' audit entries: one thread, a
+commit of about a millisecond that every waiting read's answer needs) is served before both:
+it waits only for the holder. It cannot starve the others: it holds the turn for one short
+commit, then gathers its next batch without waiting in the queue.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ class Gate:
         self._free = permits
         self._lock = threading.Lock()
         self._waiters: deque[Any] = deque()  # (loop, future) or threading.Event
+        self._first: deque[threading.Event] = deque()  # served before everyone (see above)
         self._bulk: deque[Any] = deque()  # the same, for bulk waiters
         self._streak = 0  # ordinary grants in a row while bulk waiters waited
 
@@ -41,7 +46,7 @@ class Gate:
         loop = asyncio.get_running_loop()
         queue = self._bulk if bulk else self._waiters
         with self._lock:
-            if self._free > 0 and not self._waiters and not self._bulk:
+            if self._free > 0 and not self._waiters and not self._bulk and not self._first:
                 self._free -= 1
                 return
             fut: asyncio.Future[None] = loop.create_future()
@@ -60,26 +65,30 @@ class Gate:
                 raise GateTimeout(f"no permit within {timeout} s") from None
             raise
 
-    def acquire_blocking(self, timeout: float) -> None:
-        """The same from a thread (blocks it)."""
+    def acquire_blocking(self, timeout: float, *, first: bool = False) -> None:
+        """The same from a thread (blocks it); ``first``: served before every other waiter."""
+        queue = self._first if first else self._waiters
         with self._lock:
-            if self._free > 0 and not self._waiters and not self._bulk:
+            if self._free > 0 and not self._waiters and not self._bulk and not self._first:
                 self._free -= 1
                 return
             event = threading.Event()
-            self._waiters.append(event)
+            queue.append(event)
         if event.wait(timeout):
             return
         with self._lock:
-            granted = event not in self._waiters
+            granted = event not in queue
             if not granted:
-                self._waiters.remove(event)
+                queue.remove(event)
         if granted:
             self.release()
         raise GateTimeout(f"no permit within {timeout} s")
 
     def release(self) -> None:
         with self._lock:
+            if self._first:
+                self._first.popleft().set()
+                return
             while self._waiters or self._bulk:
                 if self._bulk and (not self._waiters or self._streak >= BULK_EVERY):
                     entry = self._bulk.popleft()

@@ -33,6 +33,7 @@ import time
 import uuid
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,7 @@ from backend.link import liveness, mapping, session_locks
 from backend.link.hub import LinkService, RobotConnection
 from backend.link.ingest import Ingestor
 from backend.link.mapping import RobotRef
+from backend.sessions.service import UNSET, terminal_summary
 from controller.protocol import (
     PROTOCOL_VERSION,
     TELEMETRY_DTYPES,
@@ -118,6 +120,17 @@ def _names_robot(hello_id: str, robot: RobotRef) -> bool:
         return False
 
 
+@dataclass(frozen=True)
+class _DbJob:
+    """Database work of a link: ``run`` in a write transaction (the write turn held), after
+    ``prepare`` (if any) in a worker thread without it, whose result ``run`` gets; mapped after
+    a console transition of ``session_id`` in flight (:mod:`backend.link.session_locks`)."""
+
+    run: Callable[..., Any]
+    session_id: str | None = None
+    prepare: Callable[[], Any] | None = None
+
+
 class _Link:
     """The state of one accepted link (see the module doc)."""
 
@@ -129,8 +142,7 @@ class _Link:
         self._recent: deque[int] = deque(maxlen=4096)
         self._recent_set: set[int] = set()
         self._errors: deque[float] = deque()
-        # database work in order: (job, the session whose console transition it waits for)
-        self._db_q: asyncio.Queue[tuple[Callable[[], Any], str | None] | None] = asyncio.Queue()
+        self._db_q: asyncio.Queue[_DbJob | None] = asyncio.Queue()  # database work, in order
         self._live_next_t: float = -1.0
         self._live_session: str | None = None
         self._last_seen = 0.0
@@ -216,7 +228,7 @@ class _Link:
             await self._state(msg)
         elif isinstance(msg, Event):
             db = self.link.database
-            self._db_q.put_nowait((lambda: mapping.record_event(db, self.robot, msg), None))
+            self._db_q.put_nowait(_DbJob(lambda: mapping.record_event(db, self.robot, msg)))
         elif isinstance(msg, Hello):
             return await self.error("rejected", "hello was already received on this link", msg.id)
         else:
@@ -228,7 +240,7 @@ class _Link:
             self._last_seen = now
             state = self.conn.state
             db = self.link.database
-            self._db_q.put_nowait((lambda: mapping.seen(db, self.robot, state), None))
+            self._db_q.put_nowait(_DbJob(lambda: mapping.seen(db, self.robot, state)))
         return True
 
     async def _state(self, msg: StateMsg) -> None:
@@ -256,10 +268,19 @@ class _Link:
                 # a controller drops the job when it ends (running -> idle): its idle report
                 # names no session, so the change belongs to the session it was running
                 named = msg.model_copy(update={"session_id": prev_sid})
+            database, robot = self.link.database, self.robot
+            prepare = None
+            if named.state in mapping.ENDING_STATES and named.session_id is not None:
+                sid = uuid.UUID(named.session_id)  # validated by the protocol
+
+                def prepare() -> Any:  # outside the write turn: decoding a session's telemetry
+                    return terminal_summary(database, robot.clinic_id, sid)
+
             self._db_q.put_nowait(
-                (
-                    lambda: mapping.apply_state(self.link.database, self.robot, prev, named),
+                _DbJob(
+                    lambda pre=UNSET: mapping.apply_state(database, robot, prev, named, pre),
                     named.session_id,  # mapped after a console transition of it in flight
+                    prepare,
                 )
             )
 
@@ -305,10 +326,13 @@ class _Link:
             item = await self._db_q.get()
             if item is None:
                 return
-            job, session_id = item
-            await session_locks.settled(session_id)
+            await session_locks.settled(item.session_id)
             try:
-                out = await self.link.run_write(job)
+                if item.prepare is None:
+                    out = await self.link.run_write(item.run)
+                else:
+                    pre = await self.link.run_db(item.prepare)  # no write turn held
+                    out = await self.link.run_write(item.run, pre)
             except Exception:
                 log.exception("robot %s: database work failed", self.robot.serial)
                 continue

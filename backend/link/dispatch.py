@@ -54,11 +54,13 @@ from backend.robots.repository import RobotRepository
 from backend.sessions import service
 from backend.sessions.repository import EventRepository, SessionRepository
 from backend.sessions.state import (
+    TERMINAL,
     IllegalTransitionError,
     SessionAction,
     SessionStatus,
     next_state,
 )
+from backend.telemetry.service import summarise_session
 from controller.protocol import Job
 
 __all__ = [
@@ -173,6 +175,8 @@ class _Plan:
     robot_id: uuid.UUID | None
     body: dict[str, Any]
     target: SessionStatus | None = None  # the state the transition leads to (not e-stop)
+    # a session-ending transition's telemetry summary, read before the write transaction
+    summary: dict[str, Any] | service.Unset | None = service.UNSET
 
 
 def _plan(
@@ -194,7 +198,10 @@ def _plan(
     body: dict[str, Any] = {"op": "action", "action": act.value, "session_id": str(s.id)}
     if act == SessionAction.START:
         body["job"] = build_job(db, principal.clinic_id, s)
-    return _Plan(s.id, s.robot_id, body, target)
+    summary: dict[str, Any] | service.Unset | None = service.UNSET
+    if not lock and target in TERMINAL:  # phased: decoded here, not under the write turn
+        summary = summarise_session(db, principal.clinic_id, s.id)
+    return _Plan(s.id, s.robot_id, body, target, summary)
 
 
 def _check_answer(act: SessionAction, answer: dict[str, Any]) -> None:
@@ -226,7 +233,8 @@ def _record(
         detail = {"from": s.status, "to": s.status}
         record(db, principal, f"session.{act.value}", "session", s.id, request, detail)
         return service.get_session(db, principal, s.id, request)
-    out = service.apply_action(db, service.Actor.of(principal), s.id, act, request, **kw)
+    actor = service.Actor.of(principal)
+    out = service.apply_action(db, actor, s.id, act, request, summary=plan.summary, **kw)
     if act in _TOLERANT and answer.get("status") != "acked":
         _add_event(
             db,

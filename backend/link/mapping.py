@@ -36,7 +36,7 @@ from backend.link import repository as repo
 from backend.models import utcnow
 from backend.models.clinical import SessionEvent, TherapySession
 from backend.sessions.repository import EventRepository, SessionRepository
-from backend.sessions.service import Actor, apply_action
+from backend.sessions.service import UNSET, Actor, Unset, apply_action
 from controller.protocol import Event, StateMsg
 
 __all__ = ["RobotRef", "apply_state", "record_event", "robot_offline", "robot_online", "seen"]
@@ -162,17 +162,32 @@ def _transition(
     message: str,
     t: float | None,
     data: dict[str, Any] | None = None,
+    summary: dict[str, Any] | Unset | None = UNSET,
 ) -> bool:
     try:
         with db.begin_nested():
-            apply_action(db, robot.actor, s.id, action, None, message=message, t=t, data=data)
+            apply_action(db, robot.actor, s.id, action, None, message=message, t=t, data=data,
+                         summary=summary)  # fmt: skip
     except (ConflictError, NotFoundError):
         return False
     return True
 
 
-def apply_state(database: Database, robot: RobotRef, prev: str | None, msg: StateMsg) -> Live:
-    """Map a robot state change onto its session (see the module doc); live messages out."""
+#: robot states that can end the session they name (its summary is computed beforehand)
+ENDING_STATES = frozenset({"idle", "estopped", "fault"})
+
+
+def apply_state(
+    database: Database,
+    robot: RobotRef,
+    prev: str | None,
+    msg: StateMsg,
+    summary: dict[str, Any] | Unset | None = UNSET,
+) -> Live:
+    """Map a robot state change onto its session (see the module doc); live messages out.
+    ``summary``: the session's telemetry summary for a transition that ends it, computed by
+    the caller before this write transaction (:func:`~backend.sessions.service.terminal_summary`
+    for a state of :data:`ENDING_STATES`)."""
     live: Live = []
     new = msg.state
     with database.writer() as db:
@@ -196,7 +211,7 @@ def apply_state(database: Database, robot: RobotRef, prev: str | None, msg: Stat
                 changed = "paused"
         elif new == "estopped":
             if cur in ("running", "paused") and _transition(
-                db, robot, s, "estop", f"e-stop reported by the robot ({alarms})", t, data
+                db, robot, s, "estop", f"e-stop reported by the robot ({alarms})", t, data, summary
             ):
                 changed = "stopped"
                 live.append(_live_event(robot, s, "estop", "high", "emergency stop", t))
@@ -204,7 +219,8 @@ def apply_state(database: Database, robot: RobotRef, prev: str | None, msg: Stat
             text = f"robot fault ({alarms}): the hardware is de-energised"
             _event(db, robot, s, "fault", "high", text, t, data)
             live.append(_live_event(robot, s, "fault", "high", text, t))
-            if cur in ("running", "paused") and _transition(db, robot, s, "abort", text, t):
+            ending = cur in ("running", "paused")
+            if ending and _transition(db, robot, s, "abort", text, t, summary=summary):
                 changed = "aborted"
         elif new == "paused" and cur == "running":
             changed = (
@@ -217,11 +233,15 @@ def apply_state(database: Database, robot: RobotRef, prev: str | None, msg: Stat
                 else None
             )
         elif new == "idle" and prev == "running" and cur == "running":
-            ok = _transition(db, robot, s, "complete", "the robot finished the exercise", t)
+            ok = _transition(
+                db, robot, s, "complete", "the robot finished the exercise", t, summary=summary
+            )
             changed = "completed" if ok else None
         elif new == "idle" and prev == "paused" and cur == "paused":
             changed = (
-                "stopped" if _transition(db, robot, s, "stop", "stopped on the robot", t) else None
+                "stopped"
+                if _transition(db, robot, s, "stop", "stopped on the robot", t, summary=summary)
+                else None
             )
         db.commit()
         if changed:

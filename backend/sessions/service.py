@@ -243,6 +243,13 @@ def _event(
     )  # fmt: skip
 
 
+class Unset:
+    """The type of :data:`UNSET`: no value given."""
+
+
+UNSET = Unset()
+
+
 def apply_action(
     db: Session,
     actor: Actor,
@@ -255,10 +262,16 @@ def apply_action(
     pain_after: int | None = None,
     t: float | None = None,
     data: dict[str, Any] | None = None,
+    summary: dict[str, Any] | Unset | None = UNSET,
 ) -> WithVersion:
     """Move the session through ``action`` (409 :class:`ConflictError` naming the current
     state if not allowed), stamp start/end times, and record the events: a ``state_change``
-    for every transition, plus ``stop`` (medium) or ``estop`` (high) for those actions."""
+    for every transition, plus ``stop`` (medium) or ``estop`` (high) for those actions.
+
+    A transition that ends the session stores the telemetry's summary: ``summary`` when the
+    caller computed it before its write transaction (:func:`terminal_summary`; decoding a
+    session's telemetry inside it held SQLite's write turn for up to 0.25 s), else computed
+    here."""
     act = SessionAction(action)
     repo = SessionRepository(db, actor.clinic_id)
     s = repo.get_for_update(session_id)
@@ -289,13 +302,26 @@ def apply_action(
         at=now, t=t, data={"from": current.value, "to": new.value, "action": act.value},
     )  # fmt: skip
     if new in TERMINAL:
-        from backend.telemetry.service import summarise_session
+        if isinstance(summary, Unset):
+            from backend.telemetry.service import summarise_session
 
-        s.summary = summarise_session(db, actor.clinic_id, s.id)
+            summary = summarise_session(db, actor.clinic_id, s.id)
+        s.summary = summary
     db.flush()
     _audit(db, actor, f"session.{act.value}", s.id, request,
            {"from": current.value, "to": new.value})  # fmt: skip
     return s, _version(db, actor.clinic_id, s)
+
+
+def terminal_summary(
+    database: Any, clinic_id: uuid.UUID, session_id: uuid.UUID
+) -> dict[str, Any] | None:
+    """The telemetry summary a session's end stores, computed in a read session (blocking), to
+    be given to :func:`apply_action` inside the write transaction that follows."""
+    from backend.telemetry.service import summarise_session
+
+    with database.reader() as db:
+        return summarise_session(db, clinic_id, session_id)
 
 
 def add_event(

@@ -137,3 +137,46 @@ def test_a_bulk_waiter_that_times_out_leaves_the_queue() -> None:
         gate.release()
 
     asyncio.run(go())
+
+
+def test_a_first_waiter_is_served_before_ordinary_and_bulk_ones() -> None:
+    gate = Gate(1)
+    order: list[str] = []
+
+    async def main() -> None:
+        await gate.acquire(1)  # the holder
+
+        async def waiter(name: str, bulk: bool) -> None:
+            await gate.acquire(5, bulk=bulk)
+            order.append(name)
+            gate.release()
+
+        tasks = [asyncio.create_task(waiter("ordinary", False)),
+                 asyncio.create_task(waiter("bulk", True))]  # fmt: skip
+        await asyncio.sleep(0.05)
+
+        def first() -> None:
+            gate.acquire_blocking(5, first=True)
+            order.append("first")
+            gate.release()
+
+        t = threading.Thread(target=first)
+        t.start()
+        while not gate._first:  # queued last
+            await asyncio.sleep(0.01)
+        gate.release()
+        await asyncio.gather(*tasks)
+        t.join()
+
+    asyncio.run(main())
+    assert order == ["first", "ordinary", "bulk"]
+
+
+def test_a_first_waiter_that_times_out_leaves_the_queue() -> None:
+    gate = Gate(1)
+    gate.acquire_blocking(1)
+    with pytest.raises(GateTimeout):
+        gate.acquire_blocking(0.05, first=True)
+    gate.release()
+    gate.acquire_blocking(0.1)  # the permit was not handed to the gone waiter
+    gate.release()

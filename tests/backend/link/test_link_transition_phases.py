@@ -93,3 +93,38 @@ def test_a_pause_the_robot_reported_first_is_recorded_as_a_note(lw: Any) -> None
     assert out.json()["status"] == "paused"
     changes = [e for e in lw.events(s["id"]) if e["kind"] == "state_change"]
     assert [e["message"].split(":")[0] for e in changes].count("running -> paused") == 1
+
+
+def test_session_end_summaries_are_read_without_the_write_turn(
+    lw: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The telemetry summary a session's end stores is decoded before the write transaction,
+    for an end the robot reports (the link's mapping) and for one the console asks for."""
+    _sqlite_only(lw)
+    from link_helpers import wait_until
+
+    import backend.link.dispatch as dispatch
+    import backend.telemetry.service as telemetry
+
+    turn = lw.app.state.db._turn
+    free_when_read: list[bool] = []
+    real = telemetry.summarise_session
+
+    def watched(db: Any, clinic_id: Any, session_id: Any) -> Any:
+        free_when_read.append(turn._free == 1)
+        return real(db, clinic_id, session_id)
+
+    monkeypatch.setattr(telemetry, "summarise_session", watched)
+    monkeypatch.setattr(dispatch, "summarise_session", watched)
+    r = lw.robot()
+    f = lw.fake(r)
+    c = lw.clients.a_therapist
+    done = lw.session(r)  # ended by the robot
+    assert c.post(f"{URL}/{done['id']}/start").status_code == 200
+    f.robot.session_id = None
+    f.report("idle")
+    wait_until(lambda: lw.status(done["id"]) == "completed", what="completed")
+    stopped = lw.session(r)  # ended from the console
+    assert c.post(f"{URL}/{stopped['id']}/start").status_code == 200
+    assert c.post(f"{URL}/{stopped['id']}/stop").status_code == 200
+    assert len(free_when_read) >= 2 and all(free_when_read), free_when_read
