@@ -326,18 +326,21 @@ class _Link:
             item = await self._db_q.get()
             if item is None:
                 return
-            await session_locks.settled(item.session_id)
             try:
-                if item.prepare is None:
-                    out = await self.link.run_write(item.run)
-                else:
-                    pre = await self.link.run_db(item.prepare)  # no write turn held
-                    out = await self.link.run_write(item.run, pre)
+                async with session_locks.holding(item.session_id):
+                    out = await self._run(item)
             except Exception:
                 log.exception("robot %s: database work failed", self.robot.serial)
                 continue
             for m in out or ():
                 await self.publish(m)
+
+    async def _run(self, item: _DbJob) -> Any:
+        if item.prepare is None:
+            return await self.link.run_write(item.run)
+        await self.ingest.settle()  # the robot's last samples are stored first
+        pre = await self.link.run_db(item.prepare)  # no write turn held
+        return await self.link.run_write(item.run, pre)
 
     async def finish_db(self, timeout: float) -> None:
         self._db_q.put_nowait(None)

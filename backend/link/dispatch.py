@@ -28,6 +28,7 @@ Sessions without a robot are console-only records: their transitions are unchang
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 import uuid
 from collections.abc import Awaitable, Callable
@@ -60,7 +61,6 @@ from backend.sessions.state import (
     SessionStatus,
     next_state,
 )
-from backend.telemetry.service import summarise_session
 from controller.protocol import Job
 
 __all__ = [
@@ -198,10 +198,7 @@ def _plan(
     body: dict[str, Any] = {"op": "action", "action": act.value, "session_id": str(s.id)}
     if act == SessionAction.START:
         body["job"] = build_job(db, principal.clinic_id, s)
-    summary: dict[str, Any] | service.Unset | None = service.UNSET
-    if not lock and target in TERMINAL:  # phased: decoded here, not under the write turn
-        summary = summarise_session(db, principal.clinic_id, s.id)
-    return _Plan(s.id, s.robot_id, body, target, summary)
+    return _Plan(s.id, s.robot_id, body, target)
 
 
 def _check_answer(act: SessionAction, answer: dict[str, Any]) -> None:
@@ -346,6 +343,11 @@ async def transition_phased(
             return _plan(db, principal, session_id, act, lock=False)
 
         plan = await run_in_threadpool(_in_reader, database, read)
+        if plan.target in TERMINAL:  # decoded now, off the write turn and off this GIL
+            summary = await run_in_threadpool(
+                service.terminal_summary, database, principal.clinic_id, plan.session_id
+            )
+            plan = dataclasses.replace(plan, summary=summary)
         if plan.robot_id is None:
             return await record(
                 lambda db: service.apply_action(

@@ -175,6 +175,8 @@ class Ingestor:
         self._store = store
         self.group_samples = group_samples
         self.gather_s = gather_s
+        self._hurry = asyncio.Event()  # set: stop gathering, store what is queued now
+        self._processing = False
         self.queue: asyncio.Queue[_Item] = asyncio.Queue()
         self.coverage: dict[str, Coverage] = {}
         self.samples_stored = 0
@@ -199,9 +201,26 @@ class Ingestor:
         ``gather_s`` for the robot's next batches to join (not when the group is full)."""
         while True:
             first = await self.queue.get()
-            if self.gather_s > 0 and first.batch.n < self.group_samples:
-                await asyncio.sleep(self.gather_s)
-            await self._process(self._take(first))
+            self._processing = True
+            try:
+                if self.gather_s > 0 and first.batch.n < self.group_samples:
+                    with contextlib.suppress(TimeoutError):
+                        await asyncio.wait_for(self._hurry.wait(), self.gather_s)
+                await self._process(self._take(first))
+            finally:
+                self._processing = False
+
+    async def settle(self, timeout: float = 5.0) -> None:
+        """Return once what was queued before the call is stored (or ``timeout``): the gather
+        wait is cut short. For work that reads the session's telemetry right after the robot
+        reported its end (the session's summary)."""
+        deadline = time.monotonic() + timeout
+        self._hurry.set()
+        try:
+            while (self._processing or not self.queue.empty()) and time.monotonic() < deadline:
+                await asyncio.sleep(0.01)
+        finally:
+            self._hurry.clear()
 
     async def drain(self) -> None:
         """Store everything still queued (the link is gone: nothing is acknowledged)."""

@@ -226,7 +226,7 @@ def apply_state(
             changed = (
                 "paused" if _transition(db, robot, s, "pause", "paused on the robot", t) else None
             )
-        elif new == "running" and cur == "paused":
+        elif new == "running" and prev == "paused" and cur == "paused":  # resumed on the robot
             changed = (
                 "running"
                 if _transition(db, robot, s, "resume", "resumed on the robot", t)

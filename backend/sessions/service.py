@@ -316,12 +316,12 @@ def apply_action(
 def terminal_summary(
     database: Any, clinic_id: uuid.UUID, session_id: uuid.UUID
 ) -> dict[str, Any] | None:
-    """The telemetry summary a session's end stores, computed in a read session (blocking), to
-    be given to :func:`apply_action` inside the write transaction that follows."""
-    from backend.telemetry.service import summarise_session
+    """The telemetry summary a session's end stores, computed before the write transaction
+    that :func:`apply_action` runs in (blocking): the chunks read in a reader session, decoded
+    and summarised in a process of the analysis pool, off this process's GIL."""
+    from backend.reports.analysis_queue import summarise_off_process
 
-    with database.reader() as db:
-        return summarise_session(db, clinic_id, session_id)
+    return summarise_off_process(database, clinic_id, session_id)
 
 
 def add_event(

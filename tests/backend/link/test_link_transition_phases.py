@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 
+from backend.link.fake_robot import telemetry_batch
 from backend.models.clinical import TherapySession
 
 pytestmark = pytest.mark.timeout(90)
@@ -95,36 +96,48 @@ def test_a_pause_the_robot_reported_first_is_recorded_as_a_note(lw: Any) -> None
     assert [e["message"].split(":")[0] for e in changes].count("running -> paused") == 1
 
 
-def test_session_end_summaries_are_read_without_the_write_turn(
+def test_session_end_summaries_are_computed_off_the_write_turn_and_the_gil(
     lw: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The telemetry summary a session's end stores is decoded before the write transaction,
-    for an end the robot reports (the link's mapping) and for one the console asks for."""
+    """The telemetry summary a session's end stores is computed before the write transaction,
+    in a process of the analysis pool, for an end the robot reports (the link's mapping) and
+    for one the console asks for; never inline under the turn."""
     _sqlite_only(lw)
     from link_helpers import wait_until
 
-    import backend.link.dispatch as dispatch
+    import backend.reports.analysis_queue as aq
     import backend.telemetry.service as telemetry
 
     turn = lw.app.state.db._turn
-    free_when_read: list[bool] = []
-    real = telemetry.summarise_session
+    off: list[tuple[str, bool]] = []
+    inline: list[bool] = []
+    real_off, real_inline = aq.off_process, telemetry.summarise_session
 
-    def watched(db: Any, clinic_id: Any, session_id: Any) -> Any:
-        free_when_read.append(turn._free == 1)
-        return real(db, clinic_id, session_id)
+    def watched_off(fn: Any, *args: Any) -> Any:
+        off.append((fn.__name__, turn._free == 1))
+        return real_off(fn, *args)
 
-    monkeypatch.setattr(telemetry, "summarise_session", watched)
-    monkeypatch.setattr(dispatch, "summarise_session", watched)
+    def watched_inline(*args: Any) -> Any:
+        inline.append(turn._free == 1)
+        return real_inline(*args)
+
+    monkeypatch.setattr(aq, "off_process", watched_off)
+    monkeypatch.setattr(telemetry, "summarise_session", watched_inline)
     r = lw.robot()
     f = lw.fake(r)
     c = lw.clients.a_therapist
     done = lw.session(r)  # ended by the robot
     assert c.post(f"{URL}/{done['id']}/start").status_code == 200
+    f.send(telemetry_batch(f.next_id(), done["id"], 0, 100))
     f.robot.session_id = None
     f.report("idle")
     wait_until(lambda: lw.status(done["id"]) == "completed", what="completed")
     stopped = lw.session(r)  # ended from the console
     assert c.post(f"{URL}/{stopped['id']}/start").status_code == 200
-    assert c.post(f"{URL}/{stopped['id']}/stop").status_code == 200
-    assert len(free_when_read) >= 2 and all(free_when_read), free_when_read
+    f.send(telemetry_batch(f.next_id(), stopped["id"], 0, 100))
+    wait_until(lambda: lw.samples(stopped["id"]) == 100, what="stored")
+    out = c.post(f"{URL}/{stopped['id']}/stop")
+    assert out.status_code == 200 and out.json()["summary"]["samples"] == 100
+    summaries = [free for name, free in off if name == "summary_from_blobs"]
+    assert len(summaries) >= 2 and all(summaries), off
+    assert inline == []
