@@ -41,16 +41,14 @@ import multiprocessing as mp
 import os
 import threading
 import uuid
-from collections.abc import Callable, Iterable, Sequence
-from typing import Any, TypeVar
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 from sqlalchemy import event, inspect
 from sqlalchemy.orm import Session
 
 from backend.models.clinical import TherapySession
-from backend.reports.compute import AnalysisJob, block_from_blobs, run_job, summary_from_blobs
-
-T = TypeVar("T")
+from backend.reports.compute import AnalysisJob, block_from_blobs, run_job
 
 __all__ = [
     "FINISHED",
@@ -107,30 +105,6 @@ atexit.register(shutdown_pool)
 
 def _noop() -> None:
     return None
-
-
-def off_process(fn: Callable[..., T], *args: Any) -> T:
-    """``fn(*args)`` (pure CPU, picklable) in a process of the pool, so that its work never
-    holds this process's GIL, which the server's event loop needs (a burst of session ends,
-    each decoding its whole telemetry in a thread, made the console's latency spikes). Blocks
-    the calling (worker) thread; computed here if the pool is unavailable or broken."""
-    try:
-        return _pool_get().submit(fn, *args).result()
-    except (cf.BrokenExecutor, OSError, RuntimeError):  # no pool (start-up failed, shut down)
-        log.warning("analysis process pool unavailable; computing inline", exc_info=True)
-        return fn(*args)
-
-
-def summarise_off_process(
-    database: Any, clinic_id: uuid.UUID, session_id: uuid.UUID
-) -> dict[str, Any] | None:
-    """``summarise_session`` of the session: its chunks read in a reader session, decoded and
-    summarised in a pool process (:func:`off_process`). Blocking."""
-    from backend.telemetry.repository import ChunkRepository
-
-    with database.reader() as db:
-        blobs = [r[4] for r in ChunkRepository(db, clinic_id).in_window(session_id, None, None)]
-    return off_process(summary_from_blobs, blobs) if blobs else None
 
 
 def compute_many(jobs: Sequence[AnalysisJob]) -> list[dict[str, Any]]:
@@ -303,7 +277,7 @@ def analyse_and_store(database: Any, clinic_id: uuid.UUID, session_id: uuid.UUID
         rom = interop.needs_rom_proposal(db, clinic_id, session_id)
     if job is None and not rom:
         return False
-    result = off_process(run_job, job) if job is not None else None
+    result = run_job(job) if job is not None else None
     with independent_session(database) as w:
         stored = job is not None and result is not None and service.store_result(w, job, result)
         if rom:  # a ROM-assessment session: its envelope, proposed for the therapist to confirm

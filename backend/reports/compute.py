@@ -50,15 +50,6 @@ def block_from_blobs(blobs: Sequence[bytes]) -> SampleBlock:
     return out
 
 
-def summary_from_blobs(blobs: Sequence[bytes]) -> dict[str, Any] | None:
-    """:func:`backend.telemetry.metrics.session_summary` of a session's chunks (None without
-    samples): ``backend.telemetry.service.summarise_session`` as pure CPU, for a pool process."""
-    from backend.telemetry.metrics import session_summary
-
-    block = block_from_blobs(blobs)
-    return None if block.n == 0 else session_summary(block)
-
-
 def run_job(job: AnalysisJob) -> dict[str, Any]:
     """Decode and analyse (pure CPU; runs in a pool process or a worker thread)."""
     return analyse_block(block_from_blobs(job.blobs), job.ctx)

@@ -316,12 +316,17 @@ def apply_action(
 def terminal_summary(
     database: Any, clinic_id: uuid.UUID, session_id: uuid.UUID
 ) -> dict[str, Any] | None:
-    """The telemetry summary a session's end stores, computed before the write transaction
-    that :func:`apply_action` runs in (blocking): the chunks read in a reader session, decoded
-    and summarised in a process of the analysis pool, off this process's GIL."""
-    from backend.reports.analysis_queue import summarise_off_process
+    """The telemetry summary a session's end stores, computed in a read session before the
+    write transaction that :func:`apply_action` runs in (blocking; decoding a session's
+    telemetry inside that transaction held SQLite's write turn for up to 0.25 s).
 
-    return summarise_off_process(database, clinic_id, session_id)
+    Not in a process pool: measured on this 2-core machine with 20 robots ending sessions
+    together, pool processes took the cores from the server (the console's worst minute went
+    from 0.54 to about 1 s), while here the work is bounded by this process's GIL."""
+    from backend.telemetry.service import summarise_session
+
+    with database.reader() as db:
+        return summarise_session(db, clinic_id, session_id)
 
 
 def add_event(

@@ -96,48 +96,41 @@ def test_a_pause_the_robot_reported_first_is_recorded_as_a_note(lw: Any) -> None
     assert [e["message"].split(":")[0] for e in changes].count("running -> paused") == 1
 
 
-def test_session_end_summaries_are_computed_off_the_write_turn_and_the_gil(
+def test_session_end_summaries_are_computed_off_the_write_turn(
     lw: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The telemetry summary a session's end stores is computed before the write transaction,
-    in a process of the analysis pool, for an end the robot reports (the link's mapping) and
-    for one the console asks for; never inline under the turn."""
+    for an end the robot reports (the link's mapping) and for one the console asks for, and
+    it counts the robot's last samples."""
     _sqlite_only(lw)
     from link_helpers import wait_until
 
-    import backend.reports.analysis_queue as aq
     import backend.telemetry.service as telemetry
 
     turn = lw.app.state.db._turn
-    off: list[tuple[str, bool]] = []
-    inline: list[bool] = []
-    real_off, real_inline = aq.off_process, telemetry.summarise_session
+    free_when_read: list[bool] = []
+    real = telemetry.summarise_session
 
-    def watched_off(fn: Any, *args: Any) -> Any:
-        off.append((fn.__name__, turn._free == 1))
-        return real_off(fn, *args)
+    def watched(*args: Any) -> Any:
+        free_when_read.append(turn._free == 1)
+        return real(*args)
 
-    def watched_inline(*args: Any) -> Any:
-        inline.append(turn._free == 1)
-        return real_inline(*args)
-
-    monkeypatch.setattr(aq, "off_process", watched_off)
-    monkeypatch.setattr(telemetry, "summarise_session", watched_inline)
+    monkeypatch.setattr(telemetry, "summarise_session", watched)
     r = lw.robot()
     f = lw.fake(r)
     c = lw.clients.a_therapist
-    done = lw.session(r)  # ended by the robot
+    done = lw.session(r)  # ended by the robot, right after its last batch
     assert c.post(f"{URL}/{done['id']}/start").status_code == 200
     f.send(telemetry_batch(f.next_id(), done["id"], 0, 100))
     f.robot.session_id = None
     f.report("idle")
     wait_until(lambda: lw.status(done["id"]) == "completed", what="completed")
+    summary = lw.clients.a_therapist.get(f"{URL}/{done['id']}").json()["summary"]
+    assert summary["samples"] == 100 and not summary.get("stale")
     stopped = lw.session(r)  # ended from the console
     assert c.post(f"{URL}/{stopped['id']}/start").status_code == 200
     f.send(telemetry_batch(f.next_id(), stopped["id"], 0, 100))
     wait_until(lambda: lw.samples(stopped["id"]) == 100, what="stored")
     out = c.post(f"{URL}/{stopped['id']}/stop")
     assert out.status_code == 200 and out.json()["summary"]["samples"] == 100
-    summaries = [free for name, free in off if name == "summary_from_blobs"]
-    assert len(summaries) >= 2 and all(summaries), off
-    assert inline == []
+    assert len(free_when_read) >= 2 and all(free_when_read), free_when_read
