@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-import pytest
 from fastapi import FastAPI
 from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
@@ -42,9 +41,7 @@ def _reads(app: FastAPI, request_id: str | None = None) -> int:
         return int(s.scalar(q) or 0)
 
 
-def test_each_answer_leaves_after_its_audit_entry_is_committed(
-    app: FastAPI, clients: Any
-) -> None:
+def test_each_answer_leaves_after_its_audit_entry_is_committed(app: FastAPI, clients: Any) -> None:
     pid = _patient(clients.a_admin)
     for _ in range(5):
         r = clients.a_therapist.get(f"/api/v1/patients/{pid}")
@@ -79,15 +76,6 @@ def test_concurrent_reads_each_store_their_entry(app: FastAPI, clients: Any) -> 
 
 
 # --- the committer on its own ----------------------------------------------------------------
-
-
-@pytest.fixture
-def database(tmp_path: Path) -> Any:
-    url = f"sqlite:///{tmp_path / 'gc.db'}"
-    upgrade(url)
-    db = Database(url)
-    yield db
-    db.dispose()
 
 
 def _row(action: str) -> DeferredInsert:

@@ -8,26 +8,15 @@ import asyncio
 import datetime as dt
 import time
 import uuid
-from pathlib import Path
 from typing import Any
 
 import pytest
 from sqlalchemy import insert, text
 
 from backend.core.db import Database, DeferredInsert, SqliteInserts
-from backend.core.migrate import upgrade
 from backend.models import AuditLog, utcnow
 
 TABLE: Any = AuditLog.__table__
-
-
-@pytest.fixture
-def database(tmp_path: Path) -> Any:
-    url = f"sqlite:///{tmp_path / 'fast.db'}"
-    upgrade(url)
-    db = Database(url)
-    yield db
-    db.dispose()
 
 
 def _values(action: str, **over: Any) -> dict[str, Any]:

@@ -123,18 +123,18 @@ def test_batches_for_foreign_sessions_are_rejected(lw: Any) -> None:
     assert f.expect(Ack, ref_id=ok.id).through_seq == 9
 
 
-def test_ingest_waits_for_the_sqlite_write_turn(tmp_path: Any) -> None:
-    """The worker queues for the database's write turn (awaited, no thread held) before it
-    stores: while another writer holds the turn nothing is stored, then it is, and acked."""
-    import asyncio
+def _bare_ingest(tmp_path: Any, serial: str) -> tuple[Any, str, list[int], list[Any], Any]:
+    """An Ingestor of one robot and session over a fake store (records the samples of each
+    transaction) and a fake link (records what is sent): (database, session id, stored,
+    sent, make(**kw) -> Ingestor)."""
     import uuid
 
     from backend.core.db import Database
     from backend.link.ingest import Ingestor, _Outcome
     from backend.link.mapping import RobotRef
 
-    database = Database(f"sqlite:///{tmp_path / 'turn.db'}")
-    robot = RobotRef(uuid.uuid4(), uuid.uuid4(), "TURN-1")
+    database = Database(f"sqlite:///{tmp_path / (serial + '.db')}")
+    robot = RobotRef(uuid.uuid4(), uuid.uuid4(), serial)
     sid = str(uuid.uuid4())
     stored: list[int] = []
     sent: list[Any] = []
@@ -149,8 +149,21 @@ def test_ingest_waits_for_the_sqlite_write_turn(tmp_path: Any) -> None:
     async def run_db(fn: Any, *a: Any) -> Any:
         return fn(*a)
 
+    def make(**kw: Any) -> Ingestor:
+        return Ingestor(database, robot, send, run_db, store=store, **kw)
+
+    return database, sid, stored, sent, make
+
+
+def test_ingest_waits_for_the_sqlite_write_turn(tmp_path: Any) -> None:
+    """The worker queues for the database's write turn (awaited, no thread held) before it
+    stores: while another writer holds the turn nothing is stored, then it is, and acked."""
+    import asyncio
+
+    database, sid, stored, sent, make = _bare_ingest(tmp_path, "TURN-1")
+
     async def scenario() -> None:
-        ing = Ingestor(database, robot, send, run_db, store=store)
+        ing = make()
         assert await database.acquire_turn()  # another writer holds the turn
         worker = asyncio.create_task(ing.run())
         ing.submit(telemetry_batch(1, sid, 0, 50))
@@ -176,32 +189,14 @@ def test_batches_arriving_within_the_gather_window_share_one_transaction(tmp_pat
     """A robot's batches that arrive within ``gather_s`` of the first are stored in one
     transaction (the link's default groups a controller's 0.1-s batches), then all acked."""
     import asyncio
-    import uuid
 
-    from backend.core.db import Database
     from backend.link.config import LinkSettings
-    from backend.link.ingest import Ingestor, _Outcome
-    from backend.link.mapping import RobotRef
 
     assert LinkSettings().ingest_gather_s >= 0.3  # several 0.1-s batches per transaction
-    database = Database(f"sqlite:///{tmp_path / 'gather.db'}")
-    robot = RobotRef(uuid.uuid4(), uuid.uuid4(), "GATHER-1")
-    sid = str(uuid.uuid4())
-    stored: list[int] = []
-    sent: list[Any] = []
-
-    def store(db: Any, ref: Any, groups: dict[str, list[Any]]) -> dict[str, Any]:
-        stored.append(sum(b.n for b in groups[sid]))
-        return {sid: _Outcome(True, stored=stored[-1])}
-
-    async def send(build: Any) -> None:
-        sent.append(build(0))
-
-    async def run_db(fn: Any, *a: Any) -> Any:
-        return fn(*a)
+    database, sid, stored, sent, make = _bare_ingest(tmp_path, "GATHER-1")
 
     async def scenario() -> None:
-        ing = Ingestor(database, robot, send, run_db, store=store, gather_s=0.3)
+        ing = make(gather_s=0.3)
         worker = asyncio.create_task(ing.run())
         for k in range(3):  # a controller's rhythm: a batch every 0.05 s here
             ing.submit(telemetry_batch(k + 1, sid, 50 * k, 50))
