@@ -331,33 +331,31 @@ async def transition_phased(
     (up to a second while a controller plans its job) held the process's write turn and
     stalled every other write, the audit entries of all reads included (measured with 20
     robots: turn holds up to 1.09 s, which made the console's p99 latency). Transitions of one
-    session are serialised by a per-session lock held through the three phases (SQLite runs
-    one server process), so a stop pressed during a start still waits for the start, as the
-    row lock made it wait. If recording a start the robot acknowledged fails (the session was
-    deleted meanwhile), the robot is told to stop."""
+    session are serialised by a per-session lock held through the three phases
+    (:mod:`backend.link.session_locks`; SQLite runs one server process), so a stop pressed
+    during a start still waits for the start, as the row lock made it wait, and the link maps
+    the robot's reports in order with them. An e-stop takes the lock only to record: it is
+    sent at once, never behind another transition. If recording a start the robot
+    acknowledged fails (the session was deleted meanwhile), the robot is told to stop."""
     act = SessionAction(action)
     database = database_of(request)
+    if act == SessionAction.ESTOP:  # never waits for another transition: sent at once
+        plan = await run_in_threadpool(_in_reader, database, _reader_of(principal, session_id, act))
+        answer = await _ask_async(request, plan) if plan.robot_id is not None else {}
+        async with session_locks.holding(str(session_id)):  # recorded in order
+            if plan.robot_id is None:
+                return await record(_apply(request, principal, session_id, act, kw))
+            return await record(lambda db: _record(request, db, principal, plan, act, answer, **kw))
     async with session_locks.holding(str(session_id)):
-
-        def read(db: Session) -> _Plan:
-            return _plan(db, principal, session_id, act, lock=False)
-
-        plan = await run_in_threadpool(_in_reader, database, read)
-        if plan.target in TERMINAL:  # decoded now, off the write turn and off this GIL
+        plan = await run_in_threadpool(_in_reader, database, _reader_of(principal, session_id, act))
+        if plan.target in TERMINAL:  # decoded now, not under the write turn
             summary = await run_in_threadpool(
                 service.terminal_summary, database, principal.clinic_id, plan.session_id
             )
             plan = dataclasses.replace(plan, summary=summary)
         if plan.robot_id is None:
-            return await record(
-                lambda db: service.apply_action(
-                    db, service.Actor.of(principal), session_id, act, request, **kw
-                )
-            )
-        link = get_link(request.app)
-        t0 = time.perf_counter()
-        answer: dict[str, Any] = await link.request(plan.robot_id, plan.body)
-        answer.setdefault("round_trip_ms", (time.perf_counter() - t0) * 1e3)
+            return await record(_apply(request, principal, session_id, act, kw))
+        answer = await _ask_async(request, plan)
         _check_answer(act, answer)
         try:
             return await record(lambda db: _record(request, db, principal, plan, act, answer, **kw))
@@ -365,8 +363,35 @@ async def transition_phased(
             stop = _undo(plan, act, answer)
             if stop is not None:
                 with contextlib.suppress(Exception):
-                    await link.request(plan.robot_id, stop)
+                    await get_link(request.app).request(plan.robot_id, stop)
             raise
+
+
+def _reader_of(
+    principal: Principal, session_id: uuid.UUID, act: SessionAction
+) -> Callable[[Session], _Plan]:
+    return lambda db: _plan(db, principal, session_id, act, lock=False)
+
+
+def _apply(
+    request: Request,
+    principal: Principal,
+    session_id: uuid.UUID,
+    act: SessionAction,
+    kw: dict[str, Any],
+) -> Callable[[Session], service.WithVersion]:
+    """The transition of a session without a robot (only records)."""
+    return lambda db: service.apply_action(
+        db, service.Actor.of(principal), session_id, act, request, **kw
+    )
+
+
+async def _ask_async(request: Request, plan: _Plan) -> dict[str, Any]:
+    assert plan.robot_id is not None
+    t0 = time.perf_counter()
+    answer: dict[str, Any] = await get_link(request.app).request(plan.robot_id, plan.body)
+    answer.setdefault("round_trip_ms", (time.perf_counter() - t0) * 1e3)
+    return answer
 
 
 def _in_reader(database: Database, fn: Callable[[Session], _Plan]) -> _Plan:

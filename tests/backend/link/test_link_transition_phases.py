@@ -134,3 +134,28 @@ def test_session_end_summaries_are_computed_off_the_write_turn(
     out = c.post(f"{URL}/{stopped['id']}/stop")
     assert out.status_code == 200 and out.json()["summary"]["samples"] == 100
     assert len(free_when_read) >= 2 and all(free_when_read), free_when_read
+
+
+def test_an_estop_is_sent_at_once_during_a_slow_start(lw: Any) -> None:
+    """A session's e-stop does not wait for a transition in flight: it reaches the robot
+    while the robot is still being asked to start."""
+    r = lw.robot()
+    f = lw.fake(r, answer_delay=0.5)  # job, arm, start: 1.5 s of answers
+    s = lw.session(r)
+    c = lw.clients.a_therapist
+    with ThreadPoolExecutor(2) as pool:
+        start = pool.submit(lambda: c.post(f"{URL}/{s['id']}/start"))
+        for _ in range(200):
+            if any(type(m).__name__ == "Job" for _, m in f.received):
+                break
+            threading.Event().wait(0.01)
+        estop = pool.submit(lambda: c.post(f"{URL}/{s['id']}/estop"))
+        assert estop.result(timeout=60).status_code == 200
+        start.result(timeout=60)
+    kinds = [
+        "job" if type(m).__name__ == "Job" else str(getattr(m, "type", "")) for _, m in f.received
+    ]
+    # sent while the start was between its job and its arm (before: after the whole start)
+    assert "estop" in kinds
+    assert "arm" not in kinds or kinds.index("estop") < kinds.index("arm"), kinds
+    assert any(e["kind"] == "estop" for e in lw.events(s["id"]))
