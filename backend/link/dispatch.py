@@ -233,16 +233,21 @@ def _record(
     actor = service.Actor.of(principal)
     out = service.apply_action(db, actor, s.id, act, request, summary=plan.summary, **kw)
     if act in _TOLERANT and answer.get("status") != "acked":
-        _add_event(
-            db,
-            principal,
-            s,
-            "note",
-            "medium",
-            f"the robot was not told to stop ({answer.get('status')})",
-            {"robot_answer": answer.get("status")},
-        )
+        _not_told(db, principal, s, answer)
     return out
+
+
+def _not_told(db: Session, principal: Principal, s: TherapySession, answer: dict[str, Any]) -> None:
+    """The note of a complete/abort that went ahead without the robot's ack."""
+    _add_event(
+        db,
+        principal,
+        s,
+        "note",
+        "medium",
+        f"the robot was not told to stop ({answer.get('status')})",
+        {"robot_answer": answer.get("status")},
+    )
 
 
 def _record_estop(
@@ -294,17 +299,21 @@ def transition(
     blocks no other writer."""
     act = SessionAction(action)
     plan = _plan(db, principal, session_id, act, lock=True)
+    actor = service.Actor.of(principal)
     if plan.robot_id is None:
-        return service.apply_action(db, service.Actor.of(principal), session_id, act, request, **kw)
+        return service.apply_action(db, actor, session_id, act, request, **kw)
+    if act == SessionAction.ESTOP:  # sent first, recorded after
+        return _record(request, db, principal, plan, act, _ask(request, plan.robot_id, plan.body))
+    # recorded first: this transaction holds its row locks before the robot reports anything
+    # (the link's mapping of that report, in whichever process, waits for them; asking first
+    # let that mapping lock the robot's row and then wait for the session's: a deadlock)
+    out = service.apply_action(db, actor, session_id, act, request, **kw)
     answer = _ask(request, plan.robot_id, plan.body)
-    try:
-        return _record(request, db, principal, plan, act, answer, **kw)
-    except BaseException:
-        stop = _undo(plan, act, answer)
-        if stop is not None:
-            with contextlib.suppress(Exception):
-                _ask(request, plan.robot_id, stop)
-        raise
+    _check_answer(act, answer)  # a refusal rolls the whole transaction back
+    if act in _TOLERANT and answer.get("status") != "acked":
+        _not_told(db, principal, SessionRepository(db, principal.clinic_id).get_or_404(session_id),
+                  answer)  # fmt: skip
+    return out
 
 
 def _undo(plan: _Plan, act: SessionAction, answer: dict[str, Any]) -> dict[str, Any] | None:
