@@ -216,8 +216,8 @@ def _record(
     answer: dict[str, Any],
     **kw: Any,
 ) -> service.WithVersion:
-    """Record a transition the robot was asked about (``answer``)."""
-    _check_answer(act, answer)
+    """Record a transition the robot was asked about (``answer``, already checked by the
+    caller with :func:`_check_answer`)."""
     s = SessionRepository(db, principal.clinic_id).get_for_update(plan.session_id)
     if act == SessionAction.ESTOP:
         return _record_estop(request, db, principal, s, answer, **kw)

@@ -123,6 +123,16 @@ class LinkWorld:
         over = {"robot_id": robot.id} if robot else {}
         return make_session(c, p["id"], e["id"], **over)
 
+    def running(self, **fake_kw: Any) -> tuple[SyncFakeRobot, dict[str, Any]]:
+        """A new robot with a connected fake, and a session of it started by the therapist."""
+        r = self.robot()
+        f = self.fake(r, **fake_kw)
+        s = self.session(r)
+        out = self.clients.a_therapist.post(f"/api/v1/sessions/{s['id']}/start")
+        assert out.status_code == 200, out.text
+        assert f.robot.state == "running"
+        return f, s
+
     def fake(self, robot: RobotInfo, connect: bool = True, **kw: Any) -> SyncFakeRobot:
         kw.setdefault("robot_id", robot.id)
         f = SyncFakeRobot(

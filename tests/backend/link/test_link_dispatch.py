@@ -123,11 +123,7 @@ def test_robot_state_maps_onto_the_session(
 ) -> None:
     from link_helpers import wait_until
 
-    r = lw.robot()
-    f = lw.fake(r)
-    s = lw.session(r)
-    assert lw.clients.a_therapist.post(f"{URL}/{s['id']}/start").status_code == 200
-    assert f.robot.state == "running"
+    f, s = lw.running()
     f.report(robot_state, ["tracking_error"])
     wait_until(lambda: lw.status(s["id"]) == session_status, what=session_status)
     evs = lw.events(s["id"])

@@ -16,11 +16,7 @@ def test_idle_without_a_session_ends_the_session_the_robot_was_running(
 ) -> None:
     from link_helpers import wait_until
 
-    r = lw.robot()
-    f = lw.fake(r)
-    s = lw.session(r)
-    assert lw.clients.a_therapist.post(f"{URL}/{s['id']}/start").status_code == 200
-    assert f.robot.state == "running"
+    f, s = lw.running()
     if before == "paused":
         f.report("paused")
         wait_until(lambda: lw.status(s["id"]) == "paused", what="paused")

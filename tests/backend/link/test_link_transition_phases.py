@@ -84,11 +84,8 @@ def test_a_refused_start_writes_nothing(lw: Any) -> None:
 
 
 def test_a_pause_the_robot_reported_first_is_recorded_as_a_note(lw: Any) -> None:
-    r = lw.robot()
-    lw.fake(r)  # reports "paused" right after its ack
-    s = lw.session(r)
+    _, s = lw.running()  # the fake reports "paused" right after its ack
     c = lw.clients.a_therapist
-    assert c.post(f"{URL}/{s['id']}/start").status_code == 200
     out = c.post(f"{URL}/{s['id']}/pause")
     assert out.status_code == 200, out.text
     assert out.json()["status"] == "paused"
