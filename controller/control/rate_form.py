@@ -152,6 +152,9 @@ class RateFormController(Controller):
         damping_band: float = 0.0,
         friction: tuple[float, float] = (0.0, 0.0),
         friction_v: float = 0.01,
+        approach: tuple[float, float] = (0.0, 0.0),
+        approach_exit: float = math.radians(1.0),
+        approach_brake: float = 0.15,
         kernel: bool = True,
     ) -> None:
         if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
@@ -160,7 +163,11 @@ class RateFormController(Controller):
             raise ValueError(f"friction must be two finite torques >= 0 N m, got {friction}")
         if not (math.isfinite(friction_v) and 1e-4 <= friction_v <= 1.0):
             raise ValueError(f"friction_v must be a rate in [1e-4, 1] rad/s, got {friction_v!r}")
+        if len(approach) != 2 or not all(math.isfinite(a) and a >= 0.0 for a in approach):
+            raise ValueError(f"approach must be two finite errors >= 0 rad, got {approach}")
         for name, v, lo, hi in (
+            ("approach_exit", approach_exit, 0.0, 0.5),
+            ("approach_brake", approach_brake, 0.0, 2.0),
             ("lead", lead, 0.0, 2.0),
             ("t_q", t_q, 1e-3, 2.0),
             ("min_duty", min_duty, 0.0, 0.5),
@@ -197,6 +204,10 @@ class RateFormController(Controller):
         self.damping_band = float(damping_band)
         self.friction = (float(friction[0]), float(friction[1]))
         self.friction_v = float(friction_v)
+        self.approach = (float(approach[0]), float(approach[1]))
+        self.approach_exit = float(approach_exit)
+        self.approach_brake = float(approach_brake)
+        self._approaching = [False, False]
         self._prepare_fast()
 
     # ------------------------------------------------------------------ state (views of _st)
@@ -329,6 +340,43 @@ class RateFormController(Controller):
         self._started = False
         self.last_p_ff = np.zeros(4)
         self.last_u_fb = np.zeros(4)
+        self._approaching = [False, False]
+
+    def _approach_phase(self, inp: ControlInput, u: FloatArray) -> None:
+        """The step approach, in place on the tick's commands ``u`` (4,) (all three paths).
+
+        Per joint with ``approach[j]`` > 0: when the reference is at rest (|qd_ref|, |qdd_ref|
+        below 1e-3) and |e| exceeds ``approach[j]`` rad, both couples of the joint go to full
+        duty towards the target (flexion +1 / extension -1 or the reverse) until
+        |e| < ``approach_exit`` + ``approach_brake`` x (the speed towards the target): the
+        feedback law's braking starts that far ahead, from the estimated angle and rate only
+        (no plant model). The increments queued meanwhile (the step's feed-forward jump, the
+        damping of the accelerating arm) count as delivered by the full-duty phase: the
+        joint's queue is cleared at the hand-over, so they do not brake the arm a second time.
+        """
+        for j in (0, 1):
+            on = self.approach[j]
+            if on <= 0.0:
+                continue
+            e = float(inp.q_ref[j] - inp.q[j])
+            still = abs(float(inp.qd_ref[j])) < 1e-3 and abs(float(inp.qdd_ref[j])) < 1e-3
+            if not still:
+                self._approaching[j] = False
+                continue
+            s = 1.0 if e > 0.0 else -1.0
+            if not self._approaching[j]:
+                if abs(e) <= on:
+                    continue
+                self._approaching[j] = True
+            closing = s * float(inp.qd[j])
+            closing = closing if closing > 0.0 else 0.0
+            if abs(e) < self.approach_exit + self.approach_brake * closing:
+                self._approaching[j] = False
+                self._s_queue[2 * j] = 0.0
+                self._s_queue[2 * j + 1] = 0.0
+                continue
+            u[2 * j] = s
+            u[2 * j + 1] = -s
 
     def _p_ff(self, inp: ControlInput) -> FloatArray:
         q_ff, qd_ff = inp.q_ref, inp.qd_ref
@@ -387,6 +435,7 @@ class RateFormController(Controller):
             u_fb[2 * j + 1] = -v
         self.last_u_fb = u_fb
         u = clip_commands(u_ff + u_fb)
+        self._approach_phase(inp, u)
         self._u = u
         return u
 
@@ -578,6 +627,8 @@ class RateFormController(Controller):
             raise law.nan_error(bad // 2, bad % 2)
         if ov is not self._obs_v and st[self._i_has_v] > 0.5:
             obs._v = self._obs_v
+        if self.approach[0] > 0.0 or self.approach[1] > 0.0:
+            self._approach_phase(inp, self._s_u)  # the observer predicts from what is sent
         return self._s_u.copy()
 
     def _law_values(self, inp: ControlInput) -> tuple[float, float]:
@@ -663,6 +714,7 @@ class RateFormController(Controller):
             elif x != x:
                 u[c] = 0.0
         out = np.array(u)
+        self._approach_phase(inp, out)
         self._u = out
         return out
 

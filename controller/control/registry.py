@@ -20,6 +20,7 @@ Unknown names and options raise ValueError naming them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -87,6 +88,13 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         # (docs/controllers.md "Speed sweep", "Friction feed-forward")
         "rate_friction": (0.0, 0.0),
         "rate_friction_v": 0.01,
+        # step approach of the rate form: with the reference at rest and |e| above
+        # rate_approach (rad, shoulder, elbow; 0 = off), both couples of the joint at full duty
+        # until |e| < rate_approach_exit + rate_approach_brake x (speed towards the target),
+        # then the fuzzy law (docs/controllers.md "Step approach")
+        "rate_approach": (math.radians(5.0), 0.0),
+        "rate_approach_exit": math.radians(1.0),
+        "rate_approach_brake": 0.15,
     },
     "pid": {
         "mode": "direct",
@@ -170,6 +178,9 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "rate_damping_band",
         "rate_friction",
         "rate_friction_v",
+        "rate_approach",
+        "rate_approach_exit",
+        "rate_approach_brake",
     )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
@@ -206,6 +217,9 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         damping_band=float(p["rate_damping_band"]),
         friction=_pair(p["rate_friction"]),
         friction_v=float(p["rate_friction_v"]),
+        approach=_pair(p["rate_approach"]),
+        approach_exit=float(p["rate_approach_exit"]),
+        approach_brake=float(p["rate_approach_brake"]),
         **rate_opts,
     )
     return AutoInner("fuzzy-pd", inner, c, r)
