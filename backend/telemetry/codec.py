@@ -10,7 +10,14 @@ only the channels it needs:
 3. zig-zag map to unsigned, narrow to the smallest width (1, 2, 4 or 8 bytes) that holds it,
    byte-shuffle (all low bytes, then all next bytes, ...);
 4. compress: zstd level 3 (header flag bit 0 set), or raw DEFLATE (zlib, no wrapper) when the
-   ``zstandard`` package is missing; the decoder reads both.
+   ``zstandard`` package is missing; the decoder reads both. Each channel's payload is a frame
+   of its own, except in a *one-frame* blob (header flag bit 1, ``encode_chunk(one_frame=True)``,
+   what ingest writes for the small chunks it compacts soon): there all payloads and masks are
+   concatenated uncompressed and compressed as ONE frame (one compressor call per chunk, and
+   cross-channel context), and a decoder inflates that frame before reading any channel.
+
+Steps 2-3 run in one compiled pass per channel (numba, :func:`_encode_loop`; the order's cost
+is estimated on at most :data:`_COST_SAMPLES` evenly spaced samples), with a numpy fallback.
 
 NaN means "not measured": a channel that is NaN throughout is not stored at all; otherwise the
 NaN positions are kept as a deflated bit mask (values there are carried forward before the
@@ -18,11 +25,14 @@ delta step, so they cost almost nothing). Infinities are refused.
 
 Blob layout, little endian (codec version 1)::
 
-    header     "<4sBBIH"  magic b"PNTM", version, flags (bit 0: zstd), n, channel count
+    header     "<4sBBIH"  magic b"PNTM", version, flags (bit 0: zstd, bit 1: one frame), n,
+               channel count
     directory  per channel, fixed 36 bytes "<BBBBdqqII": id, order, width, flags, quantum,
                first integer, first difference (the ``order`` initial values; 0 if unused),
                payload length, NaN-mask length (0 without NaN)
-    payloads   concatenated in directory order (each channel's payload, then its NaN mask)
+    payloads   concatenated in directory order (each channel's payload, then its NaN mask);
+               in a one-frame blob the lengths are uncompressed and the rest of the blob is
+               the single compressed frame of that concatenation
 
 The fixed-size directory is read in one vectorised step, so a query touching few of the
 channels of many chunks pays almost nothing for the others.
@@ -32,6 +42,7 @@ Decoding reproduces every value to within half its quantum (exactly for integer 
 
 from __future__ import annotations
 
+import math
 import struct
 import threading
 import zlib
@@ -65,6 +76,7 @@ _LIMIT = 2**61  # quantised magnitudes above this could overflow second differen
 _LEVEL = 6  # zlib
 _ZSTD_LEVEL = 3
 _ZSTD = 1  # header flag: payloads are zstd frames
+_FRAME = 2  # header flag: all payloads in one frame (the directory's lengths are uncompressed)
 
 try:
     import zstandard as _zstd
@@ -191,7 +203,12 @@ def _pack(ints: IntArray) -> tuple[int, bytes]:
     return width, _compress(narrow.view(np.uint8).reshape(-1, width).T.tobytes())
 
 
-def _inflate(payload: bytes | memoryview, expected: int, zstd: bool) -> bytes:
+def _inflate(payload: bytes | memoryview, expected: int, zstd: bool | None) -> bytes:
+    """Decompress ``payload`` (``zstd`` None: stored as is, in a one-frame blob's payloads)."""
+    if zstd is None:
+        if len(payload) != expected:
+            raise CodecError("blob", f"payload has {len(payload)} bytes, expected {expected}")
+        return payload  # type: ignore[return-value]
     try:
         if zstd:
             if _zstd is None:  # pragma: no cover
@@ -208,7 +225,7 @@ def _inflate(payload: bytes | memoryview, expected: int, zstd: bool) -> bytes:
     return raw
 
 
-def _unpack(payload: bytes | memoryview, width: int, m: int, zstd: bool) -> IntArray:
+def _unpack(payload: bytes | memoryview, width: int, m: int, zstd: bool | None) -> IntArray:
     """Inverse of :func:`_pack`: ``m`` signed integers."""
     raw = _inflate(payload, width * m, zstd)
     planes = np.frombuffer(raw, dtype=np.uint8).reshape(width, m)
@@ -217,7 +234,12 @@ def _unpack(payload: bytes | memoryview, width: int, m: int, zstd: bool) -> IntA
 
 
 def _restore_numpy(
-    payload: bytes | memoryview, width: int, n: int, order: int, init: list[int], zstd: bool
+    payload: bytes | memoryview,
+    width: int,
+    n: int,
+    order: int,
+    init: list[int],
+    zstd: bool | None,
 ) -> IntArray:
     """The ``n`` quantised integers of a channel: unpack, then undo ``order`` differences."""
     ints = _unpack(payload, width, n - order, zstd)
@@ -261,7 +283,7 @@ _RESTORE: object = None
 
 
 def _restore(payload: bytes | memoryview, width: int, n: int, order: int,
-             init: list[int], zstd: bool) -> IntArray:  # fmt: skip
+             init: list[int], zstd: bool | None) -> IntArray:  # fmt: skip
     """Quantised integers of one channel (numba kernel when available; numpy otherwise)."""
     global _RESTORE
     if _RESTORE is None:
@@ -323,11 +345,11 @@ def _compress(data: bytes) -> bytes:
     return comp.compress(data) + comp.flush()
 
 
-def _encode_columns(ints: IntArray) -> list[tuple[int, int, list[int], bytes]]:
-    """:func:`_encode_channel` of every row of ``ints`` (shape (columns, n)) at once: the
-    orders' costs, zig-zag and widths are computed for all rows together (a small chunk costs
-    a few numpy calls, not a few per channel); rows of equal (order, width) are narrowed and
-    byte-shuffled together, each row is compressed on its own (the blob layout is unchanged)."""
+def _encode_columns_numpy(ints: IntArray) -> list[tuple[int, int, list[int], bytes]]:
+    """:func:`_encode_channel` of every row of ``ints`` (shape (columns, n)) at once, but not
+    compressed (the byte-shuffled planes): the numpy path of :func:`_encode_columns`. The
+    orders' costs, zig-zag and widths are computed for all rows together; rows of equal
+    (order, width) are narrowed and byte-shuffled together."""
     rows, n = ints.shape
     diffs = [ints]
     for _ in range(min(2, n)):
@@ -337,7 +359,6 @@ def _encode_columns(ints: IntArray) -> list[tuple[int, int, list[int], bytes]]:
         if d.shape[1]:
             costs[order] = np.mean(np.log2(1.0 + np.abs(d)), axis=1)
     best = np.argmin(costs, axis=0)  # the first minimum: the lowest order on ties
-    compress = _zc().compress if _zstd is not None else _compress
     out: list[tuple[int, int, list[int], bytes] | None] = [None] * rows
     for order in np.unique(best).tolist():
         sel = np.flatnonzero(best == order)
@@ -351,14 +372,110 @@ def _encode_columns(ints: IntArray) -> list[tuple[int, int, list[int], bytes]]:
             planes = z[pick].astype(f"<u{w}").view(np.uint8).reshape(pick.shape[0], -1, w)
             planes = planes.transpose(0, 2, 1)  # (row, byte, sample): byte-shuffled rows
             for j, i in enumerate(pick.tolist()):
-                payload = compress(planes[j].tobytes())
+                payload = planes[j].tobytes()
                 out[int(sel[i])] = (order, w, [init[k][i] for k in range(order)], payload)
     return [o for o in out if o is not None]
 
 
-def encode_chunk(block: SampleBlock) -> bytes:
-    """Encode a validated block into one blob (see the module docstring for the layout)."""
-    block.validate()
+def _encode_loop(ints: IntArray, planes: npt.NDArray[np.uint8], meta: IntArray) -> None:
+    """Compiled body of :func:`_encode_columns`: per row of ``ints``, the delta orders' costs
+    (as :func:`_encode_channel`, but on every ``stride``-th sample only: at most about
+    :data:`_COST_SAMPLES`; the log2 is most of the kernel's time), then zig-zag, width and
+    byte planes of the chosen order in ``planes[row, :width * m]``; ``meta[row]`` = (order,
+    width, i0, i1, m)."""
+    rows, n = ints.shape
+    stride = max(1, -(-n // _COST_SAMPLES))
+    z = np.empty(n, dtype=np.uint64)
+    for r in range(rows):
+        x = ints[r]
+        c0 = c1 = c2 = 0.0
+        k0 = k1 = k2 = 0
+        for j in range(0, n, stride):
+            v = x[j]
+            c0 += math.log2(1.0 + abs(v))
+            k0 += 1
+            if j >= 1:
+                d1 = v - x[j - 1]
+                c1 += math.log2(1.0 + abs(d1))
+                k1 += 1
+                if j >= 2:
+                    d2 = d1 - (x[j - 1] - x[j - 2])
+                    c2 += math.log2(1.0 + abs(d2))
+                    k2 += 1
+        best = 0
+        cost = c0 / k0 if k0 > 0 else 0.0
+        if n >= 1:
+            cc = c1 / k1 if k1 > 0 else 0.0
+            if cc < cost:
+                best, cost = 1, cc
+        if n >= 2:
+            cc = c2 / k2 if k2 > 0 else 0.0
+            if cc < cost:
+                best, cost = 2, cc
+        m = n - best
+        top = np.uint64(0)
+        for j in range(m):
+            if best == 0:
+                d = x[j]
+            elif best == 1:
+                d = x[j + 1] - x[j]
+            else:
+                d = x[j + 2] - 2 * x[j + 1] + x[j]
+            zz = np.uint64((d << 1) ^ (d >> 63))
+            z[j] = zz
+            if zz > top:
+                top = zz
+        width = 1 if top < 256 else 2 if top < 65536 else 4 if top < 4294967296 else 8
+        for b in range(width):
+            shift = np.uint64(8 * b)
+            for j in range(m):
+                planes[r, b * m + j] = np.uint8((z[j] >> shift) & np.uint64(255))
+        meta[r, 0] = best
+        meta[r, 1] = width
+        meta[r, 2] = x[0] if best >= 1 else 0
+        meta[r, 3] = x[1] - x[0] if best >= 2 else 0
+        meta[r, 4] = m
+
+
+_ENCODE: object = None
+_COST_SAMPLES = 512  # samples of a row the delta order's cost is estimated on
+
+
+def _encode_columns(ints: IntArray) -> list[tuple[int, int, list[int], bytes]]:
+    """(order, width, initial integers, byte-shuffled planes, not compressed) of every row of
+    ``ints`` (shape (columns, n)): one compiled pass per row (numba; the vectorised numpy
+    :func:`_encode_columns_numpy` otherwise, same choice of order up to rounding ties)."""
+    global _ENCODE
+    if _ENCODE is None:
+        try:
+            import numba
+
+            _ENCODE = (
+                False
+                if numba.config.DISABLE_JIT
+                else numba.njit(cache=True, nogil=True)(_encode_loop)
+            )
+        except ImportError:  # pragma: no cover - numba is a core dependency
+            _ENCODE = False
+    if not _ENCODE:
+        return _encode_columns_numpy(ints)
+    rows, n = ints.shape
+    planes = np.empty((rows, 8 * n), dtype=np.uint8)
+    meta = np.empty((rows, 5), dtype=np.int64)
+    _ENCODE(np.ascontiguousarray(ints), planes, meta)  # type: ignore[operator]
+    out = []
+    for r, (order, width, i0, i1, m) in enumerate(meta.tolist()):
+        out.append((order, width, [i0, i1][:order], planes[r, : width * m].tobytes()))
+    return out
+
+
+def encode_chunk(block: SampleBlock, *, one_frame: bool = False, checked: bool = False) -> bytes:
+    """Encode a block into one blob (see the module docstring for the layout). ``one_frame``:
+    all payloads in one compressed frame (header flag bit 1), for the small chunks that ingest
+    writes per batch and compacts soon: one compressor call instead of one per channel, but a
+    query decompresses every channel of it. ``checked``: the caller has validated ``block``."""
+    if not checked:
+        block.validate()
     n = block.n
     if n == 0:
         raise CodecError("seq", "a chunk needs at least one sample")
@@ -397,20 +514,24 @@ def encode_chunk(block: SampleBlock) -> bytes:
     ids = [0, 1, *(ch.id for ch in chans)]
     qs = [1.0, t_q, *quanta.tolist()]
     all_masks = [None, None, *masks]
-    flags = _ZSTD if _zstd is not None else 0
-    directory = [_HEADER.pack(_MAGIC, CODEC_VERSION, flags, n, len(ids))]
+    hflags = (_ZSTD if _zstd is not None else 0) | (_FRAME if one_frame else 0)
+    directory = [_HEADER.pack(_MAGIC, CODEC_VERSION, hflags, n, len(ids))]
     payloads: list[bytes] = []
-    for cid, quantum, mask, (order, width, init, payload) in zip(
+    compress = (lambda b: b) if one_frame else _zc().compress if _zstd is not None else _compress
+    for cid, quantum, mask, (order, width, init, planes) in zip(
         ids, qs, all_masks, _encode_columns(ints), strict=True
     ):
         flags = _HAS_NAN if mask is not None else 0
-        packed = _compress(np.packbits(mask).tobytes()) if mask is not None else b""
+        payload = compress(planes)
+        packed = compress(np.packbits(mask).tobytes()) if mask is not None else b""
         i0, i1 = [*init, 0, 0][:2]
         directory.append(
             _ENTRY.pack(cid, order, width, flags, quantum, i0, i1, len(payload), len(packed))
         )
         payloads.append(payload)
         payloads.append(packed)
+    if one_frame:
+        return b"".join(directory) + _compress(b"".join(payloads))
     return b"".join(directory) + b"".join(payloads)
 
 
@@ -431,10 +552,14 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
         raise CodecError("blob", "truncated directory")
     d = np.frombuffer(blob, dtype=_ENTRY_DTYPE, count=count, offset=_HEADER.size)
     sizes = d["length"].astype(np.int64) + d["mask"].astype(np.int64)
+    zstd: bool | None = bool(hflags & _ZSTD)
+    if hflags & _FRAME:  # one frame holds every payload, uncompressed: inflate it first
+        total = int(sizes.sum())
+        blob = _inflate(memoryview(blob)[end_dir:], total, zstd)
+        zstd, end_dir = None, 0
     starts = end_dir + np.concatenate(([0], np.cumsum(sizes)[:-1])) if count else sizes
     if count and int(starts[-1] + sizes[-1]) > len(blob):
         raise CodecError("blob", "truncated payload")
-    zstd = bool(hflags & _ZSTD)
     seq: IntArray | None = None
     t: FloatArray | None = None
     values: dict[str, FloatArray] = {}

@@ -11,7 +11,10 @@ Storage invariants (``backend.models.clinical.TelemetryChunk``):
   than :data:`CHUNK_MAX` samples each; next ``seq``, no long time gap) is compacted into
   chunks of :data:`CHUNK_MAX` samples as soon as it holds that many: decoded once, encoded
   once, and only full chunks get their plotting summary. Every sample is thus encoded about
-  twice in all whatever the batch size (the robot sends ~50 samples every 0.1 s), only the
+  twice in all whatever the batch size (the robot sends ~50 samples every 0.1 s; the link
+  gathers ~0.5 s of them per call): once into a small *one-frame* chunk (all channels in one
+  compressed frame, :mod:`backend.telemetry.codec`: one compressor call per batch), once into
+  its full chunk (a frame per channel, for queries that read few channels). Only the
   last < CHUNK_MAX samples of a run stay in small chunks, and larger batches are split into
   chunks of :data:`CHUNK_MAX` samples. A batch that arrives early (after a gap) gets its own
   chunk, and the missing batch fills the gap when it comes (then joining the runs on both
@@ -132,7 +135,10 @@ def _aligned(blocks: list[SampleBlock]) -> list[SampleBlock]:
 
 
 def _row(block: SampleBlock, *, summary: bool) -> dict[str, Any]:
-    """The columns of a new chunk holding ``block`` (channels NaN throughout are dropped)."""
+    """The columns of a new chunk holding ``block`` (validated; channels NaN throughout are
+    dropped). A full chunk (``summary``) gets a compressed frame per channel, so that a query
+    decodes only its channels; a small one, compacted soon, one frame for all (one
+    compressor call)."""
     block = _present(block)
     return {
         "seq_start": int(block.seq[0]),
@@ -142,7 +148,7 @@ def _row(block: SampleBlock, *, summary: bool) -> dict[str, Any]:
         "n": block.n,
         "codec": CODEC_VERSION,
         "channels": _mask(list(block.values)),
-        "blob": encode_chunk(block),
+        "blob": encode_chunk(block, one_frame=not summary, checked=True),
         "summary": encode_summary(block) if summary else None,
     }
 

@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from backend.telemetry import codec
 from backend.telemetry.channels import CHANNEL_BY_NAME, CHANNELS, DATA_CHANNELS
 from backend.telemetry.codec import CodecError, SampleBlock, decode_chunk, encode_chunk
 from backend.telemetry.synthetic import synthetic_session
@@ -56,18 +57,18 @@ def blocks(draw: st.DrawFn) -> SampleBlock:
 
 
 @settings(max_examples=150, deadline=None)
-@given(blocks())
-def test_round_trip_within_half_a_quantum(block: SampleBlock) -> None:
-    out = decode_chunk(encode_chunk(block))
+@given(blocks(), st.booleans())
+def test_round_trip_within_half_a_quantum(block: SampleBlock, one_frame: bool) -> None:
+    out = decode_chunk(encode_chunk(block, one_frame=one_frame))
     # channels that are NaN throughout are not stored
     expected = {k: v for k, v in block.values.items() if not np.all(np.isnan(v))}
     _close(SampleBlock(block.seq, block.t, expected), out)
 
 
 @settings(max_examples=50, deadline=None)
-@given(blocks(), st.lists(st.sampled_from(DATA_CHANNELS), unique=True, max_size=3))
-def test_partial_decode(block: SampleBlock, wanted: list[str]) -> None:
-    out = decode_chunk(encode_chunk(block), wanted)
+@given(blocks(), st.lists(st.sampled_from(DATA_CHANNELS), unique=True, max_size=3), st.booleans())
+def test_partial_decode(block: SampleBlock, wanted: list[str], one_frame: bool) -> None:
+    out = decode_chunk(encode_chunk(block, one_frame=one_frame), wanted)
     stored = {k for k, v in block.values.items() if not np.all(np.isnan(v))}
     assert set(out.values) == stored & set(wanted)
     np.testing.assert_array_equal(out.seq, block.seq)
@@ -140,7 +141,43 @@ def test_bytes_per_sample_on_realistic_data() -> None:
 @settings(max_examples=200, deadline=None)
 @given(st.binary(max_size=2000), st.integers(0, 3000), st.integers(0, 255))
 def test_corrupt_blobs_raise_codec_error_only(junk: bytes, cut: int, flip: int) -> None:
-    good = encode_chunk(synthetic_session(0.5, seed=1))
-    for blob in (junk, good[:cut], good[:cut] + bytes([flip]) + good[cut + 1 :]):
-        with contextlib.suppress(CodecError):  # anything else fails the test
-            decode_chunk(blob)
+    block = synthetic_session(0.5, seed=1)
+    for good in (encode_chunk(block), encode_chunk(block, one_frame=True)):
+        for blob in (junk, good[:cut], good[:cut] + bytes([flip]) + good[cut + 1 :]):
+            with contextlib.suppress(CodecError):  # anything else fails the test
+                decode_chunk(blob)
+
+
+def test_one_frame_blob_is_one_compressed_frame_and_decodes_the_same() -> None:
+    block = synthetic_session(0.5, seed=2)
+    per_channel, one = encode_chunk(block), encode_chunk(block, one_frame=True)
+    assert one[5] & 2 and not per_channel[5] & 2  # header flag bit 1
+    a, b = decode_chunk(per_channel), decode_chunk(one)
+    np.testing.assert_array_equal(a.seq, b.seq)
+    np.testing.assert_array_equal(a.t, b.t)
+    for k, v in a.values.items():
+        np.testing.assert_array_equal(v, b.values[k], err_msg=k)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    st.integers(1, 40).flatmap(
+        lambda n: hnp.arrays(
+            np.int64,
+            (3, n),
+            elements=st.one_of(
+                st.integers(-(2**60), 2**60), st.integers(-300, 300), st.integers(-5, 5)
+            ),
+        )
+    )
+)
+def test_compiled_encoder_restores_like_the_numpy_one(ints: np.ndarray) -> None:
+    """The numba kernel and the numpy reference both give payloads that restore every row."""
+    n = ints.shape[1]
+    smooth = np.cumsum(np.cumsum(ints % 7, axis=1), axis=1)  # a row where order 2 wins
+    rows = np.concatenate((ints, smooth))
+    for encode in (codec._encode_columns, codec._encode_columns_numpy):
+        for row, (order, width, init, planes) in zip(rows, encode(rows), strict=True):
+            assert len(planes) == width * (n - order)
+            got = codec._restore(planes, width, n, order, init, None)
+            np.testing.assert_array_equal(got, row)
