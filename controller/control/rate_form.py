@@ -155,6 +155,7 @@ class RateFormController(Controller):
         approach: tuple[float, float] = (0.0, 0.0),
         approach_exit: float = math.radians(1.0),
         approach_brake: float = 0.15,
+        hold_bleed: tuple[float, float] = (0.0, 0.0),
         kernel: bool = True,
     ) -> None:
         if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
@@ -165,6 +166,8 @@ class RateFormController(Controller):
             raise ValueError(f"friction_v must be a rate in [1e-4, 1] rad/s, got {friction_v!r}")
         if len(approach) != 2 or not all(math.isfinite(a) and a >= 0.0 for a in approach):
             raise ValueError(f"approach must be two finite errors >= 0 rad, got {approach}")
+        if len(hold_bleed) != 2 or not all(0.0 <= b <= 0.5 for b in hold_bleed):
+            raise ValueError(f"hold_bleed must be two duties in [0, 0.5], got {hold_bleed}")
         for name, v, lo, hi in (
             ("approach_exit", approach_exit, 0.0, 0.5),
             ("approach_brake", approach_brake, 0.0, 2.0),
@@ -207,6 +210,7 @@ class RateFormController(Controller):
         self.approach = (float(approach[0]), float(approach[1]))
         self.approach_exit = float(approach_exit)
         self.approach_brake = float(approach_brake)
+        self.hold_bleed = (float(hold_bleed[0]), float(hold_bleed[1]))
         self._approaching = [False, False]
         self._prepare_fast()
 
@@ -356,7 +360,8 @@ class RateFormController(Controller):
         """
         for j in (0, 1):
             on = self.approach[j]
-            if on <= 0.0:
+            bleed = self.hold_bleed[j]
+            if on <= 0.0 and bleed <= 0.0:
                 continue
             e = float(inp.q_ref[j] - inp.q[j])
             still = abs(float(inp.qd_ref[j])) < 1e-3 and abs(float(inp.qdd_ref[j])) < 1e-3
@@ -364,19 +369,23 @@ class RateFormController(Controller):
                 self._approaching[j] = False
                 continue
             s = 1.0 if e > 0.0 else -1.0
-            if not self._approaching[j]:
-                if abs(e) <= on:
-                    continue
+            if on > 0.0 and not self._approaching[j] and abs(e) > on:
                 self._approaching[j] = True
-            closing = s * float(inp.qd[j])
-            closing = closing if closing > 0.0 else 0.0
-            if abs(e) < self.approach_exit + self.approach_brake * closing:
-                self._approaching[j] = False
-                self._s_queue[2 * j] = 0.0
-                self._s_queue[2 * j + 1] = 0.0
-                continue
-            u[2 * j] = s
-            u[2 * j + 1] = -s
+            if self._approaching[j]:
+                closing = s * float(inp.qd[j])
+                closing = closing if closing > 0.0 else 0.0
+                if abs(e) < self.approach_exit + self.approach_brake * closing:
+                    self._approaching[j] = False
+                    self._s_queue[2 * j] = 0.0
+                    self._s_queue[2 * j + 1] = 0.0
+                else:
+                    u[2 * j] = s
+                    u[2 * j + 1] = -s
+                    continue
+            if bleed > 0.0 and abs(e) < self.approach_exit:
+                for c in (2 * j, 2 * j + 1):
+                    x = u[c] - bleed
+                    u[c] = x if x > -1.0 else -1.0
 
     def _p_ff(self, inp: ControlInput) -> FloatArray:
         q_ff, qd_ff = inp.q_ref, inp.qd_ref
@@ -627,7 +636,7 @@ class RateFormController(Controller):
             raise law.nan_error(bad // 2, bad % 2)
         if ov is not self._obs_v and st[self._i_has_v] > 0.5:
             obs._v = self._obs_v
-        if self.approach[0] > 0.0 or self.approach[1] > 0.0:
+        if max(self.approach) > 0.0 or max(self.hold_bleed) > 0.0:
             self._approach_phase(inp, self._s_u)  # the observer predicts from what is sent
         return self._s_u.copy()
 

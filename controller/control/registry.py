@@ -92,9 +92,12 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         # rate_approach (rad, shoulder, elbow; 0 = off), both couples of the joint at full duty
         # until |e| < rate_approach_exit + rate_approach_brake x (speed towards the target),
         # then the fuzzy law (docs/controllers.md "Step approach")
-        "rate_approach": (math.radians(5.0), 0.0),
+        "rate_approach": (math.radians(5.0), math.radians(5.0)),
         "rate_approach_exit": math.radians(1.0),
         "rate_approach_brake": 0.15,
+        # hold bleed (shoulder, elbow): duty taken off both couples of a joint while the
+        # reference rests and |e| < rate_approach_exit (0 = off)
+        "rate_hold_bleed": (0.0, 0.0),
     },
     "pid": {
         "mode": "direct",
@@ -181,6 +184,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "rate_approach",
         "rate_approach_exit",
         "rate_approach_brake",
+        "rate_hold_bleed",
     )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
@@ -220,6 +224,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         approach=_pair(p["rate_approach"]),
         approach_exit=float(p["rate_approach_exit"]),
         approach_brake=float(p["rate_approach_brake"]),
+        hold_bleed=_pair(p["rate_hold_bleed"]),
         **rate_opts,
     )
     return AutoInner("fuzzy-pd", inner, c, r)

@@ -115,11 +115,12 @@ def test_kernel_python_and_reference_paths_agree() -> None:
     assert (True, True) in seen and (False, False) in seen
 
 
-def test_fuzzy_pd_default_has_the_shoulder_approach() -> None:
+def test_fuzzy_pd_default_has_the_approach_on_both_joints() -> None:
     c = make_controller("fuzzy-pd", ROBOT, PROFILE)
     r = c.rate  # type: ignore[attr-defined]
     assert isinstance(r, RateFormController)
-    assert r.approach[0] == pytest.approx(units.deg(5.0))
+    assert r.approach == pytest.approx((units.deg(5.0), units.deg(5.0)))
+    assert r.hold_bleed == (0.0, 0.0)
     off = make_controller("fuzzy-pd", ROBOT, PROFILE, rate_approach=(0.0, 0.0))
     assert off.rate.approach == (0.0, 0.0)  # type: ignore[attr-defined]
 
@@ -131,3 +132,22 @@ def test_bad_options_raise() -> None:
         rate(approach=ON, approach_exit=1.0)
     with pytest.raises(ValueError, match="approach_brake"):
         rate(approach=ON, approach_brake=-0.1)
+
+
+def test_hold_bleed_vents_both_couples_near_a_resting_target_only() -> None:
+    near = Q0 + np.array([units.deg(0.5), 0.0])
+    c = rate(approach=ON, hold_bleed=(0.05, 0.0))
+    o = rate(approach=ON)
+    for x in (c, o):
+        x.reset(Q0)
+    a, b = c.update(inp(0.0, near, Q0)), o.update(inp(0.0, near, Q0))
+    np.testing.assert_allclose(a[:2], b[:2] - 0.05, atol=1e-12)
+    np.testing.assert_allclose(a[2:], b[2:], atol=1e-12)
+    # a moving reference: no bleed
+    for x in (c, o):
+        x.reset(Q0)
+    qr = np.array([0.01, 0.0])
+    a, b = c.update(inp(0.0, near, Q0, qd_ref=qr)), o.update(inp(0.0, near, Q0, qd_ref=qr))
+    np.testing.assert_allclose(a, b, atol=1e-12)
+    with pytest.raises(ValueError, match="hold_bleed"):
+        rate(hold_bleed=(0.6, 0.0))
