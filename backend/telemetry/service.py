@@ -71,6 +71,9 @@ __all__ = [
 ]
 
 CHUNK_MAX = 2048  # samples per chunk (about 4 s at 500 Hz)
+# a window of more than SUMMARY_FROM * max_points samples is plotted from the summaries: each
+# bucket gives its min and its max, so LTTB still gets at least max_points points to choose from
+SUMMARY_FROM = BUCKET // 2
 MERGE_MAX_GAP_S = 2.0  # a batch more than this after the previous chunk starts a new chunk
 
 
@@ -384,12 +387,14 @@ def query_window(
     """Samples of ``channels`` in ``[t_from, t_to]`` s, each downsampled by LTTB to at most
     ``max_points`` points (first and last kept; NaN samples skipped).
 
-    A window of more than ``BUCKET * max_points`` samples is read from the chunks' stored
+    A window of more than ``SUMMARY_FROM * max_points`` samples (``BUCKET / 2 * max_points``:
+    the buckets' extremes are at least ``max_points`` points) is read from the chunks' stored
     summaries (:mod:`backend.telemetry.summary`: every bucket's min and max with their times)
     instead of the full-rate data, then reduced by LTTB: only the chunks at the window's ends
-    (and any stored before summaries existed) are decoded. ``min``/``max`` stay exact."""
+    (and the small chunks of a running session's tail, which have no summary yet) are
+    decoded. ``min``/``max`` stay exact, and every local extreme of a bucket reaches LTTB."""
     meta = ChunkRepository(db, clinic_id).window_meta(session_id, t_from, t_to)
-    if sum(int(m[3]) for m in meta) > BUCKET * max_points:
+    if sum(int(m[3]) for m in meta) > SUMMARY_FROM * max_points:
         return _query_summaries(db, clinic_id, session_id, meta, channels, t_from, t_to,
                                 max_points)  # fmt: skip
     block = load_block(db, clinic_id, session_id, channels, t_from, t_to)

@@ -14,7 +14,13 @@ from clinical_factories import started_session
 from sqlalchemy import text
 
 from backend.telemetry.codec import CodecError, SampleBlock, decode_chunk, encode_chunk
-from backend.telemetry.service import CHUNK_MAX, load_block, query_window, store_batch
+from backend.telemetry.service import (
+    CHUNK_MAX,
+    SUMMARY_FROM,
+    load_block,
+    query_window,
+    store_batch,
+)
 from backend.telemetry.summary import (
     BUCKET,
     decode_summaries,
@@ -128,6 +134,42 @@ def test_long_window_reads_summaries_with_exact_ends_and_extremes(app: Any, clie
         short = query_window(db, cid, sid, channels=["q_elbow"], t_from=10.0, t_to=10.5,
                              max_points=1000)  # fmt: skip
         assert short.channels[0].downsampled is False and short.samples == 251
+
+
+def test_running_session_window_above_half_bucket_per_point_reads_summaries(
+    app: Any, clients: Any
+) -> None:
+    """A running session's window of more than SUMMARY_FROM * max_points samples (but under
+    BUCKET * max_points) is plotted from the summaries: still max_points points (the buckets'
+    extremes are more than that), each a real sample, exact min/max, the tail's small chunks
+    (no summary yet) included, and one-sample spikes are plotted."""
+    sid, cid = started_session(app, clients)
+    full = synthetic_session(60.0, seed=13)  # 30 000 samples: 14 full chunks + a small tail
+    full.values["q_shoulder"][12_345] = 1.9  # one-sample spikes, in a full chunk and the tail
+    full.values["q_shoulder"][29_800] = -1.9
+    with app.state.db.writer() as db:
+        for k in range(0, full.n, 250):
+            store_batch(db, sid, full.select((full.seq >= k) & (full.seq < k + 250)),
+                        clinic_id=cid)  # fmt: skip
+        db.commit()
+    max_points = 400
+    assert SUMMARY_FROM * max_points < full.n < BUCKET * max_points
+    with app.state.db.reader() as db:
+        ref = load_block(db, cid, sid, ["q_shoulder"])
+        w = query_window(db, cid, sid, channels=["q_shoulder"], max_points=max_points)
+    ch = w.channels[0]
+    v, t = ref.values["q_shoulder"], ref.t
+    assert w.samples == full.n and ch.downsampled and len(ch.t) == max_points
+    assert (ch.min, ch.max) == (
+        pytest.approx(float(v.min()), abs=1e-12),
+        pytest.approx(float(v.max()), abs=1e-12),
+    )
+    assert ch.t[0] == pytest.approx(float(t[0]), abs=1e-6)
+    assert ch.t[-1] == pytest.approx(float(t[-1]), abs=1e-6)
+    idx = np.searchsorted(t, np.asarray(ch.t) - 1e-6)
+    np.testing.assert_allclose(v[idx], ch.v, atol=1e-12)  # every point is a real sample
+    assert max(ch.v) == pytest.approx(1.9, abs=1e-5)  # the one-sample spike is plotted
+    assert min(ch.v) == pytest.approx(-1.9, abs=1e-5)
 
 
 def test_chunks_without_summary_are_decoded(app: Any, clients: Any) -> None:
