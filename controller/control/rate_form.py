@@ -18,6 +18,10 @@ A wrong valve or muscle model changes how much of an increment arrives, never ac
 the position feedback integrates whatever is missing. The pressure estimate only sets the
 flow-inversion gain (and is clipped to [0, supply]).
 
+For raw steps (the reference at rest, far away) an approach phase takes the joint's valves
+first: both couples at full duty towards the target, handed over to the feedback law ahead of
+it by the estimated closing speed (``approach``, :meth:`RateFormController._approach_phase`).
+
 The last term is a Coulomb friction / hysteresis guess (``friction`` = tau_c per joint, N m,
 default 0; ``friction_v`` = v_eps, rad/s): it follows the reference's velocity ``lead`` s ahead,
 so a reversal of the reference queues a pressure step of 2 tau_c through the same increment
@@ -212,6 +216,7 @@ class RateFormController(Controller):
         self.approach_brake = float(approach_brake)
         self.hold_bleed = (float(hold_bleed[0]), float(hold_bleed[1]))
         self._approaching = [False, False]
+        self._after_approach = [False, False]
         self._prepare_fast()
 
     # ------------------------------------------------------------------ state (views of _st)
@@ -345,6 +350,7 @@ class RateFormController(Controller):
         self.last_p_ff = np.zeros(4)
         self.last_u_fb = np.zeros(4)
         self._approaching = [False, False]
+        self._after_approach = [False, False]
 
     def _approach_phase(self, inp: ControlInput, u: FloatArray) -> None:
         """The step approach, in place on the tick's commands ``u`` (4,) (all three paths).
@@ -357,6 +363,11 @@ class RateFormController(Controller):
         (no plant model). The increments queued meanwhile (the step's feed-forward jump, the
         damping of the accelerating arm) count as delivered by the full-duty phase: the
         joint's queue is cleared at the hand-over, so they do not brake the arm a second time.
+
+        ``hold_bleed[j]`` (duty, default 0 = off): in the hold that follows an approach (the
+        reference still at rest) and within ``approach_exit`` of it, both couples of the joint
+        get that much exhaust duty on top, a slow co-contraction bleed that the position
+        feedback compensates (measured and not adopted, docs/controllers.md "Step approach").
         """
         for j in (0, 1):
             on = self.approach[j]
@@ -367,6 +378,7 @@ class RateFormController(Controller):
             still = abs(float(inp.qd_ref[j])) < 1e-3 and abs(float(inp.qdd_ref[j])) < 1e-3
             if not still:
                 self._approaching[j] = False
+                self._after_approach[j] = False
                 continue
             s = 1.0 if e > 0.0 else -1.0
             if on > 0.0 and not self._approaching[j] and abs(e) > on:
@@ -376,13 +388,14 @@ class RateFormController(Controller):
                 closing = closing if closing > 0.0 else 0.0
                 if abs(e) < self.approach_exit + self.approach_brake * closing:
                     self._approaching[j] = False
+                    self._after_approach[j] = True
                     self._s_queue[2 * j] = 0.0
                     self._s_queue[2 * j + 1] = 0.0
                 else:
                     u[2 * j] = s
                     u[2 * j + 1] = -s
                     continue
-            if bleed > 0.0 and abs(e) < self.approach_exit:
+            if bleed > 0.0 and self._after_approach[j] and abs(e) < self.approach_exit:
                 for c in (2 * j, 2 * j + 1):
                     x = u[c] - bleed
                     u[c] = x if x > -1.0 else -1.0

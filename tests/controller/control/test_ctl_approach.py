@@ -134,20 +134,29 @@ def test_bad_options_raise() -> None:
         rate(approach=ON, approach_brake=-0.1)
 
 
-def test_hold_bleed_vents_both_couples_near_a_resting_target_only() -> None:
+def test_hold_bleed_vents_both_couples_in_the_hold_after_an_approach_only() -> None:
     near = Q0 + np.array([units.deg(0.5), 0.0])
     c = rate(approach=ON, hold_bleed=(0.05, 0.0))
     o = rate(approach=ON)
     for x in (c, o):
         x.reset(Q0)
-    a, b = c.update(inp(0.0, near, Q0)), o.update(inp(0.0, near, Q0))
-    np.testing.assert_allclose(a[:2], b[:2] - 0.05, atol=1e-12)
-    np.testing.assert_allclose(a[2:], b[2:], atol=1e-12)
-    # a moving reference: no bleed
+    # no approach before: no bleed (a trajectory's start, a hold the arm is already at)
+    np.testing.assert_allclose(c.update(inp(0.0, near, Q0)), o.update(inp(0.0, near, Q0)))
+    far = Q0 + np.array([units.deg(10.0), 0.0])
     for x in (c, o):
-        x.reset(Q0)
+        x.update(inp(0.005, far, Q0))  # approach
+        x.update(inp(0.01, far, far - units.deg(0.5)))  # hand-over
+        assert x._approaching == [False, False]
+    q = far - np.array([units.deg(0.3), 0.0])
+    a, b = c.update(inp(0.015, far, q)), o.update(inp(0.015, far, q))
+    np.testing.assert_allclose(a[:2], np.maximum(b[:2] - 0.05, -1.0), atol=1e-12)
+    np.testing.assert_allclose(a[2:], b[2:], atol=1e-12)
+    # the reference moves: the hold is over, no bleed (the bled tick left the pressure
+    # observers of the two a little apart, far less than the bleed)
     qr = np.array([0.01, 0.0])
-    a, b = c.update(inp(0.0, near, Q0, qd_ref=qr)), o.update(inp(0.0, near, Q0, qd_ref=qr))
-    np.testing.assert_allclose(a, b, atol=1e-12)
+    a, b = c.update(inp(0.02, far, q, qd_ref=qr)), o.update(inp(0.02, far, q, qd_ref=qr))
+    np.testing.assert_allclose(a, b, atol=1e-3)
+    a, b = c.update(inp(0.025, far, q)), o.update(inp(0.025, far, q))
+    np.testing.assert_allclose(a, b, atol=1e-3)
     with pytest.raises(ValueError, match="hold_bleed"):
         rate(hold_bleed=(0.6, 0.0))
