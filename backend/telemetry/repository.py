@@ -57,6 +57,26 @@ _THROUGH = select(
 )
 
 
+# queries (Core, built once: a plot is polled every few seconds by every viewer); an open end
+# of the time window binds +-_FAR (times are finite)
+_FAR = 1e300
+_IN_TIME = (*_OWN, _T.c.t_end >= bindparam("t_from"), _T.c.t_start <= bindparam("t_to"))
+_IN_WINDOW = (
+    select(_T.c.seq_start, _T.c.t_start, _T.c.t_end, _T.c.n, _T.c.blob)
+    .where(*_IN_TIME)
+    .order_by(_T.c.seq_start)
+)
+_WINDOW_META = (
+    select(_T.c.id, _T.c.t_start, _T.c.t_end, _T.c.n, _T.c.summary)
+    .where(*_IN_TIME)
+    .order_by(_T.c.seq_start)
+)
+_COLUMNS_OF = {
+    name: select(_T.c.id, _T.c[name]).where(*_OWN, _T.c.id.in_(bindparam("ids", expanding=True)))
+    for name in ("blob", "summary")
+}
+
+
 class ChunkMeta(NamedTuple):
     """A chunk without its blob and summary."""
 
@@ -145,36 +165,24 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
         self, session_id: uuid.UUID, t_from: float | None, t_to: float | None
     ) -> Sequence[tuple[int, float, float, int, bytes]]:
         """(seq_start, t_start, t_end, n, blob) of the chunks intersecting the time window."""
-        stmt = select(
-            TelemetryChunk.seq_start,
-            TelemetryChunk.t_start,
-            TelemetryChunk.t_end,
-            TelemetryChunk.n,
-            TelemetryChunk.blob,
-        ).where(TelemetryChunk.clinic_id == self.clinic_id, TelemetryChunk.session_id == session_id)
-        if t_from is not None:
-            stmt = stmt.where(TelemetryChunk.t_end >= t_from)
-        if t_to is not None:
-            stmt = stmt.where(TelemetryChunk.t_start <= t_to)
-        return self.db.execute(stmt.order_by(TelemetryChunk.seq_start)).all()
+        return self.db.execute(_IN_WINDOW, self._window(session_id, t_from, t_to)).all()
+
+    def _window(
+        self, session_id: uuid.UUID, t_from: float | None, t_to: float | None
+    ) -> dict[str, Any]:
+        return {
+            "clinic": self.clinic_id,
+            "sid": session_id,
+            "t_from": -_FAR if t_from is None else t_from,
+            "t_to": _FAR if t_to is None else t_to,
+        }
 
     def window_meta(
         self, session_id: uuid.UUID, t_from: float | None, t_to: float | None
     ) -> Sequence[tuple[uuid.UUID, float, float, int, bytes | None]]:
         """(id, t_start, t_end, n, summary) of the chunks intersecting the time window, by
         seq_start (no blob; summaries are small)."""
-        stmt = select(
-            TelemetryChunk.id,
-            TelemetryChunk.t_start,
-            TelemetryChunk.t_end,
-            TelemetryChunk.n,
-            TelemetryChunk.summary,
-        ).where(TelemetryChunk.clinic_id == self.clinic_id, TelemetryChunk.session_id == session_id)
-        if t_from is not None:
-            stmt = stmt.where(TelemetryChunk.t_end >= t_from)
-        if t_to is not None:
-            stmt = stmt.where(TelemetryChunk.t_start <= t_to)
-        return self.db.execute(stmt.order_by(TelemetryChunk.seq_start)).all()
+        return self.db.execute(_WINDOW_META, self._window(session_id, t_from, t_to)).all()
 
     def columns_of(
         self, session_id: uuid.UUID, ids: Sequence[uuid.UUID], column: str
@@ -183,16 +191,12 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
         stored before summaries existed maps to None)."""
         if not ids:
             return {}
-        col = TelemetryChunk.blob if column == "blob" else TelemetryChunk.summary
+        stmt = _COLUMNS_OF["blob" if column == "blob" else "summary"]
         out: dict[uuid.UUID, bytes | None] = {}
         step = 500  # bound the IN list
         for k in range(0, len(ids), step):
-            stmt = select(TelemetryChunk.id, col).where(
-                TelemetryChunk.clinic_id == self.clinic_id,
-                TelemetryChunk.session_id == session_id,
-                TelemetryChunk.id.in_(list(ids[k : k + step])),
-            )
-            out.update({i: b for i, b in self.db.execute(stmt)})
+            params = {"clinic": self.clinic_id, "sid": session_id, "ids": list(ids[k : k + step])}
+            out.update({i: b for i, b in self.db.execute(stmt, params)})
         return out
 
     def stats(self, session_id: uuid.UUID) -> tuple[int, int, float | None, float | None, int]:
