@@ -44,7 +44,14 @@ from backend.models.clinical import TherapySession
 from backend.sessions.repository import SessionRepository
 from backend.sessions.state import TERMINAL, SessionStatus
 from backend.telemetry.channels import CHANNEL_BY_NAME
-from backend.telemetry.codec import CODEC_VERSION, SampleBlock, decode_chunk, encode_chunk
+from backend.telemetry.chunk_cache import Column, decoded_columns
+from backend.telemetry.codec import (
+    CODEC_VERSION,
+    FloatArray,
+    SampleBlock,
+    decode_chunk,
+    encode_chunk,
+)
 from backend.telemetry.lttb import lttb_indices
 from backend.telemetry.metrics import session_summary
 from backend.telemetry.repository import ChunkMeta, ChunkRepository
@@ -392,23 +399,89 @@ def query_window(
     summaries (:mod:`backend.telemetry.summary`: every bucket's min and max with their times)
     instead of the full-rate data, then reduced by LTTB: only the chunks at the window's ends
     (and the small chunks of a running session's tail, which have no summary yet) are
-    decoded. ``min``/``max`` stay exact, and every local extreme of a bucket reaches LTTB."""
+    decoded. ``min``/``max`` stay exact, and every local extreme of a bucket reaches LTTB.
+    A shorter window takes the full chunks' decoded columns from the process's bounded cache
+    (:mod:`backend.telemetry.chunk_cache`) and decodes only the others."""
     meta = ChunkRepository(db, clinic_id).window_meta(session_id, t_from, t_to)
     if sum(int(m[3]) for m in meta) > SUMMARY_FROM * max_points:
         return _query_summaries(db, clinic_id, session_id, meta, channels, t_from, t_to,
                                 max_points)  # fmt: skip
-    block = load_block(db, clinic_id, session_id, channels, t_from, t_to)
+    got = _window_columns(db, clinic_id, session_id, meta, channels, t_from, t_to)
+    if got is None:  # a chunk was compacted between the two statements: read them again
+        block = load_block(db, clinic_id, session_id, channels, t_from, t_to)
+        got = block.t, block.values
+    t, values = got
     out: list[ChannelSeries] = []
-    t = block.t
     for name in channels:
-        if name not in block.values:
+        if name not in values:
             continue
-        v = block.values[name]
+        v = values[name]
         ok = np.isfinite(v)
         tt, vv = (t, v) if bool(ok.all()) else (t[ok], v[ok])
         idx = lttb_indices(tt, vv, max_points) if tt.shape[0] > max_points else None
         out.append(_series(name, tt, vv, idx))
-    return Window(t_from, t_to, block.n, max_points, out)
+    return Window(t_from, t_to, int(t.shape[0]), max_points, out)
+
+
+def _window_columns(
+    db: Any,
+    clinic_id: uuid.UUID,
+    session_id: uuid.UUID,
+    meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]],
+    channels: Sequence[str],
+    t_from: float | None,
+    t_to: float | None,
+) -> tuple[FloatArray, dict[str, FloatArray]] | None:
+    """``t`` and the ``channels`` of the chunks ``meta`` (by seq, as :func:`load_block`) in
+    ``[t_from, t_to]``: the full chunks' columns from :data:`decoded_columns` when cached (and
+    put there when decoded), only the others' blobs read and decoded. None if a listed chunk
+    is gone (compacted by an ingest since ``meta`` was read)."""
+    names = tuple(dict.fromkeys(c for c in channels if c in CHANNEL_BY_NAME and c != "t"))
+    cols = ("t", *names)
+    found: list[list[Column] | None] = [
+        decoded_columns.get_chunk(m[0], cols) if int(m[3]) >= CHUNK_MAX else None for m in meta
+    ]
+    need = [m[0] for m, f in zip(meta, found, strict=True) if f is None]
+    blobs = ChunkRepository(db, clinic_id).columns_of(session_id, need, "blob") if need else {}
+    ts: list[FloatArray] = []
+    per: dict[str, list[FloatArray | None]] = {k: [] for k in names}
+    for m, f in zip(meta, found, strict=True):
+        if f is None:
+            blob = blobs.get(m[0])
+            if blob is None:
+                return None
+            block = decode_chunk(blob, names)
+            f = [block.t, *(block.values.get(k) for k in names)]
+            if int(m[3]) >= CHUNK_MAX:
+                decoded_columns.put_chunk(m[0], dict(zip(cols, f, strict=True)))
+        t_chunk = f[0]
+        assert t_chunk is not None
+        ts.append(t_chunk)
+        for k, col in zip(names, f[1:], strict=True):
+            per[k].append(col)
+    if not ts:
+        return np.empty(0), {}
+    t = np.concatenate(ts) if len(ts) > 1 else ts[0]
+    values: dict[str, FloatArray] = {}
+    for k in names:
+        parts = per[k]
+        if all(c is None for c in parts):
+            continue  # not stored in any chunk of the window: absent
+        filled = [
+            np.full(tc.shape[0], np.nan) if c is None else c
+            for c, tc in zip(parts, ts, strict=True)
+        ]
+        values[k] = np.concatenate(filled) if len(filled) > 1 else filled[0]
+    if t_from is not None or t_to is not None:
+        keep = np.ones(t.shape[0], dtype=bool)
+        if t_from is not None:
+            keep &= t >= t_from
+        if t_to is not None:
+            keep &= t <= t_to
+        if not bool(keep.all()):
+            t = t[keep]
+            values = {k: v[keep] for k, v in values.items()}
+    return t, values
 
 
 def _in_window(block: SampleBlock, t_from: float | None, t_to: float | None) -> SampleBlock:

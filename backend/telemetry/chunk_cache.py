@@ -1,0 +1,94 @@
+"""A small, byte-bounded LRU of decoded columns of FULL telemetry chunks, for plot queries.
+
+The console polls the telemetry window of a running session every few seconds; below the
+summary threshold (:data:`backend.telemetry.service.SUMMARY_FROM`) every poll would decode the
+same full chunks again. A full chunk (``CHUNK_MAX`` samples) is never rewritten: ingest only
+compacts small chunks, which get new ids, and a chunk id (uuid4) is never reused. So the
+decoded ``t`` and channel columns of a full chunk can be kept by ``(chunk id, channel)``; the
+small chunks of a session's tail are always decoded from the database.
+
+The cache holds at most :data:`MAX_BYTES` of array data (float64 columns of 2048 samples,
+16 KiB each: 32 MiB is the ``t`` and 4 plot channels of ~400 chunks, e.g. 20 running sessions
+of 32k samples), evicting the least recently used columns, so the server's memory stays flat.
+The arrays are read-only and shared between requests (thread-safe: one lock around the map).
+Keys are only looked up for chunk ids a clinic-scoped query has just listed, so a cached column
+is never shown to another clinic. A chunk deleted from the database simply ages out.
+"""
+
+from __future__ import annotations
+
+import threading
+import uuid
+from collections import OrderedDict
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["MAX_BYTES", "ColumnCache", "decoded_columns"]
+
+MAX_BYTES = 32 * 2**20
+_ABSENT_BYTES = 64  # bookkeeping charged for a "channel not in this chunk" entry
+
+Key = tuple[uuid.UUID, str]
+Column = npt.NDArray[np.float64] | None  # None: the chunk does not store that channel
+
+
+class ColumnCache:
+    """LRU of ``(chunk id, channel) -> column`` holding at most ``max_bytes`` of arrays."""
+
+    def __init__(self, max_bytes: int = MAX_BYTES) -> None:
+        self.max_bytes = max_bytes
+        self.bytes = 0
+        self.hits = 0
+        self.misses = 0
+        self._map: OrderedDict[Key, Column] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._map)
+
+    def get_chunk(self, chunk_id: uuid.UUID, names: tuple[str, ...]) -> list[Column] | None:
+        """The columns ``names`` of a chunk if ALL are cached (marked recently used), else
+        None."""
+        out: list[Column] = []
+        with self._lock:
+            m = self._map
+            for name in names:
+                key = (chunk_id, name)
+                if key not in m:
+                    self.misses += 1
+                    return None
+                out.append(m[key])
+            for name in names:
+                m.move_to_end((chunk_id, name))
+            self.hits += 1
+        return out
+
+    def put_chunk(self, chunk_id: uuid.UUID, columns: dict[str, Column]) -> None:
+        """Keep the decoded ``columns`` of a full chunk (a copy is not made: the arrays are
+        made read-only), evicting the least recently used ones beyond ``max_bytes``."""
+        with self._lock:
+            m = self._map
+            for name, col in columns.items():
+                key = (chunk_id, name)
+                if key in m:
+                    continue
+                if col is not None:
+                    col.flags.writeable = False
+                m[key] = col
+                self.bytes += _size(col)
+            while self.bytes > self.max_bytes and m:
+                _, old = m.popitem(last=False)
+                self.bytes -= _size(old)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._map.clear()
+            self.bytes = 0
+
+
+def _size(col: Column) -> int:
+    return _ABSENT_BYTES if col is None else int(col.nbytes)
+
+
+decoded_columns = ColumnCache()  # the process's cache (one per server process)

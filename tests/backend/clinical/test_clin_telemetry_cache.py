@@ -1,0 +1,84 @@
+"""The byte-bounded LRU of decoded full-chunk columns (backend.telemetry.chunk_cache) and the
+full-rate window path that uses it: bounded memory, same answers cached or not, small chunks
+(compacted later) never cached, and a chunk missing channels."""
+
+from __future__ import annotations
+
+import uuid
+from typing import Any
+
+import numpy as np
+from clinical_factories import started_session
+
+from backend.telemetry.chunk_cache import ColumnCache, decoded_columns
+from backend.telemetry.service import CHUNK_MAX, load_block, query_window, store_batch
+from backend.telemetry.synthetic import synthetic_session
+
+
+def test_cache_is_bounded_in_bytes_and_evicts_least_recently_used() -> None:
+    cache = ColumnCache(max_bytes=5 * 8 * 100)  # five 100-sample columns
+    ids = [uuid.uuid4() for _ in range(4)]
+    for i in ids[:2]:
+        cache.put_chunk(i, {"t": np.zeros(100), "q_elbow": np.ones(100)})
+    assert cache.bytes == 4 * 800 and len(cache) == 4
+    assert cache.get_chunk(ids[0], ("t", "q_elbow")) is not None  # ids[0] now most recent
+    cache.put_chunk(ids[2], {"t": np.zeros(100), "q_elbow": np.ones(100), "q_shoulder": None})
+    assert cache.bytes <= cache.max_bytes
+    assert cache.get_chunk(ids[1], ("t",)) is None  # the least recently used went first
+    got = cache.get_chunk(ids[2], ("t", "q_shoulder"))
+    assert got is not None and got[1] is None  # "not stored in that chunk" is remembered
+    assert cache.get_chunk(ids[2], ("t", "p_sh_flex")) is None  # all columns or nothing
+    col = cache.get_chunk(ids[0], ("q_elbow",))
+    assert col is not None and col[0] is not None and not col[0].flags.writeable
+    for k in range(50):
+        cache.put_chunk(uuid.uuid4(), {"t": np.zeros(100 + k)})
+        assert cache.bytes <= cache.max_bytes
+
+
+def _store(app: Any, sid: uuid.UUID, cid: uuid.UUID, block: Any, batch: int) -> None:
+    with app.state.db.writer() as db:
+        pos = np.arange(block.n)
+        for k in range(0, block.n, batch):
+            part = block.select((pos >= k) & (pos < k + batch))
+            store_batch(db, sid, part, clinic_id=cid)
+        db.commit()
+
+
+def _reference(app: Any, cid: uuid.UUID, sid: uuid.UUID, names: list[str], **window: Any) -> Any:
+    """The window computed from load_block (the uncached path)."""
+    with app.state.db.reader() as db:
+        return load_block(db, cid, sid, names, window.get("t_from"), window.get("t_to"))
+
+
+def test_cached_window_equals_the_decoded_one_while_the_session_grows(
+    app: Any, clients: Any
+) -> None:
+    sid, cid = started_session(app, clients)
+    full = synthetic_session(24.0, seed=21)  # 12 000 samples
+    full.values["p_sh_flex"][: CHUNK_MAX + 100] = np.nan  # not measured in the first chunk
+    names = ["q_elbow", "p_sh_flex", "q_shoulder"]
+    decoded_columns.clear()
+    stored = 0
+    for upto, window in ((5000, {}), (9000, {"t_from": 3.3, "t_to": 15.0}), (12000, {})):
+        _store(app, sid, cid, full.select((full.seq >= stored) & (full.seq < upto)), 250)
+        stored = upto
+        for _ in range(2):  # the second call reads the full chunks from the cache
+            with app.state.db.reader() as db:
+                w = query_window(db, cid, sid, channels=names, max_points=20_000, **window)
+            ref = _reference(app, cid, sid, names, **window)
+            assert w.samples == ref.n == (upto if not window else w.samples)
+            for ch in w.channels:
+                v = ref.values[ch.name]
+                ok = np.isfinite(v)
+                assert ch.downsampled is False
+                np.testing.assert_array_equal(np.asarray(ch.v), v[ok])
+                np.testing.assert_allclose(np.asarray(ch.t), ref.t[ok], atol=1e-6)
+    assert decoded_columns.hits > 0
+    # only full chunks are cached (small ones are compacted into new chunks later)
+    with app.state.db.reader() as db:
+        from backend.telemetry.repository import ChunkRepository
+
+        meta = ChunkRepository(db, cid).window_meta(sid, None, None)
+    small = [m[0] for m in meta if int(m[3]) < CHUNK_MAX]
+    assert small and all(decoded_columns.get_chunk(i, ("t",)) is None for i in small)
+    decoded_columns.clear()
