@@ -159,6 +159,7 @@ class RateFormController(Controller):
         approach: tuple[float, float] = (0.0, 0.0),
         approach_exit: float = math.radians(1.0),
         approach_brake: float = 0.15,
+        approach_decel: float = 0.0,
         hold_bleed: tuple[float, float] = (0.0, 0.0),
         kernel: bool = True,
     ) -> None:
@@ -175,6 +176,7 @@ class RateFormController(Controller):
         for name, v, lo, hi in (
             ("approach_exit", approach_exit, 0.0, 0.5),
             ("approach_brake", approach_brake, 0.0, 2.0),
+            ("approach_decel", approach_decel, 0.0, 1e3),
             ("lead", lead, 0.0, 2.0),
             ("t_q", t_q, 1e-3, 2.0),
             ("min_duty", min_duty, 0.0, 0.5),
@@ -214,6 +216,7 @@ class RateFormController(Controller):
         self.approach = (float(approach[0]), float(approach[1]))
         self.approach_exit = float(approach_exit)
         self.approach_brake = float(approach_brake)
+        self.approach_decel = float(approach_decel)
         self.hold_bleed = (float(hold_bleed[0]), float(hold_bleed[1]))
         self._approaching = [False, False]
         self._after_approach = [False, False]
@@ -386,7 +389,10 @@ class RateFormController(Controller):
             if self._approaching[j]:
                 closing = s * float(inp.qd[j])
                 closing = closing if closing > 0.0 else 0.0
-                if abs(e) < self.approach_exit + self.approach_brake * closing:
+                ahead = self.approach_exit + self.approach_brake * closing
+                if self.approach_decel > 0.0:
+                    ahead += closing * closing / (2.0 * self.approach_decel)
+                if abs(e) < ahead:
                     self._approaching[j] = False
                     self._after_approach[j] = True
                     self._s_queue[2 * j] = 0.0

@@ -92,9 +92,10 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         # rate_approach (rad, shoulder, elbow; 0 = off), both couples of the joint at full duty
         # until |e| < rate_approach_exit + rate_approach_brake x (speed towards the target),
         # then the fuzzy law (docs/controllers.md "Step approach")
-        "rate_approach": (math.radians(5.0), math.radians(5.0)),
+        "rate_approach": (math.radians(20.0), math.radians(20.0)),
         "rate_approach_exit": math.radians(1.0),
         "rate_approach_brake": 0.15,
+        "rate_approach_decel": 0.0,
         # hold bleed (shoulder, elbow): duty taken off both couples of a joint while the
         # reference rests and |e| < rate_approach_exit (0 = off)
         "rate_hold_bleed": (0.0, 0.0),
@@ -184,6 +185,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "rate_approach",
         "rate_approach_exit",
         "rate_approach_brake",
+        "rate_approach_decel",
         "rate_hold_bleed",
     )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
@@ -224,6 +226,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         approach=_pair(p["rate_approach"]),
         approach_exit=float(p["rate_approach_exit"]),
         approach_brake=float(p["rate_approach_brake"]),
+        approach_decel=float(p["rate_approach_decel"]),
         hold_bleed=_pair(p["rate_hold_bleed"]),
         **rate_opts,
     )

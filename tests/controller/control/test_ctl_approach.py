@@ -63,6 +63,20 @@ def test_full_duty_towards_a_resting_reference_then_hand_over() -> None:
     assert -1.0 < u[0] < 1.0 or -1.0 < u[1] < 1.0
 
 
+def test_approach_decel_hands_over_earlier_at_speed() -> None:
+    down = Q0 - np.array([units.deg(30.0), 0.0])
+    q = down + np.array([units.deg(6.0), 0.0])  # 6 deg short at 20 deg/s
+    qd = np.array([units.deg(-20.0), 0.0])
+    plain = rate(approach=ON)
+    decel = rate(approach=ON, approach_decel=units.deg(60.0))  # + 20^2 / 120 = 3.3 deg
+    for c in (plain, decel):
+        c.reset(Q0)
+        c.update(inp(0.0, down, Q0))
+        c.update(inp(0.005, down, q, qd))
+    assert plain._approaching == [True, False]
+    assert decel._approaching == [False, False]
+
+
 def test_the_up_step_and_the_elbow_mirror() -> None:
     c = rate(approach=(units.deg(5.0), units.deg(5.0)))
     c.reset(Q0)
@@ -119,7 +133,7 @@ def test_fuzzy_pd_default_has_the_approach_on_both_joints() -> None:
     c = make_controller("fuzzy-pd", ROBOT, PROFILE)
     r = c.rate  # type: ignore[attr-defined]
     assert isinstance(r, RateFormController)
-    assert r.approach == pytest.approx((units.deg(5.0), units.deg(5.0)))
+    assert r.approach == pytest.approx((units.deg(20.0), units.deg(20.0)))
     assert r.hold_bleed == (0.0, 0.0)
     off = make_controller("fuzzy-pd", ROBOT, PROFILE, rate_approach=(0.0, 0.0))
     assert off.rate.approach == (0.0, 0.0)  # type: ignore[attr-defined]
@@ -132,6 +146,8 @@ def test_bad_options_raise() -> None:
         rate(approach=ON, approach_exit=1.0)
     with pytest.raises(ValueError, match="approach_brake"):
         rate(approach=ON, approach_brake=-0.1)
+    with pytest.raises(ValueError, match="approach_decel"):
+        rate(approach=ON, approach_decel=float("nan"))
 
 
 def test_hold_bleed_vents_both_couples_in_the_hold_after_an_approach_only() -> None:
