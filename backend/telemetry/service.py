@@ -404,8 +404,15 @@ def query_window(
     (:mod:`backend.telemetry.chunk_cache`) and decodes only the others."""
     meta = ChunkRepository(db, clinic_id).window_meta(session_id, t_from, t_to)
     if sum(int(m[3]) for m in meta) > SUMMARY_FROM * max_points:
-        return _query_summaries(db, clinic_id, session_id, meta, channels, t_from, t_to,
-                                max_points)  # fmt: skip
+        w = _query_summaries(db, clinic_id, session_id, meta, channels, t_from, t_to,
+                             max_points)  # fmt: skip
+        if w is not None:
+            return w
+        meta = ChunkRepository(db, clinic_id).window_meta(session_id, t_from, t_to)
+        w = _query_summaries(db, clinic_id, session_id, meta, channels, t_from, t_to,
+                             max_points)  # fmt: skip
+        if w is not None:  # else: compacted again under us; the full-rate path below
+            return w
     got = _window_columns(db, clinic_id, session_id, meta, channels, t_from, t_to)
     if got is None:  # a chunk was compacted between the two statements: read them again
         block = load_block(db, clinic_id, session_id, channels, t_from, t_to)
@@ -423,6 +430,74 @@ def query_window(
     return Window(t_from, t_to, int(t.shape[0]), max_points, out)
 
 
+def _names(channels: Sequence[str]) -> tuple[str, ...]:
+    """The known data channels of ``channels``, once each, in the order given."""
+    return tuple(dict.fromkeys(c for c in channels if c in CHANNEL_BY_NAME and c != "t"))
+
+
+def _chunk_columns(
+    db: Any,
+    clinic_id: uuid.UUID,
+    session_id: uuid.UUID,
+    meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]],
+    names: tuple[str, ...],
+) -> list[list[Column]] | None:
+    """Per chunk of ``meta``: [t, *names] decoded (None: a channel the chunk lacks); full
+    chunks from :data:`decoded_columns` when cached (put there when decoded), only the other
+    chunks' blobs read. None if a listed chunk is gone (compacted since ``meta`` was read)."""
+    cols = ("t", *names)
+    found: list[list[Column] | None] = [
+        decoded_columns.get_chunk(m[0], cols) if int(m[3]) >= CHUNK_MAX else None for m in meta
+    ]
+    need = [m[0] for m, f in zip(meta, found, strict=True) if f is None]
+    blobs = ChunkRepository(db, clinic_id).columns_of(session_id, need, "blob") if need else {}
+    out: list[list[Column]] = []
+    for m, f in zip(meta, found, strict=True):
+        if f is None:
+            blob = blobs.get(m[0])
+            if blob is None:
+                return None
+            block = decode_chunk(blob, names)
+            f = [block.t, *(block.values.get(k) for k in names)]
+            if int(m[3]) >= CHUNK_MAX:
+                decoded_columns.put_chunk(m[0], dict(zip(cols, f, strict=True)))
+        out.append(f)
+    return out
+
+
+def _stored_summaries(
+    meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]], names: list[str]
+) -> list[ChunkSummary]:
+    """The stored summaries (``names`` only) of full chunks ``meta``, decoded per channel into
+    :data:`decoded_columns` (keys ``"summary:" + name``; a few hundred bytes each)."""
+    keys = tuple(_SUMMARY_KEY + k for k in names)
+    cached = [decoded_columns.get_chunk(m[0], keys) for m in meta]
+    missing = [m for m, c in zip(meta, cached, strict=True) if c is None]
+    fresh = iter(decode_summaries([m[4] for m in missing], names))  # type: ignore[misc]
+    out: list[ChunkSummary] = []
+    for m, c in zip(meta, cached, strict=True):
+        if c is None:
+            summary = next(fresh)
+            cols: dict[str, Column] = {
+                _SUMMARY_KEY + k: (
+                    np.array(summary.channel(k), dtype=np.int64) if k in summary.names else None
+                )
+                for k in names
+            }
+            decoded_columns.put_chunk(m[0], cols)
+            out.append(summary)
+            continue
+        present = [(k, r) for k, r in zip(names, c, strict=True) if r is not None]
+        rows = (
+            np.concatenate([r for _, r in present]) if present else np.empty((0, 0), dtype=np.int64)
+        )
+        out.append(ChunkSummary(tuple(k for k, _ in present), rows))
+    return out
+
+
+_SUMMARY_KEY = "summary:"
+
+
 def _window_columns(
     db: Any,
     clinic_id: uuid.UUID,
@@ -436,24 +511,13 @@ def _window_columns(
     ``[t_from, t_to]``: the full chunks' columns from :data:`decoded_columns` when cached (and
     put there when decoded), only the others' blobs read and decoded. None if a listed chunk
     is gone (compacted by an ingest since ``meta`` was read)."""
-    names = tuple(dict.fromkeys(c for c in channels if c in CHANNEL_BY_NAME and c != "t"))
-    cols = ("t", *names)
-    found: list[list[Column] | None] = [
-        decoded_columns.get_chunk(m[0], cols) if int(m[3]) >= CHUNK_MAX else None for m in meta
-    ]
-    need = [m[0] for m, f in zip(meta, found, strict=True) if f is None]
-    blobs = ChunkRepository(db, clinic_id).columns_of(session_id, need, "blob") if need else {}
+    names = _names(channels)
+    got = _chunk_columns(db, clinic_id, session_id, meta, names)
+    if got is None:
+        return None
     ts: list[FloatArray] = []
     per: dict[str, list[FloatArray | None]] = {k: [] for k in names}
-    for m, f in zip(meta, found, strict=True):
-        if f is None:
-            blob = blobs.get(m[0])
-            if blob is None:
-                return None
-            block = decode_chunk(blob, names)
-            f = [block.t, *(block.values.get(k) for k in names)]
-            if int(m[3]) >= CHUNK_MAX:
-                decoded_columns.put_chunk(m[0], dict(zip(cols, f, strict=True)))
+    for f in got:
         t_chunk = f[0]
         assert t_chunk is not None
         ts.append(t_chunk)
@@ -517,10 +581,11 @@ def _query_summaries(
     t_from: float | None,
     t_to: float | None,
     max_points: int,
-) -> Window:
-    """:func:`query_window` from the chunks' summaries (see there)."""
-    repo = ChunkRepository(db, clinic_id)
-    names = [c for c in channels if c in CHANNEL_BY_NAME]
+) -> Window | None:
+    """:func:`query_window` from the chunks' summaries (see there); None if a chunk is gone
+    (compacted since ``meta`` was read). Consecutive decoded chunks (a running session's tail
+    of small chunks) are summarised together."""
+    names = list(_names(channels))
     ids = [m[0] for m in meta]
     partial = {
         m[0]
@@ -528,27 +593,45 @@ def _query_summaries(
         if (t_from is not None and m[1] < t_from) or (t_to is not None and m[2] > t_to)
     }
     partial |= {ids[0], ids[-1]}  # the window's first and last samples are kept exactly
-    decode_ids = [m[0] for m in meta if m[0] in partial or m[4] is None]
-    blobs = repo.columns_of(session_id, decode_ids, "blob")
-    stored = decode_summaries([m[4] for m in meta if m[0] not in blobs and m[4] is not None], names)
+    dec_meta = [m for m in meta if m[0] in partial or m[4] is None]
+    got = _chunk_columns(db, clinic_id, session_id, dec_meta, tuple(names))
+    if got is None:
+        return None
+    decoded = {m[0]: f for m, f in zip(dec_meta, got, strict=True)}
+    stored = _stored_summaries([m for m in meta if m[0] not in decoded], names)
     parts: list[ChunkSummary] = []
     ends: list[SampleBlock | None] = []  # the decoded block of a part (None: stored summary)
     samples = 0
     k = 0
+    run: list[SampleBlock] = []  # consecutive decoded chunks, summarised together
+
+    def flush() -> None:
+        if run:
+            block = SampleBlock.concat(_aligned(run)) if len(run) > 1 else run[0]
+            parts.append(summarise_block(block).select(names))
+            ends.append(block)
+            run.clear()
+
     for m in meta:
-        blob = blobs.get(m[0])
-        if blob is None:
+        f = decoded.get(m[0])
+        if f is None:
+            flush()
             parts.append(stored[k])
             k += 1
             ends.append(None)
             samples += int(m[3])
             continue
-        block = _in_window(decode_chunk(blob, names), t_from, t_to)
+        t_chunk = f[0]
+        assert t_chunk is not None
+        values = {c: v for c, v in zip(names, f[1:], strict=True) if v is not None}
+        block = _in_window(
+            SampleBlock(np.zeros(t_chunk.shape[0], np.int64), t_chunk, values), t_from, t_to
+        )
         if block.n == 0:
             continue
         samples += block.n
-        parts.append(summarise_block(block).select(names))
-        ends.append(block)
+        run.append(block)
+    flush()
     first: dict[str, _Point] = {}
     last: dict[str, _Point] = {}
     if ends and ends[0] is not None and ends[-1] is not None:
