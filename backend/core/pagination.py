@@ -71,27 +71,49 @@ async def _page_params(
 Pagination = Annotated[PageParams, Depends(_page_params)]
 """``limit``/``offset`` query parameters as a :class:`PageParams`."""
 
+Limit = Annotated[int, Field(ge=1, le=MAX_LIMIT, description=f"Page size (max {MAX_LIMIT})")]
+Offset = Annotated[int, Field(ge=0, le=MAX_OFFSET, description="Items to skip")]
+"""``limit`` / ``offset`` as fields of a :class:`backend.core.query.QueryModel` (the same
+constraints as :data:`Pagination`)."""
+
 
 @dataclass(frozen=True, slots=True)
 class SortSpec:
     field: str
     descending: bool = False
 
+    @classmethod
+    def of(cls, sort: str) -> "SortSpec":
+        """``"-name"`` -> ``SortSpec("name", descending=True)``."""
+        return cls(field=sort.lstrip("-"), descending=sort.startswith("-"))
+
+
+def _sort_rule(allowed: Sequence[str], default: str) -> tuple[str, str]:
+    """The pattern and the description of a ``sort`` parameter over ``allowed``."""
+    if default.lstrip("-") not in allowed:
+        raise ValueError(f"default sort {default!r} not in allowed {list(allowed)}")
+    pattern = "^-?(" + "|".join(re.escape(a) for a in allowed) + ")$"
+    return pattern, "Sort field, '-' prefix for descending; one of: " + ", ".join(allowed)
+
 
 def sort_param(allowed: Sequence[str], default: str) -> Any:
     """An ``Annotated[SortSpec, Depends(...)]`` for a ``sort`` query parameter accepting one of
     ``allowed`` (``-name`` = descending); anything else is a 422 naming ``query.sort``."""
-    if default.lstrip("-") not in allowed:
-        raise ValueError(f"default sort {default!r} not in allowed {list(allowed)}")
-    pattern = "^-?(" + "|".join(re.escape(a) for a in allowed) + ")$"
-    desc = "Sort field, '-' prefix for descending; one of: " + ", ".join(allowed)
+    pattern, desc = _sort_rule(allowed, default)
 
     async def _sort(
         sort: Annotated[str, Query(pattern=pattern, description=desc)] = default,
     ) -> SortSpec:
-        return SortSpec(field=sort.lstrip("-"), descending=sort.startswith("-"))
+        return SortSpec.of(sort)
 
     return Annotated[SortSpec, Depends(_sort)]
+
+
+def sort_field(allowed: Sequence[str], default: str) -> Any:
+    """The ``sort`` field of a :class:`backend.core.query.QueryModel`: the constraint of
+    :func:`sort_param` (give the model field the default; read it with :meth:`SortSpec.of`)."""
+    pattern, desc = _sort_rule(allowed, default)
+    return Annotated[str, Field(pattern=pattern, description=desc)]
 
 
 def apply_sort(

@@ -9,13 +9,22 @@ import uuid
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Query, Request, Response, status
-from pydantic import TypeAdapter
+from fastapi import APIRouter, Depends, Request, Response, status
+from pydantic import Field, TypeAdapter
 from sqlalchemy import Connection
 
 from backend.core.deps import DbSession, require_scope
 from backend.core.errors import problem_responses
-from backend.core.pagination import Page, PageParams, Pagination, sort_param
+from backend.core.pagination import (
+    DEFAULT_LIMIT,
+    Limit,
+    Offset,
+    Page,
+    PageParams,
+    SortSpec,
+    sort_field,
+)
+from backend.core.query import QueryModel, parse_query, query_openapi
 from backend.core.readpath import ReadScope, read_access
 from backend.core.security import Principal
 from backend.patients import service
@@ -29,35 +38,49 @@ router = APIRouter(
 Reader = Annotated[Principal, Depends(require_scope("read:patients"))]
 ReadPatients = Annotated[ReadScope, Depends(read_access("read:patients"))]
 Writer = Annotated[Principal, Depends(require_scope("write:patients"))]
-PatientSort = sort_param(
+PatientSortField = sort_field(
     ["name", "given_name", "identifier", "birth_date", "created_at", "updated_at"],
     default="name",
 )
 
 
-@router.get("", response_model=Page[PatientRead], summary="List patients")
+class PatientListQuery(QueryModel):
+    """The query parameters of ``GET /patients`` (one validation: :mod:`backend.core.query`)."""
+
+    q: Annotated[
+        str | None, Field(max_length=100, description="Search in identifier, given and family name")
+    ] = None
+    identifier: Annotated[str | None, Field(max_length=64, description="Exact MRN")] = None
+    affected_side: Literal["left", "right", "both"] | None = None
+    sex: Literal["female", "male", "other", "unknown"] | None = None
+    consent_given: bool | None = None
+    include_archived: Annotated[bool, Field(description="Also list archived patients")] = False
+    limit: Limit = DEFAULT_LIMIT
+    offset: Offset = 0
+    sort: PatientSortField = "name"
+
+
+@router.get(
+    "",
+    response_model=Page[PatientRead],
+    summary="List patients",
+    openapi_extra=query_openapi(PatientListQuery),
+)
 async def list_patients(
     reader: ReadPatients,
-    page: Pagination,
-    sort: PatientSort,
-    q: Annotated[
-        str | None,
-        Query(max_length=100, description="Search in identifier, given and family name"),
-    ] = None,
-    identifier: Annotated[str | None, Query(max_length=64, description="Exact MRN")] = None,
-    affected_side: Literal["left", "right", "both"] | None = None,
-    sex: Literal["female", "male", "other", "unknown"] | None = None,
-    consent_given: bool | None = None,
-    include_archived: Annotated[bool, Query(description="Also list archived patients")] = False,
+    query: Annotated[PatientListQuery, Depends(parse_query(PatientListQuery))],
 ) -> Response:
     # the read path (backend.core.readpath): Core rows -> Page[PatientRead] JSON in one worker
     # thread hop; the same rows, body and audit entry as service.list_patients + Page.build
     clinic_id = reader.principal.clinic_id
+    page = PageParams(limit=query.limit, offset=query.offset)
+    sort = SortSpec.of(query.sort)
 
     def run(conn: Connection) -> bytes:
         rows, total = PatientRepository.page_rows(
-            conn, clinic_id, page, sort, q=q, identifier=identifier, affected_side=affected_side,
-            sex=sex, consent_given=consent_given, include_archived=include_archived,
+            conn, clinic_id, page, sort, q=query.q, identifier=query.identifier,
+            affected_side=query.affected_side, sex=query.sex, consent_given=query.consent_given,
+            include_archived=query.include_archived,
         )  # fmt: skip
         ids = [str(r.id) for r in rows]
         reader.audit(

@@ -228,6 +228,18 @@ class ConsentRead(ReadSchema):
     scope: str
 
 
+class _Attributes:
+    """An ORM object read by key (``obj["name"]``), like a Core row's ``_mapping``."""
+
+    __slots__ = ("obj",)
+
+    def __init__(self, obj: object) -> None:
+        self.obj = obj
+
+    def __getitem__(self, name: str) -> Any:
+        return getattr(self.obj, name)
+
+
 class PatientRead(ReadSchema):
     id: uuid.UUID
     identifier: str
@@ -251,31 +263,39 @@ class PatientRead(ReadSchema):
     @model_validator(mode="before")
     @classmethod
     def _from_table(cls, data: Any) -> Any:
-        if not isinstance(data, Patient | Row):  # an ORM object or a Core row of the table
+        p: Any  # an ORM object or a Core row of the table, read by key
+        if isinstance(data, Row):
+            p = data._mapping  # by key: a fifth of the CPU of a Row's attribute lookups
+        elif isinstance(data, Patient):
+            p = _Attributes(data)
+        else:
             return data
-        p = data
         return {
-            "id": p.id,
-            "identifier": p.identifier,
-            "given_name": p.given_name,
-            "family_name": p.family_name,
-            "birth_date": p.birth_date,
-            "sex": p.sex,
-            "affected_side": p.affected_side,
-            "diagnosis": p.diagnosis,
-            "body_mass_kg": p.body_mass,
-            "upper_arm_length_mm": round(units.to_mm(p.upper_arm_length), 6),
-            "forearm_length_mm": round(units.to_mm(p.forearm_length), 6),
+            "id": p["id"],
+            "identifier": p["identifier"],
+            "given_name": p["given_name"],
+            "family_name": p["family_name"],
+            "birth_date": p["birth_date"],
+            "sex": p["sex"],
+            "affected_side": p["affected_side"],
+            "diagnosis": p["diagnosis"],
+            "body_mass_kg": p["body_mass"],
+            "upper_arm_length_mm": round(units.to_mm(p["upper_arm_length"]), 6),
+            "forearm_length_mm": round(units.to_mm(p["forearm_length"]), 6),
             "rom": {
-                "shoulder_min_deg": round(units.to_deg(p.shoulder_min), 6),
-                "shoulder_max_deg": round(units.to_deg(p.shoulder_max), 6),
-                "elbow_min_deg": round(units.to_deg(p.elbow_min), 6),
-                "elbow_max_deg": round(units.to_deg(p.elbow_max), 6),
+                "shoulder_min_deg": round(units.to_deg(p["shoulder_min"]), 6),
+                "shoulder_max_deg": round(units.to_deg(p["shoulder_max"]), 6),
+                "elbow_min_deg": round(units.to_deg(p["elbow_min"]), 6),
+                "elbow_max_deg": round(units.to_deg(p["elbow_max"]), 6),
             },
-            "max_ee_speed_mm_s": round(units.to_mm(p.max_ee_speed), 6),
-            "consent": {"given": p.consent_given, "date": p.consent_date, "scope": p.consent_scope},
-            "notes": p.notes,
-            "created_at": p.created_at,
-            "updated_at": p.updated_at,
-            "archived_at": p.archived_at,
+            "max_ee_speed_mm_s": round(units.to_mm(p["max_ee_speed"]), 6),
+            "consent": {
+                "given": p["consent_given"],
+                "date": p["consent_date"],
+                "scope": p["consent_scope"],
+            },
+            "notes": p["notes"],
+            "created_at": p["created_at"],
+            "updated_at": p["updated_at"],
+            "archived_at": p["archived_at"],
         }
