@@ -1,4 +1,6 @@
-"""A small, byte-bounded LRU of decoded columns of FULL telemetry chunks, for plot queries.
+"""Small, byte-bounded LRUs of telemetry columns: decoded FULL chunks for plot queries
+(:data:`decoded_columns`), and the samples of the small chunks ingest wrote lately, for their
+compaction (:data:`recent_small`).
 
 The console polls the telemetry window of a running session every few seconds; below the
 summary threshold (:data:`backend.telemetry.service.SUMMARY_FROM`) every poll would decode the
@@ -10,6 +12,12 @@ small chunks of a session's tail are always decoded from the database.
 The cache holds at most :data:`MAX_BYTES` of array data (float64 columns of 2048 samples,
 16 KiB each: 32 MiB is the ``t`` and 4 plot channels of ~400 chunks, e.g. 20 running sessions
 of 32k samples), evicting the least recently used columns, so the server's memory stays flat.
+:data:`recent_small` (at most :data:`RECENT_MAX_BYTES`, ~16 robots' tails of 2047 samples of
+21 columns need 7 MiB) holds each small chunk's samples as encoded; compaction takes them from
+there instead of decoding the blobs (a miss, e.g. a chunk written by another server process or
+before a restart, decodes the blob as before), and forgets the chunks it compacted. A chunk
+whose transaction rolled back is never looked up (lookups are for ids the database listed).
+
 The arrays are read-only and shared between requests (thread-safe: one lock around the map).
 Keys are only looked up for chunk ids a clinic-scoped query has just listed, so a cached column
 is never shown to another clinic. A chunk deleted from the database simply ages out.
@@ -24,9 +32,10 @@ from collections import OrderedDict
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["MAX_BYTES", "ColumnCache", "decoded_columns"]
+__all__ = ["MAX_BYTES", "RECENT_MAX_BYTES", "ColumnCache", "decoded_columns", "recent_small"]
 
 MAX_BYTES = 32 * 2**20
+RECENT_MAX_BYTES = 16 * 2**20
 _ABSENT_BYTES = 64  # bookkeeping charged for a "channel not in this chunk" entry
 
 Key = tuple[uuid.UUID, str]
@@ -81,6 +90,14 @@ class ColumnCache:
                 _, old = m.popitem(last=False)
                 self.bytes -= _size(old)
 
+    def discard(self, chunk_id: uuid.UUID, names: tuple[str, ...]) -> None:
+        """Forget the columns ``names`` of a chunk (if cached)."""
+        with self._lock:
+            for name in names:
+                col = self._map.pop((chunk_id, name), False)
+                if col is not False:
+                    self.bytes -= _size(col)  # type: ignore[arg-type]
+
     def clear(self) -> None:
         with self._lock:
             self._map.clear()
@@ -92,3 +109,7 @@ def _size(col: Column) -> int:
 
 
 decoded_columns = ColumnCache()  # the process's cache (one per server process)
+# the samples of the small chunks this process wrote lately, by chunk id (columns "seq", "t" and
+# the stored channels, as given to the encoder: quantising them again gives the stored integers),
+# so that compaction does not decode them again (see backend.telemetry.service.store_batch)
+recent_small = ColumnCache(RECENT_MAX_BYTES)

@@ -126,10 +126,11 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
         return [ChunkMeta(*r) for r in self.db.execute(_NEAR, params)]
 
     def insert(self, session_id: uuid.UUID, rows: Sequence[Mapping[str, Any]]) -> None:
-        """Insert chunks (``rows``: the columns but ``id``, ``clinic_id``, ``session_id``)."""
+        """Insert chunks (``rows``: the columns but ``clinic_id``, ``session_id``; a new ``id``
+        unless given)."""
         if rows:
             ids = {"clinic_id": self.clinic_id, "session_id": session_id}
-            self.db.execute(_INSERT, [{**r, **ids, "id": uuid.uuid4()} for r in rows])
+            self.db.execute(_INSERT, [{"id": uuid.uuid4(), **r, **ids} for r in rows])
 
     def delete_ids(self, session_id: uuid.UUID, ids: Sequence[uuid.UUID]) -> None:
         if ids:

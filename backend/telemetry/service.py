@@ -43,8 +43,8 @@ from backend.core.errors import ConflictError, NotFoundError
 from backend.models.clinical import TherapySession
 from backend.sessions.repository import SessionRepository
 from backend.sessions.state import TERMINAL, SessionStatus
-from backend.telemetry.channels import CHANNEL_BY_NAME
-from backend.telemetry.chunk_cache import Column, decoded_columns
+from backend.telemetry.channels import CHANNEL_BY_ID, CHANNEL_BY_NAME
+from backend.telemetry.chunk_cache import Column, decoded_columns, recent_small
 from backend.telemetry.codec import (
     CODEC_VERSION,
     FloatArray,
@@ -150,7 +150,15 @@ def _row(block: SampleBlock, *, summary: bool) -> dict[str, Any]:
     decodes only its channels; a small one, compacted soon, one frame for all (one
     compressor call)."""
     block = _present(block)
+    chunk_id = uuid.uuid4()
+    if not summary:  # a small chunk: compacted soon, from these samples (see recent_small)
+        recent_small.put_chunk(
+            chunk_id,
+            {"seq": block.seq.copy(), "t": block.t.copy()}
+            | {k: v.copy() for k, v in block.values.items()},
+        )
     return {
+        "id": chunk_id,
         "seq_start": int(block.seq[0]),
         "seq_end": int(block.seq[-1]),
         "t_start": float(block.t.min()),
@@ -169,10 +177,33 @@ def _slice(block: SampleBlock, a: int, b: int) -> SampleBlock:
     return SampleBlock(block.seq[a:b], block.t[a:b], {k: v[a:b] for k, v in block.values.items()})
 
 
+def _columns_of_mask(mask: int) -> tuple[str, ...]:
+    """``("seq", "t", *data channels)`` of a chunk's channel bit mask."""
+    return ("seq", "t", *(c.name for i, c in CHANNEL_BY_ID.items() if i > 1 and mask >> i & 1))
+
+
+def _recent(chunk: ChunkMeta) -> SampleBlock | None:
+    """A small chunk's samples from :data:`recent_small` (None if not there)."""
+    names = _columns_of_mask(chunk.channels)
+    got = recent_small.get_chunk(chunk.id, names)
+    if got is None:
+        return None
+    seq, t, *values = got
+    assert seq is not None and t is not None
+    return SampleBlock(
+        seq, t, {k: v for k, v in zip(names[2:], values, strict=True) if v is not None}
+    )
+
+
 def _block_of(it: _Item, blobs: dict[uuid.UUID, bytes | None]) -> SampleBlock:
-    """The samples of a run item: the batch's part, or a stored chunk decoded."""
+    """The samples of a run item: the batch's part, a small chunk this process wrote lately,
+    or a stored chunk decoded."""
     if it.block is not None:
         return it.block
+    if it.chunk is not None:
+        got = _recent(it.chunk)
+        if got is not None:
+            return got
     blob = blobs.get(it.chunk.id) if it.chunk is not None else None
     if blob is None:  # deleted under us: the session row lock makes this impossible
         raise RuntimeError("a telemetry chunk vanished during ingest")
@@ -280,8 +311,11 @@ def store_batch(
                 continue
             # the run reached CHUNK_MAX: compact it into full chunks (one decode per sample)
             old = [it.chunk for it in run if it.chunk is not None]
-            blobs = repo.columns_of(session_id, [c.id for c in old], "blob")
+            need = [c.id for c in old if recent_small.get_chunk(c.id, ("seq",)) is None]
+            blobs = repo.columns_of(session_id, need, "blob") if need else {}
             blocks = [_block_of(it, blobs) for it in run]
+            for c in old:
+                recent_small.discard(c.id, _columns_of_mask(c.channels))
             whole = SampleBlock.concat(_aligned(blocks)) if len(blocks) > 1 else blocks[0]
             for k in range(0, whole.n, CHUNK_MAX):
                 piece = _slice(whole, k, k + CHUNK_MAX)

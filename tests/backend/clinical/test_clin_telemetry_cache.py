@@ -82,3 +82,47 @@ def test_cached_window_equals_the_decoded_one_while_the_session_grows(
     small = [m[0] for m in meta if int(m[3]) < CHUNK_MAX]
     assert small and all(decoded_columns.get_chunk(i, ("t",)) is None for i in small)
     decoded_columns.clear()
+
+
+def test_compaction_from_recent_small_chunks_stores_what_decoding_them_would(
+    app: Any, clients: Any
+) -> None:
+    """Compaction takes this process's recent small chunks from recent_small instead of
+    decoding them: the full chunks are byte-identical to the ones built from decoded blobs."""
+    from sqlalchemy import text
+
+    from backend.telemetry.chunk_cache import recent_small
+
+    full = synthetic_session(12.0, seed=22)  # 6000 samples: 2 full chunks + a tail
+    full.values["p_sh_flex"][1000:1300] = np.nan  # a channel not measured in some batches
+    full.values["qd_elbow"][3000:] = np.nan
+    sessions = []
+    for use_cache in (True, False):
+        hits = recent_small.hits
+        sid, cid = started_session(app, clients)
+        sessions.append(sid)
+        pos = np.arange(full.n)
+        for k in range(0, full.n, 300):
+            if not use_cache:
+                recent_small.clear()
+            with app.state.db.writer() as db:
+                store_batch(db, sid, full.select((pos >= k) & (pos < k + 300)), clinic_id=cid)
+                db.commit()
+        assert (recent_small.hits > hits) == use_cache
+    blobs = []
+    with app.state.db.reader() as db:
+        for sid in sessions:
+            key = sid.hex if app.state.db.engine.dialect.name == "sqlite" else sid
+            rows = db.execute(
+                text("SELECT seq_start, n, blob, summary FROM telemetry_chunks"
+                     " WHERE session_id = :s ORDER BY seq_start"), {"s": key}
+            ).all()  # fmt: skip
+            blobs.append([(r[0], r[1], bytes(r[2]), r[3] and bytes(r[3])) for r in rows])
+        a = load_block(db, cid, sessions[0])
+        b = load_block(db, cid, sessions[1])
+    ns = [r[1] for r in blobs[0]]
+    assert ns[:2] == [CHUNK_MAX, CHUNK_MAX] and sum(ns) == full.n and len(ns) > 3
+    assert blobs[0] == blobs[1]
+    np.testing.assert_array_equal(a.seq, b.seq)
+    for k, v in a.values.items():
+        np.testing.assert_array_equal(v, b.values[k], err_msg=k)
