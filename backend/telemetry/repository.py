@@ -11,7 +11,7 @@ import uuid
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
-from sqlalchemy import Table, bindparam, delete, func, select, update
+from sqlalchemy import Connection, Table, bindparam, delete, func, select, update
 from sqlalchemy.orm.util import identity_key
 
 from backend.core.repository import TenantRepository
@@ -103,10 +103,24 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
 
     # --- ingest (Core, statements built once) -----------------------------------------------
 
+    _connection: Connection | None = None
+
+    def _conn(self) -> Connection:
+        """The ORM session's connection (its transaction), for the ingest statements: Core on
+        the connection skips the ORM execute path (a statement costs about half). Pending ORM
+        changes are flushed first, as ``Session.execute`` would."""
+        conn = self._connection
+        if conn is None:
+            db = self.db
+            if db.new or db.dirty or db.deleted:
+                db.flush()
+            conn = self._connection = db.connection()
+        return conn
+
     def lock_session(self, session_id: uuid.UUID) -> SessionRow | None:
         """The session's ingest fields, row-locked until the transaction ends (PostgreSQL;
         SQLite writers are serialised by ``BEGIN IMMEDIATE``); None if not this clinic's."""
-        row = self.db.execute(_LOCK_SESSION, {"clinic": self.clinic_id, "sid": session_id})
+        row = self._conn().execute(_LOCK_SESSION, {"clinic": self.clinic_id, "sid": session_id})
         r = row.one_or_none()
         return None if r is None else SessionRow(r[0], r[1], r[2])
 
@@ -123,19 +137,19 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
             "lo": seq_min - reach,
             "hi": seq_max + reach,
         }
-        return [ChunkMeta(*r) for r in self.db.execute(_NEAR, params)]
+        return [ChunkMeta(*r) for r in self._conn().execute(_NEAR, params)]
 
     def insert(self, session_id: uuid.UUID, rows: Sequence[Mapping[str, Any]]) -> None:
         """Insert chunks (``rows``: the columns but ``clinic_id``, ``session_id``; a new ``id``
         unless given)."""
         if rows:
             ids = {"clinic_id": self.clinic_id, "session_id": session_id}
-            self.db.execute(_INSERT, [{"id": uuid.uuid4(), **r, **ids} for r in rows])
+            self._conn().execute(_INSERT, [{"id": uuid.uuid4(), **r, **ids} for r in rows])
 
     def delete_ids(self, session_id: uuid.UUID, ids: Sequence[uuid.UUID]) -> None:
         if ids:
             params = {"clinic": self.clinic_id, "sid": session_id, "ids": list(ids)}
-            self.db.execute(_DELETE, params)
+            self._conn().execute(_DELETE, params)
 
     def count_samples(
         self, session_id: uuid.UUID, stored: int, summary: dict[str, Any] | None = None
@@ -144,9 +158,9 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
         the session object, if this ORM session holds it, is expired (reloaded on next use)."""
         params = {"clinic": self.clinic_id, "sid": session_id, "n": stored}
         if summary is None:
-            self.db.execute(_COUNT, params)
+            self._conn().execute(_COUNT, params)
         else:
-            self.db.execute(_COUNT_STALE, {**params, "summary": summary})
+            self._conn().execute(_COUNT_STALE, {**params, "summary": summary})
         obj = self.db.identity_map.get(identity_key(TherapySession, session_id))
         if obj is not None:
             self.db.expire(obj, ["telemetry_samples", "summary"])
