@@ -11,7 +11,7 @@ small chunks of a session's tail are always decoded from the database.
 
 The cache holds at most :data:`MAX_BYTES` of array data (float64 columns of 2048 samples,
 16 KiB each: 32 MiB is the ``t`` and 4 plot channels of ~400 chunks, e.g. 20 running sessions
-of 32k samples), evicting the least recently used columns, so the server's memory stays flat.
+of 32k samples), evicting the least recently used chunks, so the server's memory stays flat.
 :data:`recent_small` (at most :data:`RECENT_MAX_BYTES`, ~16 robots' tails of 2047 samples of
 21 columns need 7 MiB) holds each small chunk's samples as encoded; compaction takes them from
 there instead of decoding the blobs (a miss, e.g. a chunk written by another server process or
@@ -38,65 +38,69 @@ MAX_BYTES = 32 * 2**20
 RECENT_MAX_BYTES = 16 * 2**20
 _ABSENT_BYTES = 64  # bookkeeping charged for a "channel not in this chunk" entry
 
-Key = tuple[uuid.UUID, str]
 Column = npt.NDArray[np.float64] | None  # None: the chunk does not store that channel
 
 
 class ColumnCache:
-    """LRU of ``(chunk id, channel) -> column`` holding at most ``max_bytes`` of arrays."""
+    """LRU of chunks' columns (``chunk id -> {channel: column}``, least recently used chunk
+    evicted first) holding at most ``max_bytes`` of arrays."""
 
     def __init__(self, max_bytes: int = MAX_BYTES) -> None:
         self.max_bytes = max_bytes
         self.bytes = 0
         self.hits = 0
         self.misses = 0
-        self._map: OrderedDict[Key, Column] = OrderedDict()
+        self._map: OrderedDict[uuid.UUID, dict[str, Column]] = OrderedDict()
         self._lock = threading.Lock()
 
     def __len__(self) -> int:
-        return len(self._map)
+        """The number of columns held."""
+        return sum(len(e) for e in self._map.values())
 
     def get_chunk(self, chunk_id: uuid.UUID, names: tuple[str, ...]) -> list[Column] | None:
         """The columns ``names`` of a chunk if ALL are cached (marked recently used), else
         None."""
-        out: list[Column] = []
         with self._lock:
-            m = self._map
-            for name in names:
-                key = (chunk_id, name)
-                if key not in m:
-                    self.misses += 1
-                    return None
-                out.append(m[key])
-            for name in names:
-                m.move_to_end((chunk_id, name))
+            entry = self._map.get(chunk_id)
+            if entry is None:
+                self.misses += 1
+                return None
+            try:
+                out = [entry[name] for name in names]
+            except KeyError:
+                self.misses += 1
+                return None
+            self._map.move_to_end(chunk_id)
             self.hits += 1
         return out
 
     def put_chunk(self, chunk_id: uuid.UUID, columns: dict[str, Column]) -> None:
-        """Keep the decoded ``columns`` of a full chunk (a copy is not made: the arrays are
-        made read-only), evicting the least recently used ones beyond ``max_bytes``."""
+        """Keep the decoded ``columns`` of a chunk (a copy is not made: the arrays are made
+        read-only), evicting the least recently used chunks beyond ``max_bytes``."""
         with self._lock:
             m = self._map
+            entry = m.get(chunk_id)
+            if entry is None:
+                entry = m[chunk_id] = {}
+            else:
+                m.move_to_end(chunk_id)
             for name, col in columns.items():
-                key = (chunk_id, name)
-                if key in m:
+                if name in entry:
                     continue
                 if col is not None:
                     col.flags.writeable = False
-                m[key] = col
+                entry[name] = col
                 self.bytes += _size(col)
             while self.bytes > self.max_bytes and m:
                 _, old = m.popitem(last=False)
-                self.bytes -= _size(old)
+                self.bytes -= sum(_size(c) for c in old.values())
 
-    def discard(self, chunk_id: uuid.UUID, names: tuple[str, ...]) -> None:
-        """Forget the columns ``names`` of a chunk (if cached)."""
+    def discard(self, chunk_id: uuid.UUID) -> None:
+        """Forget a chunk's columns (if cached)."""
         with self._lock:
-            for name in names:
-                col = self._map.pop((chunk_id, name), False)
-                if col is not False:
-                    self.bytes -= _size(col)  # type: ignore[arg-type]
+            old = self._map.pop(chunk_id, None)
+            if old is not None:
+                self.bytes -= sum(_size(c) for c in old.values())
 
     def clear(self) -> None:
         with self._lock:

@@ -315,7 +315,7 @@ def store_batch(
             blobs = repo.columns_of(session_id, need, "blob") if need else {}
             blocks = [_block_of(it, blobs) for it in run]
             for c in old:
-                recent_small.discard(c.id, _columns_of_mask(c.channels))
+                recent_small.discard(c.id)
             whole = SampleBlock.concat(_aligned(blocks)) if len(blocks) > 1 else blocks[0]
             for k in range(0, whole.n, CHUNK_MAX):
                 piece = _slice(whole, k, k + CHUNK_MAX)
