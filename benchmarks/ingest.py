@@ -338,7 +338,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         " included",
         f"fetch: {fetch['fetch_samples']:.0f} samples ({fetch_minutes:g} min at 500 Hz), 4 plot"
         " channels, 2000 points each (per-bucket min/max summaries stored at ingest, then LTTB;"
-        " windows under 128 x max_points samples decode the full-rate data), median of the"
+        " windows of up to 64 x max_points samples decode the full-rate data), median of the"
         " warm runs",
         f"small batches: {small_robots} robots x {small_seconds:g} s in batches of"
         f" {SMALL_BATCH} samples, lockstep rounds (each robot's next {per_tx} batches after all"
