@@ -27,6 +27,7 @@ the deferred writes, as a failed request's session does.
 from __future__ import annotations
 
 import asyncio
+from collections import namedtuple
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -37,7 +38,6 @@ from sqlalchemy import (
     Connection,
     Engine,
     Integer,
-    Row,
     Select,
     bindparam,
     func,
@@ -251,15 +251,64 @@ def _authenticate_blocking(request: Request, database: Database) -> tuple[Princi
     return principal, writes
 
 
+class DriverRow(tuple):  # type: ignore[type-arg]
+    """Base of the rows :class:`DriverQuery` returns: named tuples (``row.id``) of the values
+    SQLAlchemy's own result processors made of the driver's, so equal to a Core ``Row``'s."""
+
+    __slots__ = ()
+
+
+class DriverQuery:
+    """A Core SELECT compiled once for a dialect and run straight on the DB-API connection
+    (SQLite's read paths). SQLAlchemy's execution and result machinery cost about 60 % of a
+    patient-list query's CPU (0.09 ms of which the driver ran 0.025 ms; py-spy and a timing
+    script); what is kept are SQLAlchemy's compiled SQL, its bind processors and its result
+    processors, so the bound and returned values are those of ``conn.execute(stmt)``."""
+
+    __slots__ = ("_binds", "_defaults", "_order", "_results", "_row", "_sql")
+
+    def __init__(self, stmt: Select[Any], dialect: Any) -> None:
+        compiled = stmt.compile(dialect=dialect)
+        self._sql = str(compiled)
+        self._order = tuple(compiled.positiontup or ())
+        binds = compiled.binds
+        self._defaults = {k: binds[k].value for k in self._order}
+        self._binds = [binds[k].type.dialect_impl(dialect).bind_processor(dialect)
+                       for k in self._order]  # fmt: skip
+        cols = list(stmt.selected_columns)
+        self._results = [c.type.dialect_impl(dialect).result_processor(dialect, None)
+                         for c in cols]  # fmt: skip
+        names = [c.key for c in cols]
+        base = namedtuple("_Row", names, rename=True)  # type: ignore[misc]
+        self._row: Any = type("DriverRow", (base, DriverRow), {"__slots__": ()})
+
+    def rows(self, driver: Any, params: Mapping[str, Any]) -> list[Any]:
+        args = [
+            (params[k] if k in params else self._defaults[k]) if p is None
+            else p(params[k] if k in params else self._defaults[k])
+            for k, p in zip(self._order, self._binds, strict=True)
+        ]  # fmt: skip
+        procs = self._results
+        make = self._row._make
+        return [
+            make([v if p is None else p(v) for v, p in zip(raw, procs, strict=True)])
+            for raw in driver.execute(self._sql, args).fetchall()
+        ]
+
+
 @dataclass(frozen=True, slots=True)
 class PageStatements:
     """The statements of one page of a tenant table, built once and executed with bound values:
     ``rows`` (every column of the table, sorted, ``:limit``/``:offset``) and ``count`` (the
     total), both ``WHERE clinic_id = :clinic_id AND <where>``. Building a statement of a
-    30-column table costs several times more than running it, so read paths keep them."""
+    30-column table costs several times more than running it, so read paths keep them (and,
+    on SQLite, their :class:`DriverQuery`)."""
 
     rows: Select[Any]
     count: Select[Any]
+    _driver: dict[str, tuple[DriverQuery, DriverQuery]] = field(
+        default_factory=dict, compare=False, repr=False
+    )
 
     @classmethod
     def build(
@@ -278,6 +327,16 @@ class PageStatements:
         count = select(func.count()).select_from(base.order_by(None).subquery())
         return cls(rows, count)
 
+    def driver_queries(self, dialect: Any) -> tuple[DriverQuery, DriverQuery]:
+        """(rows, count) as :class:`DriverQuery` for ``dialect``, compiled once."""
+        got = self._driver.get(dialect.name)
+        if got is None:
+            got = self._driver[dialect.name] = (
+                DriverQuery(self.rows, dialect),
+                DriverQuery(self.count, dialect),
+            )
+        return got
+
 
 def tenant_page(
     conn: Connection,
@@ -285,14 +344,30 @@ def tenant_page(
     clinic_id: Any,
     page: PageParams,
     values: Mapping[str, Any],
-) -> tuple[Sequence[Row[Any]], int]:
-    """Core rows of one page of a tenant table and the total (``values``: the bound values of
+) -> tuple[Sequence[Any], int]:
+    """Rows of one page of a tenant table and the total (``values``: the bound values of
     the statements' filters): the statements and count rule of
     :meth:`TenantRepository.list <backend.core.repository.TenantRepository.list>` (the count
-    runs only when the page does not tell the total), without ORM objects."""
+    runs only when the page does not tell the total), without ORM objects. On SQLite the rows
+    are :class:`DriverRow` named tuples read through the driver (:class:`DriverQuery`), in one
+    read transaction of their own unless the connection is in one already; elsewhere Core
+    ``Row`` objects. Both are read by attribute (``row.id``)."""
     params = {**values, "clinic_id": clinic_id, "limit": page.limit, "offset": page.offset}
-    rows = conn.execute(stmts.rows, params).all()
-    if len(rows) < page.limit and (rows or page.offset == 0):
-        return rows, page.offset + len(rows)  # same read transaction: exact
-    total = conn.execute(stmts.count, params).scalar()
-    return rows, int(total or 0)
+    if conn.dialect.name != "sqlite":
+        rows: Sequence[Any] = conn.execute(stmts.rows, params).all()
+        if len(rows) < page.limit and (rows or page.offset == 0):
+            return rows, page.offset + len(rows)  # same read transaction: exact
+        return rows, int(conn.execute(stmts.count, params).scalar() or 0)
+    rows_q, count_q = stmts.driver_queries(conn.dialect)
+    driver = conn.connection.driver_connection
+    own = not driver.in_transaction  # rows and count in one snapshot
+    if own:
+        driver.execute("BEGIN")
+    try:
+        rows = rows_q.rows(driver, params)
+        if len(rows) < page.limit and (rows or page.offset == 0):
+            return rows, page.offset + len(rows)
+        return rows, int(count_q.rows(driver, params)[0][0] or 0)
+    finally:
+        if own:
+            driver.execute("ROLLBACK")

@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 from sqlalchemy import Row
 
+from backend.core.readpath import DriverRow
 from backend.core.schemas import InputSchema, Name, ReadSchema, Text
 from backend.models.clinical import Patient
 from controller.model import units
@@ -229,7 +230,8 @@ class ConsentRead(ReadSchema):
 
 
 class _Attributes:
-    """An ORM object read by key (``obj["name"]``), like a Core row's ``_mapping``."""
+    """An ORM object or a :class:`DriverRow` read by key (``obj["name"]``), like a Core row's
+    ``_mapping``."""
 
     __slots__ = ("obj",)
 
@@ -266,7 +268,7 @@ class PatientRead(ReadSchema):
         p: Any  # an ORM object or a Core row of the table, read by key
         if isinstance(data, Row):
             p = data._mapping  # by key: a fifth of the CPU of a Row's attribute lookups
-        elif isinstance(data, Patient):
+        elif isinstance(data, Patient | DriverRow):
             p = _Attributes(data)
         else:
             return data

@@ -162,3 +162,34 @@ def test_a_locked_read_in_the_loop_is_done_again_in_a_thread(
     assert asyncio.run(scope.read(fn)) == 1
     assert ran_in[0] == loop_thread and ran_in[1] != loop_thread
     assert len(scope.writes) == 1  # the failed attempt's entry was dropped
+
+
+def test_driver_query_returns_what_core_returns(database: Database) -> None:
+    """DriverQuery: SQLAlchemy's SQL, bind and result processors without its execution: the
+    rows equal Core's (UUID, aware datetimes, JSON, None, bool), in and out of a transaction."""
+    from sqlalchemy import bindparam, select
+
+    from backend.core.readpath import DriverQuery, DriverRow
+
+    mixed = [_values("dq.a"), _values("dq.b", detail=None, actor_id=None, note="ü\x00?"),
+             _values("dq.c", at=utcnow() - dt.timedelta(days=400))]  # fmt: skip
+    with database.engine.begin() as c:
+        c.execute(insert(TABLE), mixed)
+    stmt = (
+        select(*TABLE.c)
+        .where(TABLE.c.action.like(bindparam("pat")), TABLE.c.entity_type == "patient")
+        .order_by(TABLE.c.action)
+    )
+    with database.engine.connect() as c:
+        q = DriverQuery(stmt, c.dialect)
+        driver = c.connection.driver_connection
+        got = q.rows(driver, {"pat": "dq.%"})
+        assert not driver.in_transaction  # autocommit driver: the query left nothing open
+        core = c.execute(stmt, {"pat": "dq.%"}).all()  # (Core begins a transaction)
+        assert [tuple(r) for r in got] == [tuple(r) for r in core] and len(got) == 3
+        assert all(isinstance(r, DriverRow) for r in got)
+        assert got[1].detail is None and got[0].detail == {"ids": ["a", "b"], "n": 2.5}
+        assert got[0].id == core[0].id and got[2].at.tzinfo is not None
+        assert driver.in_transaction  # inside Core's transaction too
+        assert [tuple(r) for r in q.rows(driver, {"pat": "dq.b"})] == [tuple(core[1])]
+        c.rollback()
