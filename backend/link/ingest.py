@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import logging
 import time
 import uuid
@@ -59,11 +60,7 @@ _DATA = tuple(c for c in TELEMETRY_CHANNELS if c != "t")
 def batch_to_block(batch: TelemetryBatch) -> SampleBlock:
     """A wire batch as a :class:`SampleBlock`: seq = seq_start .. seq_start + n - 1, ``t``
     float64 as sent (protocol v2), float32 channels widened to float64 (SI units unchanged)."""
-    seq = np.arange(batch.seq_start, batch.seq_start + batch.n, dtype=np.int64)
-    ch = batch.channels
-    t = np.frombuffer(ch["t"], dtype=TELEMETRY_DTYPES["t"]).astype(np.float64)
-    values = {k: np.frombuffer(ch[k], dtype="<f4").astype(np.float64) for k in _DATA}
-    return SampleBlock(seq, t, values)
+    return _group_blocks([batch])
 
 
 @dataclass
@@ -103,8 +100,23 @@ class _Outcome:
 
 
 def _group_blocks(batches: Sequence[TelemetryBatch]) -> SampleBlock:
-    blocks = [batch_to_block(b) for b in sorted(batches, key=lambda b: b.seq_start)]
-    return blocks[0] if len(blocks) == 1 else SampleBlock.concat(blocks)
+    """The batches (by seq_start) as one block (see :func:`batch_to_block`): every data channel
+    of every batch widened in one numpy call (the protocol checked each channel's length; the
+    channels are rows of one (channels, n) array)."""
+    bs = sorted(batches, key=lambda b: b.seq_start) if len(batches) > 1 else batches
+    n = sum(b.n for b in bs)
+    first = bs[0].seq_start
+    if all(b.seq_start == a.seq_start + a.n for a, b in itertools.pairwise(bs)):
+        seq = np.arange(first, first + n, dtype=np.int64)
+    else:
+        seq = np.concatenate(
+            [np.arange(b.seq_start, b.seq_start + b.n, dtype=np.int64) for b in bs]
+        )
+    t_raw = b"".join(b.channels["t"] for b in bs)
+    t = np.frombuffer(t_raw, dtype=TELEMETRY_DTYPES["t"]).astype(np.float64)
+    raw = b"".join(b.channels[k] for k in _DATA for b in bs)
+    data = np.frombuffer(raw, dtype="<f4").reshape(len(_DATA), n).astype(np.float64)
+    return SampleBlock(seq, t, dict(zip(_DATA, data, strict=True)))
 
 
 def store_group(
