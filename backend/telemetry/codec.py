@@ -17,7 +17,8 @@ only the channels it needs:
    cross-channel context), and a decoder inflates that frame before reading any channel.
 
 Steps 2-3 run in one compiled pass per channel (numba, :func:`_encode_loop`; the order's cost
-is estimated on at most :data:`_COST_SAMPLES` evenly spaced samples), with a numpy fallback.
+is estimated on at most :data:`_COST_SAMPLES` evenly spaced samples, 64 in a one-frame blob),
+with a numpy fallback.
 
 NaN means "not measured": a channel that is NaN throughout is not stored at all; otherwise the
 NaN positions are kept as a deflated bit mask (values there are carried forward before the
@@ -377,14 +378,16 @@ def _encode_columns_numpy(ints: IntArray) -> list[tuple[int, int, list[int], byt
     return [o for o in out if o is not None]
 
 
-def _encode_loop(ints: IntArray, planes: npt.NDArray[np.uint8], meta: IntArray) -> None:
+def _encode_loop(
+    ints: IntArray, planes: npt.NDArray[np.uint8], meta: IntArray, cost_samples: int
+) -> None:
     """Compiled body of :func:`_encode_columns`: per row of ``ints``, the delta orders' costs
     (as :func:`_encode_channel`, but on every ``stride``-th sample only: at most about
-    :data:`_COST_SAMPLES`; the log2 is most of the kernel's time), then zig-zag, width and
+    ``cost_samples``; the log2 is most of the kernel's time), then zig-zag, width and
     byte planes of the chosen order in ``planes[row, :width * m]``; ``meta[row]`` = (order,
     width, i0, i1, m)."""
     rows, n = ints.shape
-    stride = max(1, -(-n // _COST_SAMPLES))
+    stride = max(1, -(-n // cost_samples))
     z = np.empty(n, dtype=np.uint64)
     for r in range(rows):
         x = ints[r]
@@ -439,9 +442,12 @@ def _encode_loop(ints: IntArray, planes: npt.NDArray[np.uint8], meta: IntArray) 
 
 _ENCODE: object = None
 _COST_SAMPLES = 512  # samples of a row the delta order's cost is estimated on
+_COST_SAMPLES_SMALL = 64  # the same for a one-frame (small, soon compacted) chunk
 
 
-def _encode_columns(ints: IntArray) -> list[tuple[int, int, list[int], bytes]]:
+def _encode_columns(
+    ints: IntArray, cost_samples: int = _COST_SAMPLES
+) -> list[tuple[int, int, list[int], bytes]]:
     """(order, width, initial integers, byte-shuffled planes, not compressed) of every row of
     ``ints`` (shape (columns, n)): one compiled pass per row (numba; the vectorised numpy
     :func:`_encode_columns_numpy` otherwise, same choice of order up to rounding ties)."""
@@ -462,7 +468,7 @@ def _encode_columns(ints: IntArray) -> list[tuple[int, int, list[int], bytes]]:
     rows, n = ints.shape
     planes = np.empty((rows, 8 * n), dtype=np.uint8)
     meta = np.empty((rows, 5), dtype=np.int64)
-    _ENCODE(np.ascontiguousarray(ints), planes, meta)  # type: ignore[operator]
+    _ENCODE(np.ascontiguousarray(ints), planes, meta, cost_samples)  # type: ignore[operator]
     out = []
     for r, (order, width, i0, i1, m) in enumerate(meta.tolist()):
         out.append((order, width, [i0, i1][:order], planes[r, : width * m].tobytes()))
@@ -519,7 +525,11 @@ def encode_chunk(block: SampleBlock, *, one_frame: bool = False, checked: bool =
     payloads: list[bytes] = []
     compress = (lambda b: b) if one_frame else _zc().compress if _zstd is not None else _compress
     for cid, quantum, mask, (order, width, init, planes) in zip(
-        ids, qs, all_masks, _encode_columns(ints), strict=True
+        ids,
+        qs,
+        all_masks,
+        _encode_columns(ints, _COST_SAMPLES_SMALL if one_frame else _COST_SAMPLES),
+        strict=True,
     ):
         flags = _HAS_NAN if mask is not None else 0
         payload = compress(planes)
