@@ -301,14 +301,10 @@ class PageStatements:
     """The statements of one page of a tenant table, built once and executed with bound values:
     ``rows`` (every column of the table, sorted, ``:limit``/``:offset``) and ``count`` (the
     total), both ``WHERE clinic_id = :clinic_id AND <where>``. Building a statement of a
-    30-column table costs several times more than running it, so read paths keep them (and,
-    on SQLite, their :class:`DriverQuery`)."""
+    30-column table costs several times more than running it, so read paths keep them."""
 
     rows: Select[Any]
     count: Select[Any]
-    _driver: dict[str, tuple[DriverQuery, DriverQuery]] = field(
-        default_factory=dict, compare=False, repr=False
-    )
 
     @classmethod
     def build(
@@ -326,16 +322,6 @@ class PageStatements:
         )
         count = select(func.count()).select_from(base.order_by(None).subquery())
         return cls(rows, count)
-
-    def driver_queries(self, dialect: Any) -> tuple[DriverQuery, DriverQuery]:
-        """(rows, count) as :class:`DriverQuery` for ``dialect``, compiled once."""
-        got = self._driver.get(dialect.name)
-        if got is None:
-            got = self._driver[dialect.name] = (
-                DriverQuery(self.rows, dialect),
-                DriverQuery(self.count, dialect),
-            )
-        return got
 
 
 def tenant_page(
@@ -358,16 +344,35 @@ def tenant_page(
         if len(rows) < page.limit and (rows or page.offset == 0):
             return rows, page.offset + len(rows)  # same read transaction: exact
         return rows, int(conn.execute(stmts.count, params).scalar() or 0)
-    rows_q, count_q = stmts.driver_queries(conn.dialect)
     driver = conn.connection.driver_connection
     own = not driver.in_transaction  # rows and count in one snapshot
     if own:
         driver.execute("BEGIN")
     try:
-        rows = rows_q.rows(driver, params)
+        rows = driver_rows(conn, stmts.rows, params)
         if len(rows) < page.limit and (rows or page.offset == 0):
             return rows, page.offset + len(rows)
-        return rows, int(count_q.rows(driver, params)[0][0] or 0)
+        return rows, int(driver_rows(conn, stmts.count, params)[0][0] or 0)
     finally:
         if own:
             driver.execute("ROLLBACK")
+
+
+_DRIVER_QUERIES: dict[tuple[Select[Any], str], DriverQuery] = {}
+_DRIVER_QUERIES_MAX = 4096  # statements are built once per shape (lru caches): a guard only
+
+
+def driver_rows(conn: Connection, stmt: Select[Any], params: Mapping[str, Any]) -> list[Any]:
+    """The rows of ``stmt`` (a statement built once and kept: the compiled query is cached by
+    the statement object) on SQLite through the driver as :class:`DriverRow` named tuples
+    (one statement: its own snapshot unless the connection is in a transaction); elsewhere
+    Core rows. Both are read by attribute."""
+    if conn.dialect.name != "sqlite":
+        return list(conn.execute(stmt, params).all())
+    key = (stmt, conn.dialect.name)
+    query = _DRIVER_QUERIES.get(key)
+    if query is None:
+        if len(_DRIVER_QUERIES) >= _DRIVER_QUERIES_MAX:
+            _DRIVER_QUERIES.clear()
+        query = _DRIVER_QUERIES[key] = DriverQuery(stmt, conn.dialect)
+    return query.rows(conn.connection.driver_connection, params)

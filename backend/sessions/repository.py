@@ -7,10 +7,11 @@ import uuid
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
-from sqlalchemy import ColumnElement, Connection, Row, bindparam, select
+from sqlalchemy import ColumnElement, Connection, bindparam, select
 
 from backend.core.errors import NotFoundError
 from backend.core.pagination import PageParams, SortSpec
+from backend.core.readpath import driver_rows
 from backend.core.repository import TenantRepository
 from backend.models import Robot, User
 from backend.models.clinical import ExerciseVersion, SessionEvent, TherapySession
@@ -103,17 +104,16 @@ class SessionRepository(TenantRepository[TherapySession]):
         return row[0], row[1]
 
     @staticmethod
-    def detail_row(conn: Connection, clinic_id: uuid.UUID, session_id: uuid.UUID) -> Row[Any]:
+    def detail_row(conn: Connection, clinic_id: uuid.UUID, session_id: uuid.UUID) -> Any:
         """:meth:`get_with_version_or_404` as one Core row (the read path of
         ``GET /sessions/{id}``): every column of the session plus its exercise version's
-        ``exercise_id`` and ``version``, so the row reads like both objects. 404 for other
-        clinics' sessions."""
-        row = conn.execute(
-            _DETAIL, {"clinic_id": clinic_id, "session_id": session_id}
-        ).one_or_none()
-        if row is None:
+        ``exercise_id`` and ``version``, so the row reads like both objects (read through the
+        driver on SQLite: :func:`backend.core.readpath.driver_rows`). 404 for other clinics'
+        sessions."""
+        rows = driver_rows(conn, _DETAIL, {"clinic_id": clinic_id, "session_id": session_id})
+        if not rows:
             raise NotFoundError(f"session {session_id} not found")
-        return row
+        return rows[0]
 
     def versions_of(self, ids: Sequence[uuid.UUID]) -> dict[uuid.UUID, ExerciseVersion]:
         if not ids:
