@@ -559,7 +559,9 @@ def _window_columns(
             per[k].append(col)
     if not ts:
         return np.empty(0), {}
-    t = np.concatenate(ts) if len(ts) > 1 else ts[0]
+    # always a new array: the cached columns are read-only, and a read-only array would make
+    # numba compile the LTTB kernel again for that type (seconds) in the request
+    t = np.concatenate(ts)
     values: dict[str, FloatArray] = {}
     for k in names:
         parts = per[k]
@@ -569,7 +571,7 @@ def _window_columns(
             np.full(tc.shape[0], np.nan) if c is None else c
             for c, tc in zip(parts, ts, strict=True)
         ]
-        values[k] = np.concatenate(filled) if len(filled) > 1 else filled[0]
+        values[k] = np.concatenate(filled)
     if t_from is not None or t_to is not None:
         keep = np.ones(t.shape[0], dtype=bool)
         if t_from is not None:
