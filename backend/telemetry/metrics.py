@@ -14,9 +14,11 @@ from backend.telemetry.codec import SampleBlock
 from controller.kinematics.planar import fk_batch
 from controller.model.params import RobotModel, default_robot
 
-__all__ = ["measured_rom", "session_summary"]
+__all__ = ["SUMMARY_CHANNELS", "measured_rom", "session_summary"]
 
 _JOINTS = ("shoulder", "elbow")
+# every data channel session_summary reads (besides t): a caller may decode only these
+SUMMARY_CHANNELS: tuple[str, ...] = tuple(f"{p}_{j}" for p in ("q", "q_ref") for j in _JOINTS)
 
 
 def _joint_angles(block: SampleBlock, prefix: str) -> np.ndarray | None:

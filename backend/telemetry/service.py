@@ -53,7 +53,7 @@ from backend.telemetry.codec import (
     encode_chunk,
 )
 from backend.telemetry.lttb import lttb_indices
-from backend.telemetry.metrics import session_summary
+from backend.telemetry.metrics import SUMMARY_CHANNELS, session_summary
 from backend.telemetry.repository import ChunkMeta, ChunkRepository
 from backend.telemetry.summary import (
     BUCKET,
@@ -718,8 +718,8 @@ def summarise_session(
     db: Any, clinic_id: uuid.UUID, session_id: uuid.UUID
 ) -> dict[str, Any] | None:
     """:func:`backend.telemetry.metrics.session_summary` of the stored telemetry (None if
-    there is none)."""
-    block = load_block(db, clinic_id, session_id)
+    there is none); only the channels it reads are decoded."""
+    block = load_block(db, clinic_id, session_id, SUMMARY_CHANNELS)
     if block.n == 0:
         return None
     return session_summary(block)
