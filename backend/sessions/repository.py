@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import datetime as dt
+import functools
 import uuid
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
-from sqlalchemy import ColumnElement, Connection, bindparam, select
+from sqlalchemy import ColumnElement, Connection, Integer, String, bindparam, func, or_, select
 
 from backend.core.errors import NotFoundError
-from backend.core.pagination import PageParams, SortSpec
-from backend.core.readpath import driver_rows
+from backend.core.pagination import PageParams, SortSpec, apply_sort
+from backend.core.readpath import PageStatements, driver_rows, tenant_page
 from backend.core.repository import TenantRepository
 from backend.models import Robot, User
 from backend.models.clinical import ExerciseVersion, SessionEvent, TherapySession
@@ -29,6 +30,43 @@ _DETAIL = (  # built once (a 25-column statement costs more to build than to run
         _EV.c.clinic_id == bindparam("clinic_id"),
     )
 )
+
+# the list read path: the same columns (a row reads like the session and its version), the
+# filters of SessionRepository.filters as bound parameters (``status``: one parameter per
+# state asked for; the version's exercise through the join, which also scopes it to the clinic)
+_LIST_FILTERS: dict[str, ColumnElement[bool]] = {
+    "patient_id": _TS.c.patient_id == bindparam("patient_id"),
+    "robot_id": _TS.c.robot_id == bindparam("robot_id"),
+    "therapist_id": _TS.c.therapist_id == bindparam("therapist_id"),
+    "plan_id": _TS.c.plan_id == bindparam("plan_id"),
+    "exercise_id": _EV.c.exercise_id == bindparam("exercise_id"),
+    "date_from": _TS.c.scheduled_at >= bindparam("date_from"),
+    "date_to": _TS.c.scheduled_at < bindparam("date_to"),
+}
+
+
+@functools.lru_cache(maxsize=1024)
+def _list_statements(
+    keys: tuple[str, ...], states: int, sort_field: str, descending: bool
+) -> PageStatements:
+    """The page and count statements of one shape of session list (filters given, number of
+    states asked for, sort), built once."""
+    where = [_EV.c.clinic_id == bindparam("clinic_id"), *(_LIST_FILTERS[k] for k in keys)]
+    if states:
+        where.append(
+            or_(*(_TS.c.status == bindparam(f"status_{i}", type_=String) for i in range(states)))
+        )
+    base = (
+        select(*_TS.c, _EV.c.exercise_id, _EV.c.version)
+        .join(_EV, _EV.c.id == _TS.c.exercise_version_id)
+        .where(_TS.c.clinic_id == bindparam("clinic_id"), *where)
+    )
+    sort = SortSpec(sort_field, descending)
+    ordered = apply_sort(base, sort, SessionRepository.sort_fields, default=_TS.c.id)
+    rows = ordered.limit(bindparam("limit", type_=Integer)).offset(
+        bindparam("offset", type_=Integer)
+    )
+    return PageStatements(rows, select(func.count()).select_from(base.order_by(None).subquery()))
 
 
 class SessionRepository(TenantRepository[TherapySession]):
@@ -84,6 +122,24 @@ class SessionRepository(TenantRepository[TherapySession]):
         if date_to is not None:
             where.append(TherapySession.scheduled_at < date_to)
         return where
+
+    @staticmethod
+    def page_rows(
+        conn: Connection,
+        clinic_id: uuid.UUID,
+        page: PageParams,
+        sort: SortSpec,
+        filters: Mapping[str, Any],
+    ) -> tuple[Sequence[Any], int]:
+        """One page of the clinic's sessions as rows that read like the session and its
+        exercise version (as :meth:`detail_row`), and the total: :meth:`list` over
+        :meth:`filters` (the same keyword names; ``None`` = not filtered) without ORM objects."""
+        values = {k: v for k, v in filters.items() if k != "status" and v is not None}
+        states = list(dict.fromkeys(filters.get("status") or ()))
+        values.update({f"status_{i}": s for i, s in enumerate(states)})
+        keys = tuple(sorted(k for k in values if not k.startswith("status_")))
+        stmts = _list_statements(keys, len(states), sort.field, sort.descending)
+        return tenant_page(conn, stmts, clinic_id, page, values)
 
     def get_with_version_or_404(
         self, session_id: uuid.UUID

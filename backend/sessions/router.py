@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import datetime as dt
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Query, Request, Response, status
@@ -19,7 +19,7 @@ from starlette.concurrency import run_in_threadpool
 from backend.core.db import request_session
 from backend.core.deps import DbSession, require_scope
 from backend.core.errors import problem_responses
-from backend.core.pagination import Page, Pagination, sort_param
+from backend.core.pagination import Page, PageParams, Pagination, sort_param
 from backend.core.readpath import ReadScope, read_access, unlocked_access
 from backend.core.security import Principal
 from backend.sessions import service
@@ -51,10 +51,8 @@ EventSort = sort_param(["at", "t"], default="at")
 
 
 @router.get("", response_model=Page[SessionRead], summary="List sessions")
-def list_sessions(
-    request: Request,
-    db: DbSession,
-    principal: Reader,
+async def list_sessions(
+    reader: ReadSessions,
     page: Pagination,
     sort: SessionSort,
     patient_id: uuid.UUID | None = None,
@@ -69,19 +67,40 @@ def list_sessions(
     date_to: Annotated[
         dt.datetime | None, Query(description="scheduled_at < this (ISO 8601, UTC if no zone)")
     ] = None,
-) -> Page[SessionRead]:
-    rows, total = service.list_sessions(
-        db, principal, page, sort, request,
-        patient_id=patient_id, status=status, robot_id=robot_id, therapist_id=therapist_id,
-        exercise_id=exercise_id, plan_id=plan_id,
-        date_from=_utc(date_from), date_to=_utc(date_to),
-    )  # fmt: skip
-    return Page[SessionRead](
-        items=[SessionRead.of(s, v) for s, v in rows],
+) -> Response:
+    # the read path (backend.core.readpath): rows -> Page[SessionRead] JSON; the same rows,
+    # body and audit entry as service.list_sessions + SessionRead.of
+    clinic_id = reader.principal.clinic_id
+    filters = {
+        "patient_id": patient_id, "status": status, "robot_id": robot_id,
+        "therapist_id": therapist_id, "exercise_id": exercise_id, "plan_id": plan_id,
+        "date_from": _utc(date_from), "date_to": _utc(date_to),
+    }  # fmt: skip
+
+    def run(conn: Connection) -> bytes:
+        rows, total = SessionRepository.page_rows(conn, clinic_id, page, sort, filters)
+        ids = [str(r.id) for r in rows]
+        reader.audit(
+            "session.list", "session", None, {"count": len(ids), "total": total, "ids": ids}
+        )
+        return session_page_json([(r, r) for r in rows], total, page)
+
+    return await reader.respond(await reader.read(run))
+
+
+_SESSION_PAGE: TypeAdapter[Page[SessionRead]] = TypeAdapter(Page[SessionRead])
+
+
+def session_page_json(items: Sequence[tuple[Any, Any]], total: int, page: PageParams) -> bytes:
+    """The JSON body of ``GET /sessions`` for ``(session, version)`` pairs (ORM objects or the
+    rows of :meth:`SessionRepository.page_rows`), as FastAPI would dump the response model."""
+    value = Page[SessionRead](
+        items=[SessionRead.of(s, v) for s, v in items],
         total=total,
         limit=page.limit,
         offset=page.offset,
     )
+    return _SESSION_PAGE.dump_json(value, by_alias=True)
 
 
 def _utc(t: dt.datetime | None) -> dt.datetime | None:

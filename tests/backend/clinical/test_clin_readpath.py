@@ -259,3 +259,74 @@ def test_session_detail_other_clinic_and_unknown_404(
         "path.session_id"
     )
     assert problem(clients.anon.get(f"/api/v1/sessions/{planned['id']}"), 401)["status"] == 401
+
+
+SESSION_PAGE = TypeAdapter(Page[SessionRead])
+
+
+def _orm_session_page(app: FastAPI, principal: Principal, params: dict[str, Any]) -> bytes:
+    """The body the ORM path builds for ``params`` (as the router did before the read path)."""
+    import datetime as dt
+
+    p = dict(params)
+    page = PageParams(limit=int(p.pop("limit", 50)), offset=int(p.pop("offset", 0)))
+    sort = SortSpec.of(str(p.pop("sort", "-scheduled_at")))
+    filters: dict[str, Any] = {k: p.pop(k, None) for k in (
+        "patient_id", "robot_id", "therapist_id", "exercise_id", "plan_id")}  # fmt: skip
+    filters = {k: uuid.UUID(v) if v else None for k, v in filters.items()}
+    filters["status"] = p.pop("status", None)
+    for k in ("date_from", "date_to"):
+        v = p.pop(k, None)
+        filters[k] = dt.datetime.fromisoformat(v).replace(tzinfo=dt.UTC) if v else None
+    assert not p, p
+    with app.state.db.reader() as s:
+        rows, total = sessions.list_sessions(s, principal, page, sort, None, **filters)
+        value = Page[SessionRead](items=[SessionRead.of(a, b) for a, b in rows], total=total,
+                                  limit=page.limit, offset=page.offset)  # fmt: skip
+        s.rollback()
+    return SESSION_PAGE.dump_json(value, by_alias=True)
+
+
+def test_session_list_same_bytes_as_orm_path_and_audited(
+    app: FastAPI, clients: Any, world: Any
+) -> None:
+    c = clients.a_therapist
+    planned, done = _session_world(clients)
+    other = make_session(c, make_patient(c)["id"], make_exercise(c)["id"],
+                         scheduled_at="2031-05-01T10:00:00Z")  # fmt: skip
+    ok(c.post(f"/api/v1/sessions/{other['id']}/start", json={}))
+    make_session(clients.b_therapist, make_patient(clients.b_therapist)["id"],
+                 make_exercise(clients.b_therapist)["id"])  # clinic B: never listed  # fmt: skip
+    queries: list[dict[str, Any]] = [
+        {},
+        {"sort": "status"},
+        {"sort": "-created_at", "limit": 1},  # a full page: the count runs
+        {"sort": "started_at", "limit": 2, "offset": 1},
+        {"offset": 10},
+        {"status": ["planned"]},
+        {"status": ["running", "completed"]},
+        {"status": ["completed", "completed", "aborted"]},
+        {"patient_id": planned["patient_id"]},
+        {"patient_id": planned["patient_id"], "status": ["completed"]},
+        {"exercise_id": other["exercise_id"]},
+        {"therapist_id": str(world.a.therapist.id), "sort": "scheduled_at"},
+        {"robot_id": str(uuid.uuid4())},
+        {"plan_id": str(uuid.uuid4())},
+        {"date_from": "2030-01-01T00:00:00"},
+        {"date_to": "2030-01-01T00:00:00", "sort": "-started_at"},
+    ]
+    for params in queries:
+        r = c.get("/api/v1/sessions", params=params)
+        assert r.status_code == 200, (params, r.text)
+        assert r.headers["content-type"] == "application/json"
+        assert r.content == _orm_session_page(app, _therapist(world), params), params
+    body = ok(c.get("/api/v1/sessions"))
+    assert {s["id"] for s in body["items"]} == {planned["id"], done["id"], other["id"]}
+    r = c.get("/api/v1/sessions", params={"limit": 2})
+    [entry] = _audit(app, r.headers["x-request-id"])
+    ids = [s["id"] for s in r.json()["items"]]
+    assert (entry.action, entry.entity_type, entry.entity_id) == ("session.list", "session", None)
+    assert entry.detail == {"count": 2, "total": 3, "ids": ids}
+    assert problem(c.get("/api/v1/sessions", params={"status": "nope"}), 422)["field"] == (
+        "query.status.0"
+    )
