@@ -4,14 +4,17 @@ compaction (:data:`recent_small`).
 
 The console polls the telemetry window of a running session every few seconds; below the
 summary threshold (:data:`backend.telemetry.service.SUMMARY_FROM`) every poll would decode the
-same full chunks again. A full chunk (``CHUNK_MAX`` samples) is never rewritten: ingest only
-compacts small chunks, which get new ids, and a chunk id (uuid4) is never reused. So the
-decoded ``t`` and channel columns of a full chunk can be kept by ``(chunk id, channel)``; the
-small chunks of a session's tail are always decoded from the database.
+same chunks again. A stored chunk is never rewritten: ingest compacts small chunks into new
+ones (new ids) and deletes them, and a chunk id (uuid4) is never reused. So the decoded ``t``
+and channel columns of a chunk can be kept by chunk id: full chunks, and also the small
+chunks of a running session's tail, which ingest discards from the cache when it compacts
+them (in another server process they just age out). Decoded summaries of full chunks are
+kept the same way (``"summary:" + channel``).
 
 The cache holds at most :data:`MAX_BYTES` of array data (float64 columns of 2048 samples,
-16 KiB each: 32 MiB is the ``t`` and 4 plot channels of ~400 chunks, e.g. 20 running sessions
-of 32k samples), evicting the least recently used chunks, so the server's memory stays flat.
+16 KiB each: 32 MiB is the ``t`` and 4 plot channels of ~400 full chunks, e.g. 20 running
+sessions of 32k samples), evicting the least recently used chunks, so the server's memory
+stays flat.
 :data:`recent_small` (at most :data:`RECENT_MAX_BYTES`, ~16 robots' tails of 2047 samples of
 21 columns need 7 MiB) holds each small chunk's samples as encoded; compaction takes them from
 there instead of decoding the blobs (a miss, e.g. a chunk written by another server process or

@@ -314,8 +314,9 @@ def store_batch(
             need = [c.id for c in old if recent_small.get_chunk(c.id, ("seq",)) is None]
             blobs = repo.columns_of(session_id, need, "blob") if need else {}
             blocks = [_block_of(it, blobs) for it in run]
-            for c in old:
+            for c in old:  # compacted: gone once this commits
                 recent_small.discard(c.id)
+                decoded_columns.discard(c.id)
             whole = SampleBlock.concat(_aligned(blocks)) if len(blocks) > 1 else blocks[0]
             for k in range(0, whole.n, CHUNK_MAX):
                 piece = _slice(whole, k, k + CHUNK_MAX)
@@ -476,13 +477,12 @@ def _chunk_columns(
     meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]],
     names: tuple[str, ...],
 ) -> list[list[Column]] | None:
-    """Per chunk of ``meta``: [t, *names] decoded (None: a channel the chunk lacks); full
-    chunks from :data:`decoded_columns` when cached (put there when decoded), only the other
-    chunks' blobs read. None if a listed chunk is gone (compacted since ``meta`` was read)."""
+    """Per chunk of ``meta``: [t, *names] decoded (None: a channel the chunk lacks), from
+    :data:`decoded_columns` when cached (put there when decoded: chunks never change), only
+    the other chunks' blobs read. None if a listed chunk is gone (compacted since ``meta`` was
+    read)."""
     cols = ("t", *names)
-    found: list[list[Column] | None] = [
-        decoded_columns.get_chunk(m[0], cols) if int(m[3]) >= CHUNK_MAX else None for m in meta
-    ]
+    found: list[list[Column] | None] = [decoded_columns.get_chunk(m[0], cols) for m in meta]
     need = [m[0] for m, f in zip(meta, found, strict=True) if f is None]
     blobs = ChunkRepository(db, clinic_id).columns_of(session_id, need, "blob") if need else {}
     out: list[list[Column]] = []
@@ -493,8 +493,7 @@ def _chunk_columns(
                 return None
             block = decode_chunk(blob, names)
             f = [block.t, *(block.values.get(k) for k in names)]
-            if int(m[3]) >= CHUNK_MAX:
-                decoded_columns.put_chunk(m[0], dict(zip(cols, f, strict=True)))
+            decoded_columns.put_chunk(m[0], dict(zip(cols, f, strict=True)))
         out.append(f)
     return out
 

@@ -1,6 +1,6 @@
-"""The byte-bounded LRU of decoded full-chunk columns (backend.telemetry.chunk_cache) and the
-full-rate window path that uses it: bounded memory, same answers cached or not, small chunks
-(compacted later) never cached, and a chunk missing channels."""
+"""The byte-bounded LRUs of backend.telemetry.chunk_cache and the paths that use them: bounded
+memory, same window answers cached or not (a chunk missing channels, a growing session whose
+small chunks are compacted), compaction from recent samples byte-identical to decoding."""
 
 from __future__ import annotations
 
@@ -74,13 +74,19 @@ def test_cached_window_equals_the_decoded_one_while_the_session_grows(
                 np.testing.assert_array_equal(np.asarray(ch.v), v[ok])
                 np.testing.assert_allclose(np.asarray(ch.t), ref.t[ok], atol=1e-6)
     assert decoded_columns.hits > 0
-    # only full chunks are cached (small ones are compacted into new chunks later)
-    with app.state.db.reader() as db:
-        from backend.telemetry.repository import ChunkRepository
+    # the tail's small chunks are cached too, and forgotten when ingest compacts them
+    from backend.telemetry.repository import ChunkRepository
 
+    with app.state.db.reader() as db:
         meta = ChunkRepository(db, cid).window_meta(sid, None, None)
     small = [m[0] for m in meta if int(m[3]) < CHUNK_MAX]
-    assert small and all(decoded_columns.get_chunk(i, ("t",)) is None for i in small)
+    assert small and all(decoded_columns.get_chunk(i, ("t",)) is not None for i in small)
+    more = synthetic_session(30.0, seed=21)  # 3000 more samples after the 12 000 stored
+    _store(app, sid, cid, more.select(more.seq >= stored), 250)
+    assert all(decoded_columns.get_chunk(i, ("t",)) is None for i in small)
+    with app.state.db.reader() as db:
+        w = query_window(db, cid, sid, channels=names, max_points=20_000)
+    assert w.samples == more.n
     decoded_columns.clear()
 
 
