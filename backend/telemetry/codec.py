@@ -565,6 +565,8 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
     zstd: bool | None = bool(hflags & _ZSTD)
     if hflags & _FRAME:  # one frame holds every payload, uncompressed: inflate it first
         total = int(sizes.sum())
+        if total > count * (8 * n + (n + 7) // 8):  # more than any channel can hold
+            raise CodecError("blob", "inconsistent directory")
         blob = _inflate(memoryview(blob)[end_dir:], total, zstd)
         zstd, end_dir = None, 0
     starts = end_dir + np.concatenate(([0], np.cumsum(sizes)[:-1])) if count else sizes
