@@ -67,7 +67,7 @@ _IN_WINDOW = (
     .order_by(_T.c.seq_start)
 )
 _WINDOW_META = (
-    select(_T.c.id, _T.c.t_start, _T.c.t_end, _T.c.n, _T.c.summary)
+    select(_T.c.id, _T.c.t_start, _T.c.t_end, _T.c.n, _T.c.summary.is_not(None))
     .where(*_IN_TIME)
     .order_by(_T.c.seq_start)
 )
@@ -194,9 +194,9 @@ class ChunkRepository(TenantRepository[TelemetryChunk]):
 
     def window_meta(
         self, session_id: uuid.UUID, t_from: float | None, t_to: float | None
-    ) -> Sequence[tuple[uuid.UUID, float, float, int, bytes | None]]:
-        """(id, t_start, t_end, n, summary) of the chunks intersecting the time window, by
-        seq_start (no blob; summaries are small)."""
+    ) -> Sequence[tuple[uuid.UUID, float, float, int, bool]]:
+        """(id, t_start, t_end, n, has a summary) of the chunks intersecting the time window,
+        by seq_start (no blob, no summary: :meth:`columns_of` reads the ones needed)."""
         return self.db.execute(_WINDOW_META, self._window(session_id, t_from, t_to)).all()
 
     def columns_of(

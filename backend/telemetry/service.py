@@ -82,6 +82,7 @@ CHUNK_MAX = 2048  # samples per chunk (about 4 s at 500 Hz)
 # bucket gives its min and its max, so LTTB still gets at least max_points points to choose from
 SUMMARY_FROM = BUCKET // 2
 MERGE_MAX_GAP_S = 2.0  # a batch more than this after the previous chunk starts a new chunk
+_Meta = tuple[uuid.UUID, float, float, int, bool]  # ChunkRepository.window_meta's rows
 
 
 @dataclass(frozen=True, slots=True)
@@ -474,7 +475,7 @@ def _chunk_columns(
     db: Any,
     clinic_id: uuid.UUID,
     session_id: uuid.UUID,
-    meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]],
+    meta: Sequence[_Meta],
     names: tuple[str, ...],
 ) -> list[list[Column]] | None:
     """Per chunk of ``meta``: [t, *names] decoded (None: a channel the chunk lacks), from
@@ -499,14 +500,23 @@ def _chunk_columns(
 
 
 def _stored_summaries(
-    meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]], names: list[str]
-) -> list[ChunkSummary]:
-    """The stored summaries (``names`` only) of full chunks ``meta``, decoded per channel into
-    :data:`decoded_columns` (keys ``"summary:" + name``; a few hundred bytes each)."""
+    db: Any,
+    clinic_id: uuid.UUID,
+    session_id: uuid.UUID,
+    meta: Sequence[_Meta],
+    names: list[str],
+) -> list[ChunkSummary] | None:
+    """The stored summaries (``names`` only) of full chunks ``meta``: decoded per channel into
+    :data:`decoded_columns` (keys ``"summary:" + name``; a few hundred bytes each), so only
+    the summaries not cached are read. None if one of them is gone."""
     keys = tuple(_SUMMARY_KEY + k for k in names)
     cached = [decoded_columns.get_chunk(m[0], keys) for m in meta]
-    missing = [m for m, c in zip(meta, cached, strict=True) if c is None]
-    fresh = iter(decode_summaries([m[4] for m in missing], names))  # type: ignore[misc]
+    missing = [m[0] for m, c in zip(meta, cached, strict=True) if c is None]
+    repo = ChunkRepository(db, clinic_id)
+    blobs = repo.columns_of(session_id, missing, "summary") if missing else {}
+    if any(blobs.get(i) is None for i in missing):
+        return None
+    fresh = iter(decode_summaries([blobs[i] for i in missing], names))  # type: ignore[misc]
     out: list[ChunkSummary] = []
     for m, c in zip(meta, cached, strict=True):
         if c is None:
@@ -535,7 +545,7 @@ def _window_columns(
     db: Any,
     clinic_id: uuid.UUID,
     session_id: uuid.UUID,
-    meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]],
+    meta: Sequence[_Meta],
     channels: Sequence[str],
     t_from: float | None,
     t_to: float | None,
@@ -611,7 +621,7 @@ def _query_summaries(
     db: Any,
     clinic_id: uuid.UUID,
     session_id: uuid.UUID,
-    meta: Sequence[tuple[uuid.UUID, float, float, int, bytes | None]],
+    meta: Sequence[_Meta],
     channels: Sequence[str],
     t_from: float | None,
     t_to: float | None,
@@ -628,12 +638,16 @@ def _query_summaries(
         if (t_from is not None and m[1] < t_from) or (t_to is not None and m[2] > t_to)
     }
     partial |= {ids[0], ids[-1]}  # the window's first and last samples are kept exactly
-    dec_meta = [m for m in meta if m[0] in partial or m[4] is None]
+    dec_meta = [m for m in meta if m[0] in partial or not m[4]]
     got = _chunk_columns(db, clinic_id, session_id, dec_meta, tuple(names))
     if got is None:
         return None
     decoded = {m[0]: f for m, f in zip(dec_meta, got, strict=True)}
-    stored = _stored_summaries([m for m in meta if m[0] not in decoded], names)
+    stored = _stored_summaries(
+        db, clinic_id, session_id, [m for m in meta if m[0] not in decoded], names
+    )
+    if stored is None:
+        return None
     parts: list[ChunkSummary] = []
     ends: list[SampleBlock | None] = []  # the decoded block of a part (None: stored summary)
     samples = 0

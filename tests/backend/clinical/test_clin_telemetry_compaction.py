@@ -152,7 +152,7 @@ def test_bytes_per_sample_at_small_batches(app: Any, clients: Any) -> None:
         meta = ChunkRepository(db, cid).window_meta(sid, None, None)
     assert samples == full.n
     assert stored_bytes / samples <= 24.0, stored_bytes / samples
-    assert all((m[4] is not None) == (m[3] == CHUNK_MAX) for m in meta)
+    assert all(bool(m[4]) == (m[3] == CHUNK_MAX) for m in meta)
     assert chunks < full.n // CHUNK_MAX + CHUNK_MAX // B
 
 
