@@ -31,8 +31,9 @@ from __future__ import annotations
 import threading
 import uuid
 from collections import OrderedDict
+from collections.abc import Mapping
+from typing import Any
 
-import numpy as np
 import numpy.typing as npt
 
 __all__ = ["MAX_BYTES", "RECENT_MAX_BYTES", "ColumnCache", "decoded_columns", "recent_small"]
@@ -41,7 +42,8 @@ MAX_BYTES = 32 * 2**20
 RECENT_MAX_BYTES = 16 * 2**20
 _ABSENT_BYTES = 64  # bookkeeping charged for a "channel not in this chunk" entry
 
-Column = npt.NDArray[np.float64] | None  # None: the chunk does not store that channel
+# float64 columns (int64 for seq and summaries); None: the chunk does not store that channel
+Column = npt.NDArray[Any] | None
 
 
 class ColumnCache:
@@ -77,7 +79,7 @@ class ColumnCache:
             self.hits += 1
         return out
 
-    def put_chunk(self, chunk_id: uuid.UUID, columns: dict[str, Column]) -> None:
+    def put_chunk(self, chunk_id: uuid.UUID, columns: Mapping[str, Column]) -> None:
         """Keep the decoded ``columns`` of a chunk (a copy is not made: the arrays are made
         read-only), evicting the least recently used chunks beyond ``max_bytes``."""
         with self._lock:

@@ -639,10 +639,10 @@ def _query_summaries(
     }
     partial |= {ids[0], ids[-1]}  # the window's first and last samples are kept exactly
     dec_meta = [m for m in meta if m[0] in partial or not m[4]]
-    got = _chunk_columns(db, clinic_id, session_id, dec_meta, tuple(names))
-    if got is None:
+    columns = _chunk_columns(db, clinic_id, session_id, dec_meta, tuple(names))
+    if columns is None:
         return None
-    decoded = {m[0]: f for m, f in zip(dec_meta, got, strict=True)}
+    decoded = {m[0]: f for m, f in zip(dec_meta, columns, strict=True)}
     stored = _stored_summaries(
         db, clinic_id, session_id, [m for m in meta if m[0] not in decoded], names
     )
