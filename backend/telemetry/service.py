@@ -718,11 +718,12 @@ def _query_summaries(
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the decode and LTTB kernels, so that the first
-    telemetry query of a server does not pay for it."""
+    """Compile (or load from numba's cache) the encode, decode and LTTB kernels, so that the
+    first telemetry batch or query of a server does not pay for it."""
     n = 16
     block = SampleBlock(np.arange(n), np.arange(n) / 500.0, {"q_shoulder": np.zeros(n)})
     decode_chunk(encode_chunk(block))
+    decode_chunk(encode_chunk(block, one_frame=True))
     decode_summary(encode_summary(block))
     lttb_indices(block.t, block.values["q_shoulder"], 4)
 
