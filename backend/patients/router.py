@@ -91,19 +91,32 @@ async def list_patients(
     return await reader.respond(await reader.read(run))
 
 
-_PATIENT_PAGE: TypeAdapter[Page[PatientRead]] = TypeAdapter(Page[PatientRead])
+_PATIENT: TypeAdapter[PatientRead] = TypeAdapter(PatientRead)
+_ITEM_JSON: dict[tuple[Any, ...], bytes] = {}
+_ITEM_JSON_MAX = 4096  # about 1 kB each; cleared when full (a bound, not an LRU)
+
+
+def _item_json(row: Any) -> bytes:
+    """One patient's JSON (as in the page), memoised by the row's values: the JSON is a pure
+    function of them (unit conversions, then pydantic's dump), so a changed row is a new key
+    and nothing stale is ever served; the query and the audit entry still run every request."""
+    key = tuple(row)
+    got = _ITEM_JSON.get(key)
+    if got is None:
+        if len(_ITEM_JSON) >= _ITEM_JSON_MAX:
+            _ITEM_JSON.clear()
+        got = _ITEM_JSON[key] = _PATIENT.dump_json(PatientRead.model_validate(row), by_alias=True)
+    return got
 
 
 def patient_page_json(items: Sequence[Any], total: int, page: PageParams) -> bytes:
-    """The JSON body of ``GET /patients`` for ``items`` (Core rows or ORM patients), as FastAPI
-    would dump the ``Page[PatientRead]`` response model."""
-    value = Page[PatientRead](
-        items=[PatientRead.model_validate(i) for i in items],
-        total=total,
-        limit=page.limit,
-        offset=page.offset,
-    )
-    return _PATIENT_PAGE.dump_json(value, by_alias=True)
+    """The JSON body of ``GET /patients`` for ``items`` (rows of
+    :meth:`PatientRepository.page_rows`), byte for byte what FastAPI dumps for the
+    ``Page[PatientRead]`` response model (compact JSON: the page is its items' JSON joined)."""
+    return b"".join(
+        (b'{"items":[', b",".join(_item_json(r) for r in items),
+         b'],"total":%d,"limit":%d,"offset":%d}' % (total, page.limit, page.offset))
+    )  # fmt: skip
 
 
 @router.post(

@@ -205,6 +205,26 @@ def test_patient_list_after_cache_miss(
     assert entry.actor_type == "api_key"
 
 
+def test_patient_list_after_changes(
+    app: FastAPI, clients: Any, world: Any, patient_set: list[dict[str, Any]]
+) -> None:
+    """The items' JSON is memoised by the row's values: a change (or a change and its undo,
+    updated_at moves on) is listed at once, as the ORM path lists it."""
+    c = clients.a_therapist
+    first = ok(c.get(URL))
+    pid = patient_set[0]["id"]
+    ok(c.patch(f"{URL}/{pid}", json={"notes": "changed", "body_mass_kg": 71.5}))
+    r = c.get(URL)
+    assert r.content == _orm_patient_page(app, _therapist(world), {}) != first
+    listed = {p["id"]: p for p in r.json()["items"]}
+    assert (listed[pid]["notes"], listed[pid]["body_mass_kg"]) == ("changed", 71.5)
+    ok(c.patch(f"{URL}/{pid}", json={"notes": patient_set[0]["notes"], "body_mass_kg":
+                                     patient_set[0]["body_mass_kg"]}))  # fmt: skip
+    again = c.get(URL)
+    assert again.content == _orm_patient_page(app, _therapist(world), {})
+    assert again.json()["items"] != first["items"]  # updated_at moved on
+
+
 def _session_world(clients: Any) -> tuple[dict[str, Any], dict[str, Any]]:
     c = clients.a_therapist
     patient = make_patient(c)
