@@ -113,8 +113,9 @@ def _serve_in_thread(settings: Any, host: str, port: int) -> tuple[Any, threadin
     import uvicorn
 
     from backend.main import create_app
-    from pneumarm.commands.server import UVICORN_OPTIONS
+    from pneumarm.commands.server import UVICORN_OPTIONS, limit_malloc_arenas
 
+    limit_malloc_arenas()
     app = create_app(settings)
     config = uvicorn.Config(
         app,
