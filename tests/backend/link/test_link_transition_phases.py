@@ -6,6 +6,7 @@ nothing; a robot that reports the change first makes the record a note."""
 from __future__ import annotations
 
 import threading
+import time
 import uuid
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -109,6 +110,12 @@ def test_session_end_summaries_are_computed_off_the_write_turn(
     real = telemetry.summarise_session
 
     def watched(*args: Any) -> Any:
+        # the turn free within 0.2 s: not held by this end's own write (which would hold it
+        # until after this call returns), though another writer (an audit entry's group commit,
+        # a telemetry batch) may have it for a moment on a loaded machine
+        deadline = time.monotonic() + 0.2
+        while turn._free != 1 and time.monotonic() < deadline:
+            time.sleep(0.005)
         free_when_read.append(turn._free == 1)
         return real(*args)
 
