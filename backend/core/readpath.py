@@ -283,11 +283,8 @@ class DriverQuery:
         self._row: Any = type("DriverRow", (base, DriverRow), {"__slots__": ()})
 
     def rows(self, driver: Any, params: Mapping[str, Any]) -> list[Any]:
-        args = [
-            (params[k] if k in params else self._defaults[k]) if p is None
-            else p(params[k] if k in params else self._defaults[k])
-            for k, p in zip(self._order, self._binds, strict=True)
-        ]  # fmt: skip
+        values = [params[k] if k in params else self._defaults[k] for k in self._order]
+        args = [v if p is None else p(v) for v, p in zip(values, self._binds, strict=True)]
         procs = self._results
         make = self._row._make
         return [
@@ -339,23 +336,26 @@ def tenant_page(
     read transaction of their own unless the connection is in one already; elsewhere Core
     ``Row`` objects. Both are read by attribute (``row.id``)."""
     params = {**values, "clinic_id": clinic_id, "limit": page.limit, "offset": page.offset}
-    if conn.dialect.name != "sqlite":
-        rows: Sequence[Any] = conn.execute(stmts.rows, params).all()
-        if len(rows) < page.limit and (rows or page.offset == 0):
-            return rows, page.offset + len(rows)  # same read transaction: exact
-        return rows, int(conn.execute(stmts.count, params).scalar() or 0)
+    if conn.dialect.name != "sqlite":  # Core: the connection's read transaction
+        return _page(conn, stmts, page, params)
     driver = conn.connection.driver_connection
     own = not driver.in_transaction  # rows and count in one snapshot
     if own:
         driver.execute("BEGIN")
     try:
-        rows = driver_rows(conn, stmts.rows, params)
-        if len(rows) < page.limit and (rows or page.offset == 0):
-            return rows, page.offset + len(rows)
-        return rows, int(driver_rows(conn, stmts.count, params)[0][0] or 0)
+        return _page(conn, stmts, page, params)
     finally:
         if own:
             driver.execute("ROLLBACK")
+
+
+def _page(
+    conn: Connection, stmts: PageStatements, page: PageParams, params: Mapping[str, Any]
+) -> tuple[Sequence[Any], int]:
+    rows = driver_rows(conn, stmts.rows, params)
+    if len(rows) < page.limit and (rows or page.offset == 0):
+        return rows, page.offset + len(rows)  # same read transaction: exact
+    return rows, int(driver_rows(conn, stmts.count, params)[0][0] or 0)
 
 
 _DRIVER_QUERIES: dict[tuple[Select[Any], str], DriverQuery] = {}

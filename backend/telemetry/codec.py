@@ -283,21 +283,22 @@ def _restore_loop(raw: npt.NDArray[np.uint8], width: int, n: int, order: int, i0
 _RESTORE: object = None
 
 
+def _jit(fn: Any) -> Any:
+    """``fn`` compiled by numba (cached on disk, GIL released), or False without numba or with
+    its JIT disabled (the callers then use their numpy versions)."""
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a core dependency
+        return False
+    return False if numba.config.DISABLE_JIT else numba.njit(cache=True, nogil=True)(fn)
+
+
 def _restore(payload: bytes | memoryview, width: int, n: int, order: int,
              init: list[int], zstd: bool | None) -> IntArray:  # fmt: skip
     """Quantised integers of one channel (numba kernel when available; numpy otherwise)."""
     global _RESTORE
     if _RESTORE is None:
-        try:
-            import numba
-
-            _RESTORE = (
-                False
-                if numba.config.DISABLE_JIT
-                else numba.njit(cache=True, nogil=True)(_restore_loop)
-            )
-        except ImportError:  # pragma: no cover - numba is a core dependency
-            _RESTORE = False
+        _RESTORE = _jit(_restore_loop)
     if not _RESTORE:
         return _restore_numpy(payload, width, n, order, init, zstd)
     raw = np.frombuffer(_inflate(payload, width * (n - order), zstd), dtype=np.uint8)
@@ -453,16 +454,7 @@ def _encode_columns(
     :func:`_encode_columns_numpy` otherwise, same choice of order up to rounding ties)."""
     global _ENCODE
     if _ENCODE is None:
-        try:
-            import numba
-
-            _ENCODE = (
-                False
-                if numba.config.DISABLE_JIT
-                else numba.njit(cache=True, nogil=True)(_encode_loop)
-            )
-        except ImportError:  # pragma: no cover - numba is a core dependency
-            _ENCODE = False
+        _ENCODE = _jit(_encode_loop)
     if not _ENCODE:
         return _encode_columns_numpy(ints)
     rows, n = ints.shape
