@@ -218,6 +218,8 @@ class RateFormController(Controller):
         self.approach_brake = float(approach_brake)
         self.approach_decel = float(approach_decel)
         self.hold_bleed = (float(hold_bleed[0]), float(hold_bleed[1]))
+        # off (both options 0): the tick paths skip the approach entirely
+        self._approach_on = max(self.approach) > 0.0 or max(self.hold_bleed) > 0.0
         self._approaching = [False, False]
         self._after_approach = [False, False]
         self._prepare_fast()
@@ -372,6 +374,8 @@ class RateFormController(Controller):
         get that much exhaust duty on top, a slow co-contraction bleed that the position
         feedback compensates (measured and not adopted, docs/controllers.md "Step approach").
         """
+        if not self._approach_on:
+            return
         for j in (0, 1):
             on = self.approach[j]
             bleed = self.hold_bleed[j]
@@ -655,8 +659,7 @@ class RateFormController(Controller):
             raise law.nan_error(bad // 2, bad % 2)
         if ov is not self._obs_v and st[self._i_has_v] > 0.5:
             obs._v = self._obs_v
-        if max(self.approach) > 0.0 or max(self.hold_bleed) > 0.0:
-            self._approach_phase(inp, self._s_u)  # the observer predicts from what is sent
+        self._approach_phase(inp, self._s_u)  # the observer predicts from what is sent
         return self._s_u.copy()
 
     def _law_values(self, inp: ControlInput) -> tuple[float, float]:
