@@ -313,12 +313,24 @@ class PageStatements:
     ) -> PageStatements:
         table = model.__table__
         base = select(*table.c).where(table.c.clinic_id == bindparam("clinic_id"), *where)
-        ordered = apply_sort(base, sort, sort_fields, default=table.c.id)
+        return cls.of(base, sort, sort_fields, default=table.c.id)
+
+    @classmethod
+    def of(
+        cls,
+        base: Select[Any],
+        sort: SortSpec | None,
+        sort_fields: Mapping[str, Any],
+        *,
+        default: Any,
+    ) -> PageStatements:
+        """The page (``base`` sorted, then ``default``; ``:limit``/``:offset``) and count
+        statements of any filtered SELECT (e.g. one with a join)."""
+        ordered = apply_sort(base, sort, sort_fields, default=default)
         rows = ordered.limit(bindparam("limit", type_=Integer)).offset(
             bindparam("offset", type_=Integer)
         )
-        count = select(func.count()).select_from(base.order_by(None).subquery())
-        return cls(rows, count)
+        return cls(rows, select(func.count()).select_from(base.order_by(None).subquery()))
 
 
 def tenant_page(

@@ -8,10 +8,10 @@ import uuid
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
-from sqlalchemy import ColumnElement, Connection, Integer, String, bindparam, func, or_, select
+from sqlalchemy import ColumnElement, Connection, String, bindparam, or_, select
 
 from backend.core.errors import NotFoundError
-from backend.core.pagination import PageParams, SortSpec, apply_sort
+from backend.core.pagination import PageParams, SortSpec
 from backend.core.readpath import PageStatements, driver_rows, tenant_page
 from backend.core.repository import TenantRepository
 from backend.models import Robot, User
@@ -62,11 +62,7 @@ def _list_statements(
         .where(_TS.c.clinic_id == bindparam("clinic_id"), *where)
     )
     sort = SortSpec(sort_field, descending)
-    ordered = apply_sort(base, sort, SessionRepository.sort_fields, default=_TS.c.id)
-    rows = ordered.limit(bindparam("limit", type_=Integer)).offset(
-        bindparam("offset", type_=Integer)
-    )
-    return PageStatements(rows, select(func.count()).select_from(base.order_by(None).subquery()))
+    return PageStatements.of(base, sort, SessionRepository.sort_fields, default=_TS.c.id)
 
 
 class SessionRepository(TenantRepository[TherapySession]):
