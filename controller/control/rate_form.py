@@ -159,8 +159,6 @@ class RateFormController(Controller):
         approach: tuple[float, float] = (0.0, 0.0),
         approach_exit: float = math.radians(1.0),
         approach_brake: float = 0.15,
-        approach_decel: float = 0.0,
-        hold_bleed: tuple[float, float] = (0.0, 0.0),
         kernel: bool = True,
     ) -> None:
         if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
@@ -171,12 +169,9 @@ class RateFormController(Controller):
             raise ValueError(f"friction_v must be a rate in [1e-4, 1] rad/s, got {friction_v!r}")
         if len(approach) != 2 or not all(math.isfinite(a) and a >= 0.0 for a in approach):
             raise ValueError(f"approach must be two finite errors >= 0 rad, got {approach}")
-        if len(hold_bleed) != 2 or not all(0.0 <= b <= 0.5 for b in hold_bleed):
-            raise ValueError(f"hold_bleed must be two duties in [0, 0.5], got {hold_bleed}")
         for name, v, lo, hi in (
             ("approach_exit", approach_exit, 0.0, 0.5),
             ("approach_brake", approach_brake, 0.0, 2.0),
-            ("approach_decel", approach_decel, 0.0, 1e3),
             ("lead", lead, 0.0, 2.0),
             ("t_q", t_q, 1e-3, 2.0),
             ("min_duty", min_duty, 0.0, 0.5),
@@ -216,12 +211,9 @@ class RateFormController(Controller):
         self.approach = (float(approach[0]), float(approach[1]))
         self.approach_exit = float(approach_exit)
         self.approach_brake = float(approach_brake)
-        self.approach_decel = float(approach_decel)
-        self.hold_bleed = (float(hold_bleed[0]), float(hold_bleed[1]))
-        # off (both options 0): the tick paths skip the approach entirely
-        self._approach_on = max(self.approach) > 0.0 or max(self.hold_bleed) > 0.0
+        # off (approach 0 on both joints): the tick paths skip the approach entirely
+        self._approach_on = max(self.approach) > 0.0
         self._approaching = [False, False]
-        self._after_approach = [False, False]
         self._prepare_fast()
 
     # ------------------------------------------------------------------ state (views of _st)
@@ -355,7 +347,6 @@ class RateFormController(Controller):
         self.last_p_ff = np.zeros(4)
         self.last_u_fb = np.zeros(4)
         self._approaching = [False, False]
-        self._after_approach = [False, False]
 
     def _approach_phase(self, inp: ControlInput, u: FloatArray) -> None:
         """The step approach, in place on the tick's commands ``u`` (4,) (all three paths).
@@ -368,47 +359,31 @@ class RateFormController(Controller):
         (no plant model). The increments queued meanwhile (the step's feed-forward jump, the
         damping of the accelerating arm) count as delivered by the full-duty phase: the
         joint's queue is cleared at the hand-over, so they do not brake the arm a second time.
-
-        ``hold_bleed[j]`` (duty, default 0 = off): in the hold that follows an approach (the
-        reference still at rest) and within ``approach_exit`` of it, both couples of the joint
-        get that much exhaust duty on top, a slow co-contraction bleed that the position
-        feedback compensates (measured and not adopted, docs/controllers.md "Step approach").
         """
         if not self._approach_on:
             return
         for j in (0, 1):
             on = self.approach[j]
-            bleed = self.hold_bleed[j]
-            if on <= 0.0 and bleed <= 0.0:
+            if on <= 0.0:
                 continue
             e = float(inp.q_ref[j] - inp.q[j])
             still = abs(float(inp.qd_ref[j])) < 1e-3 and abs(float(inp.qdd_ref[j])) < 1e-3
             if not still:
                 self._approaching[j] = False
-                self._after_approach[j] = False
                 continue
             s = 1.0 if e > 0.0 else -1.0
-            if on > 0.0 and not self._approaching[j] and abs(e) > on:
+            if not self._approaching[j] and abs(e) > on:
                 self._approaching[j] = True
             if self._approaching[j]:
                 closing = s * float(inp.qd[j])
                 closing = closing if closing > 0.0 else 0.0
-                ahead = self.approach_exit + self.approach_brake * closing
-                if self.approach_decel > 0.0:
-                    ahead += closing * closing / (2.0 * self.approach_decel)
-                if abs(e) < ahead:
+                if abs(e) < self.approach_exit + self.approach_brake * closing:
                     self._approaching[j] = False
-                    self._after_approach[j] = True
                     self._s_queue[2 * j] = 0.0
                     self._s_queue[2 * j + 1] = 0.0
                 else:
                     u[2 * j] = s
                     u[2 * j + 1] = -s
-                    continue
-            if bleed > 0.0 and self._after_approach[j] and abs(e) < self.approach_exit:
-                for c in (2 * j, 2 * j + 1):
-                    x = u[c] - bleed
-                    u[c] = x if x > -1.0 else -1.0
 
     def _p_ff(self, inp: ControlInput) -> FloatArray:
         q_ff, qd_ff = inp.q_ref, inp.qd_ref

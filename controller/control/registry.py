@@ -95,10 +95,6 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "rate_approach": (math.radians(20.0), math.radians(20.0)),
         "rate_approach_exit": math.radians(1.0),
         "rate_approach_brake": 0.15,
-        "rate_approach_decel": 0.0,
-        # hold bleed (shoulder, elbow): duty taken off both couples of a joint while the
-        # reference rests and |e| < rate_approach_exit (0 = off)
-        "rate_hold_bleed": (0.0, 0.0),
     },
     "pid": {
         "mode": "direct",
@@ -185,8 +181,6 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "rate_approach",
         "rate_approach_exit",
         "rate_approach_brake",
-        "rate_approach_decel",
-        "rate_hold_bleed",
     )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
@@ -226,8 +220,6 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         approach=_pair(p["rate_approach"]),
         approach_exit=float(p["rate_approach_exit"]),
         approach_brake=float(p["rate_approach_brake"]),
-        approach_decel=float(p["rate_approach_decel"]),
-        hold_bleed=_pair(p["rate_hold_bleed"]),
         **rate_opts,
     )
     return AutoInner("fuzzy-pd", inner, c, r)

@@ -63,20 +63,6 @@ def test_full_duty_towards_a_resting_reference_then_hand_over() -> None:
     assert -1.0 < u[0] < 1.0 or -1.0 < u[1] < 1.0
 
 
-def test_approach_decel_hands_over_earlier_at_speed() -> None:
-    down = Q0 - np.array([units.deg(30.0), 0.0])
-    q = down + np.array([units.deg(6.0), 0.0])  # 6 deg short at 20 deg/s
-    qd = np.array([units.deg(-20.0), 0.0])
-    plain = rate(approach=ON)
-    decel = rate(approach=ON, approach_decel=units.deg(60.0))  # + 20^2 / 120 = 3.3 deg
-    for c in (plain, decel):
-        c.reset(Q0)
-        c.update(inp(0.0, down, Q0))
-        c.update(inp(0.005, down, q, qd))
-    assert plain._approaching == [True, False]
-    assert decel._approaching == [False, False]
-
-
 def test_the_up_step_and_the_elbow_mirror() -> None:
     c = rate(approach=(units.deg(5.0), units.deg(5.0)))
     c.reset(Q0)
@@ -134,7 +120,6 @@ def test_fuzzy_pd_default_has_the_approach_on_both_joints() -> None:
     r = c.rate  # type: ignore[attr-defined]
     assert isinstance(r, RateFormController)
     assert r.approach == pytest.approx((units.deg(20.0), units.deg(20.0)))
-    assert r.hold_bleed == (0.0, 0.0)
     off = make_controller("fuzzy-pd", ROBOT, PROFILE, rate_approach=(0.0, 0.0))
     assert off.rate.approach == (0.0, 0.0)  # type: ignore[attr-defined]
 
@@ -146,33 +131,10 @@ def test_bad_options_raise() -> None:
         rate(approach=ON, approach_exit=1.0)
     with pytest.raises(ValueError, match="approach_brake"):
         rate(approach=ON, approach_brake=-0.1)
-    with pytest.raises(ValueError, match="approach_decel"):
-        rate(approach=ON, approach_decel=float("nan"))
 
 
-def test_hold_bleed_vents_both_couples_in_the_hold_after_an_approach_only() -> None:
-    near = Q0 + np.array([units.deg(0.5), 0.0])
-    c = rate(approach=ON, hold_bleed=(0.05, 0.0))
-    o = rate(approach=ON)
-    for x in (c, o):
-        x.reset(Q0)
-    # no approach before: no bleed (a trajectory's start, a hold the arm is already at)
-    np.testing.assert_allclose(c.update(inp(0.0, near, Q0)), o.update(inp(0.0, near, Q0)))
-    far = Q0 + np.array([units.deg(10.0), 0.0])
-    for x in (c, o):
-        x.update(inp(0.005, far, Q0))  # approach
-        x.update(inp(0.01, far, far - units.deg(0.5)))  # hand-over
-        assert x._approaching == [False, False]
-    q = far - np.array([units.deg(0.3), 0.0])
-    a, b = c.update(inp(0.015, far, q)), o.update(inp(0.015, far, q))
-    np.testing.assert_allclose(a[:2], np.maximum(b[:2] - 0.05, -1.0), atol=1e-12)
-    np.testing.assert_allclose(a[2:], b[2:], atol=1e-12)
-    # the reference moves: the hold is over, no bleed (the bled tick left the pressure
-    # observers of the two a little apart, far less than the bleed)
-    qr = np.array([0.01, 0.0])
-    a, b = c.update(inp(0.02, far, q, qd_ref=qr)), o.update(inp(0.02, far, q, qd_ref=qr))
-    np.testing.assert_allclose(a, b, atol=1e-3)
-    a, b = c.update(inp(0.025, far, q)), o.update(inp(0.025, far, q))
-    np.testing.assert_allclose(a, b, atol=1e-3)
-    with pytest.raises(ValueError, match="hold_bleed"):
-        rate(hold_bleed=(0.6, 0.0))
+@pytest.mark.parametrize("name", ["rate_approach_decel", "rate_hold_bleed"])
+def test_the_removed_experiment_options_are_refused(name: str) -> None:
+    # measured and not adopted, then removed: a stale option fails loudly, not silently
+    with pytest.raises(ValueError, match=name):
+        make_controller("fuzzy-pd", ROBOT, PROFILE, **{name: 0.0})
