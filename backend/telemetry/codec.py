@@ -24,7 +24,7 @@ NaN means "not measured": a channel that is NaN throughout is not stored at all;
 NaN positions are kept as a deflated bit mask (values there are carried forward before the
 delta step, so they cost almost nothing). Infinities are refused.
 
-Blob layout, little endian (codec version 1)::
+Blob layout, little endian (codec versions 1 and 2)::
 
     header     "<4sBBIH"  magic b"PNTM", version, flags (bit 0: zstd, bit 1: one frame), n,
                channel count
@@ -37,6 +37,19 @@ Blob layout, little endian (codec version 1)::
 
 The fixed-size directory is read in one vectorised step, so a query touching few of the
 channels of many chunks pays almost nothing for the others.
+
+Versions (the header byte; :func:`decode_chunk` reads both, anything else is refused):
+
+- 1: a compressed frame per channel (flag bit 1 clear). Per-channel blobs are still written as
+  version 1, in exactly the layout of the codec before one-frame blobs (d5b6df1), so that code
+  reads them (after a rollback the full, compacted chunks stay readable).
+- 2 (:data:`CODEC_VERSION`): a one-frame blob (flag bit 1 set). A decoder that knows version 1
+  only ignores flag bit 1 and would take the single frame for per-channel frames ("corrupt
+  payload" / "truncated payload"); version 2 makes it refuse the blob cleanly ("not a version
+  1 telemetry chunk"). The codec of 58e2cc3 .. 049174e wrote one-frame blobs as version 1 with
+  flag bit 1 set; those are still read (as one-frame blobs).
+
+Header flag bits other than 0 and 1 are refused (a later codec must bump the version anyway).
 
 Decoding reproduces every value to within half its quantum (exactly for integer channels).
 """
@@ -60,11 +73,14 @@ __all__ = [
     "CODEC_VERSION",
     "CodecError",
     "SampleBlock",
+    "blob_version",
     "decode_chunk",
     "encode_chunk",
 ]
 
-CODEC_VERSION = 1
+CODEC_VERSION = 2  # the newest blob version written (one-frame blobs); per-channel ones are 1
+_VERSION_PER_CHANNEL = 1  # the first codec's layout, still read by code from before version 2
+_VERSIONS = (1, 2)  # read by decode_chunk
 _MAGIC = b"PNTM"
 _HEADER = struct.Struct("<4sBBIH")
 _ENTRY = struct.Struct("<BBBBdqqII")
@@ -513,7 +529,8 @@ def encode_chunk(block: SampleBlock, *, one_frame: bool = False, checked: bool =
     qs = [1.0, t_q, *quanta.tolist()]
     all_masks = [None, None, *masks]
     hflags = (_ZSTD if _zstd is not None else 0) | (_FRAME if one_frame else 0)
-    directory = [_HEADER.pack(_MAGIC, CODEC_VERSION, hflags, n, len(ids))]
+    version = CODEC_VERSION if one_frame else _VERSION_PER_CHANNEL
+    directory = [_HEADER.pack(_MAGIC, version, hflags, n, len(ids))]
     payloads: list[bytes] = []
     compress = (lambda b: b) if one_frame else _zc().compress if _zstd is not None else _compress
     for cid, quantum, mask, (order, width, init, planes) in zip(
@@ -544,8 +561,10 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
         magic, version, hflags, n, count = _HEADER.unpack_from(blob, 0)
     except struct.error as exc:
         raise CodecError("blob", "truncated header") from exc
-    if magic != _MAGIC or version != CODEC_VERSION:
-        raise CodecError("blob", f"not a version {CODEC_VERSION} telemetry chunk")
+    if magic != _MAGIC or version not in _VERSIONS:
+        raise CodecError("blob", "not a version 1 or 2 telemetry chunk")
+    if hflags & ~(_ZSTD | _FRAME):
+        raise CodecError("blob", f"unknown header flags {hflags:#04x}")
     wanted = None
     if channels is not None:
         wanted = {CHANNEL_BY_NAME[c].id for c in channels if c in CHANNEL_BY_NAME}
@@ -597,6 +616,14 @@ def decode_chunk(blob: bytes, channels: Iterable[str] | None = None) -> SampleBl
     if seq is None or t is None:
         raise CodecError("blob", "chunk lacks seq or t")
     return SampleBlock(seq, t, values)
+
+
+def blob_version(blob: bytes) -> int:
+    """The codec version in ``blob``'s header (what a chunk row records): 1 for a per-channel
+    blob, 2 for a one-frame blob (module docstring, "Versions")."""
+    if len(blob) < _HEADER.size or blob[:4] != _MAGIC:
+        raise CodecError("blob", "not a telemetry chunk")
+    return int(blob[4])
 
 
 def channel_names(block: SampleBlock | Mapping[str, object]) -> frozenset[str]:

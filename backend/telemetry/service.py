@@ -46,9 +46,9 @@ from backend.sessions.state import TERMINAL, SessionStatus
 from backend.telemetry.channels import CHANNEL_BY_ID, CHANNEL_BY_NAME
 from backend.telemetry.chunk_cache import Column, decoded_columns, recent_small
 from backend.telemetry.codec import (
-    CODEC_VERSION,
     FloatArray,
     SampleBlock,
+    blob_version,
     decode_chunk,
     encode_chunk,
 )
@@ -158,6 +158,7 @@ def _row(block: SampleBlock, *, summary: bool) -> dict[str, Any]:
             {"seq": block.seq.copy(), "t": block.t.copy()}
             | {k: v.copy() for k, v in block.values.items()},
         )
+    blob = encode_chunk(block, one_frame=not summary, checked=True)
     return {
         "id": chunk_id,
         "seq_start": int(block.seq[0]),
@@ -165,9 +166,9 @@ def _row(block: SampleBlock, *, summary: bool) -> dict[str, Any]:
         "t_start": float(block.t.min()),
         "t_end": float(block.t.max()),
         "n": block.n,
-        "codec": CODEC_VERSION,
+        "codec": blob_version(blob),  # 2 for a one-frame blob, 1 for a per-channel one
         "channels": _mask(list(block.values)),
-        "blob": encode_chunk(block, one_frame=not summary, checked=True),
+        "blob": blob,
         "summary": encode_summary(block) if summary else None,
     }
 
