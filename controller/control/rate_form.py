@@ -10,6 +10,7 @@ model only for INCREMENTS:
     p_ff(t) = ApproxMuscleModel.pressures(q_ref(t + lead), tau_ff(t + lead), stiffness)
     tau_ff  = G(q) + M(q) qdd + C(q, qd) qd + tau_c tanh(qd / v_eps)   (at the lead point)
     Q      += p_ff(t) - p_ff(t - dt)          pressure still to be delivered per couple, Pa
+    Q      += k_j n (p + p0) (V(t) - V(t - dt)) / V(t)   compression, V at the lead point
     u_ff    = valve-model inverse of Q / t_q  (flow at the estimated pressure), Q -= delivered
     u_fb    = +-g F(k_e e, k_d e_dot)          flexion +, extension - (the paper's mirror)
     u       = clip(u_ff + dead-zone-compensated u_fb)
@@ -21,6 +22,14 @@ flow-inversion gain (and is clipped to [0, supply]).
 For raw steps (the reference at rest, far away) an approach phase takes the joint's valves
 first: both couples at full duty towards the target, handed over to the feedback law ahead of
 it by the estimated closing speed (``approach``, :meth:`RateFormController._approach_phase`).
+
+The compression term (``compress`` = k per joint, default 0 = off; ``compress_p0`` = p0, Pa):
+a muscle that the reference lengthens loses volume and its air is compressed (n = the guessed
+polytropic exponent, p the estimated gauge pressure, V the controller's own couple volume model
+at the feed-forward point), so the valve must vent that on top of the feed-forward's own
+decrease (and fill a shortening one). p0 = 0 weights it by the GAUGE pressure (a nearly empty
+muscle is limp and is barely compressed); p0 = p_atm is the textbook isentropic term, which
+over-vented the slow descents to the rest pose on the twin.
 
 The last term is a Coulomb friction / hysteresis guess (``friction`` = tau_c per joint, N m,
 default 0; ``friction_v`` = v_eps, rad/s): it follows the reference's velocity ``lead`` s ahead,
@@ -159,6 +168,8 @@ class RateFormController(Controller):
         approach: tuple[float, float] = (0.0, 0.0),
         approach_exit: float = math.radians(1.0),
         approach_brake: float = 0.15,
+        compress: tuple[float, float] = (0.0, 0.0),
+        compress_p0: float = 0.0,
         kernel: bool = True,
     ) -> None:
         if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
@@ -176,6 +187,7 @@ class RateFormController(Controller):
             ("t_q", t_q, 1e-3, 2.0),
             ("min_duty", min_duty, 0.0, 0.5),
             ("e_deadband", e_deadband, 0.0, 0.2),
+            ("compress_p0", compress_p0, 0.0, P_ATM),
         ):
             if not (math.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {v!r}")
@@ -211,6 +223,10 @@ class RateFormController(Controller):
         self.approach = (float(approach[0]), float(approach[1]))
         self.approach_exit = float(approach_exit)
         self.approach_brake = float(approach_brake)
+        if len(compress) != 2 or not all(math.isfinite(k) and 0.0 <= k <= 3.0 for k in compress):
+            raise ValueError(f"compress must be two gains in [0, 3], got {compress}")
+        self.compress = (float(compress[0]), float(compress[1]))
+        self.compress_p0 = float(compress_p0)
         # off (approach 0 on both joints): the tick paths skip the approach entirely
         self._approach_on = max(self.approach) > 0.0
         self._approaching = [False, False]
@@ -236,6 +252,8 @@ class RateFormController(Controller):
             "damping_band",
             "friction",
             "friction_v",
+            "compress",
+            "compress_p0",
         }
     )
 
@@ -252,6 +270,8 @@ class RateFormController(Controller):
         self._s_ed_prev = st[rk.S_ED_PREV : rk.S_ED_PREV + 2]
         self._s_last_pff = st[rk.S_LAST_PFF : rk.S_LAST_PFF + 4]
         self._s_last_ufb = st[rk.S_LAST_UFB : rk.S_LAST_UFB + 4]
+        self._s_vc_prev = st[rk.S_VC_PREV : rk.S_VC_PREV + 4]
+        self._i_has_vc = rk.S_HAS_VC
         self._i_has_v, self._i_has_pff = rk.S_HAS_V, rk.S_HAS_PFF
         self._i_has_ed, self._i_started = rk.S_HAS_ED, rk.S_STARTED
 
@@ -315,6 +335,16 @@ class RateFormController(Controller):
             self._s_ed_prev[:] = value
 
     @property
+    def _vc_prev(self) -> FloatArray | None:
+        return self._s_vc_prev.copy() if self._st[self._i_has_vc] > 0.5 else None
+
+    @_vc_prev.setter
+    def _vc_prev(self, value: FloatArray | None) -> None:
+        self._st[self._i_has_vc] = 0.0 if value is None else 1.0
+        if value is not None:
+            self._s_vc_prev[:] = value
+
+    @property
     def last_p_ff(self) -> FloatArray:
         """Feed-forward couple pressures (4,) Pa of the last tick (a copy)."""
         return self._s_last_pff.copy()
@@ -342,6 +372,7 @@ class RateFormController(Controller):
         self.queue = np.zeros(4)
         self._p_ff_prev = None
         self._ed_prev = None
+        self._vc_prev = None
         self._u = np.zeros(4)
         self._started = False
         self.last_p_ff = np.zeros(4)
@@ -385,11 +416,16 @@ class RateFormController(Controller):
                     u[2 * j] = s
                     u[2 * j + 1] = -s
 
-    def _p_ff(self, inp: ControlInput) -> FloatArray:
+    def _q_ff(self, inp: ControlInput) -> tuple[FloatArray, FloatArray]:
+        """The feed-forward point: the reference ``lead`` s ahead (angles, rates)."""
         q_ff, qd_ff = inp.q_ref, inp.qd_ref
         if self.lead > 0.0:
             q_ff = inp.q_ref + self.lead * (inp.qd_ref + 0.5 * self.lead * inp.qdd_ref)
             qd_ff = inp.qd_ref + self.lead * inp.qdd_ref
+        return q_ff, qd_ff
+
+    def _p_ff(self, inp: ControlInput) -> FloatArray:
+        q_ff, qd_ff = self._q_ff(inp)
         tau = self.ff.torque(q_ff, qd_ff, inp.qdd_ref)
         if self.friction != (0.0, 0.0):
             tau = tau + np.asarray(self.friction) * np.tanh(qd_ff / self.friction_v)
@@ -425,6 +461,19 @@ class RateFormController(Controller):
                         self.queue[2 * j] += inc
                         self.queue[2 * j + 1] -= inc
                 self._ed_prev = ed
+            if self.compress != (0.0, 0.0):
+                # the air the reference motion compresses (or expands) in each couple: the
+                # valve must remove (supply) it on top of the feed-forward's own increments
+                v_ff = self._pn.volumes(self._q_ff(inp)[0])
+                if self._vc_prev is not None:
+                    k = np.repeat(np.asarray(self.compress), 2)
+                    self.queue += (
+                        k
+                        * self._pn.guess.polytropic
+                        * (p + self.compress_p0)
+                        * (v_ff - self._vc_prev)
+                    ) / v_ff
+                self._vc_prev = v_ff
             self.last_p_ff = p_ff
             u_ff = self._deliver(p, inp.q, inp.dt)
         u_fb = np.zeros(4)
@@ -541,6 +590,9 @@ class RateFormController(Controller):
                 self.friction_v,
                 self.gain[0],
                 self.gain[1],
+                self.compress[0],
+                self.compress[1],
+                self.compress_p0,
             ),
         )
 
@@ -692,6 +744,8 @@ class RateFormController(Controller):
                     queue[2] += inc
                     queue[3] -= inc
                 self._ed_prev = ed
+            if self.compress != (0.0, 0.0):
+                self._compress_fast(inp, p, queue)
             self._deliver_fast(p, q0, q1, inp.dt, u, queue)
             self.queue = np.array(queue)
         r0, r1 = inp.q_ref.tolist()
@@ -764,6 +818,27 @@ class RateFormController(Controller):
         obs.p = np.array(p)
         obs._v = np.array(v)
         return p
+
+    def _compress_fast(self, inp: ControlInput, p: list[float], queue: list[float]) -> None:
+        """The compression increments of update_reference in scalars, into ``queue``."""
+        lead = self.lead
+        r0, r1 = inp.q_ref.tolist()
+        if lead > 0.0:
+            v0, v1 = inp.qd_ref.tolist()
+            a0, a1 = inp.qdd_ref.tolist()
+            r0 = r0 + lead * (v0 + 0.5 * lead * a0)
+            r1 = r1 + lead * (v1 + 0.5 * lead * a1)
+        vn = self._volumes_fast(r0, r1)
+        vp = self._vc_prev
+        if vp is not None:
+            poly = self._f_poly
+            p0 = self.compress_p0
+            k0, k1 = self.compress
+            vpl = vp.tolist()
+            for c in range(4):
+                k = k0 if c < 2 else k1
+                queue[c] += k * poly * (p[c] + p0) * (vn[c] - vpl[c]) / vn[c]
+        self._vc_prev = np.array(vn)
 
     def _p_ff_fast(self, inp: ControlInput) -> list[float]:
         """Feed-forward couple pressures (4,) for the reference ``lead`` s ahead (= _p_ff)."""

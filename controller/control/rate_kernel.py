@@ -56,7 +56,10 @@ S_STARTED = 25
 S_LAST_PFF = 26  # (4)
 S_LAST_UFB = 30  # (4)
 S_VOL = 34  # (4) scratch: couple volumes at q
-N_STATE = 38
+S_VC_PREV = 38  # (4) couple volumes at the previous tick's feed-forward point (compression)
+S_HAS_VC = 42  # 1.0 when S_VC_PREV is set
+S_QFF = 43  # (2) scratch: the feed-forward point (reference ``lead`` s ahead), rad
+N_STATE = 45
 
 # ---------------------------------------------------------------- parameter layout (pr)
 R_PS = 0  # supply + P_ATM
@@ -84,7 +87,9 @@ R_DAMP_BAND = 64
 R_FRIC = 65  # (2) Coulomb friction feed-forward per joint, N m
 R_FRIC_V = 67  # its tanh velocity scale, rad/s
 R_GAIN = 68  # (2)
-N_PARAMS = 70
+R_COMPRESS = 70  # (2) gain of the compression increments per joint (0 = off)
+R_COMPRESS_P0 = 72  # the pressure offset of the compression increments, Pa
+N_PARAMS = 73
 
 # ---------------------------------------------------------------- law table layout (tab)
 T_HAS = 0  # 1.0: the per-joint law is the table lookup below; 0.0: law0/law1 are given
@@ -138,7 +143,7 @@ def pack_params(
     RateFormController._f_vol; ``muscles`` per joint (q_min, q_max, x_max, a0, gamma, p_max,
     k_el, slack_fraction, n, r); ``tunables`` = (use_ff, lead, t_q, p_floor, min_duty,
     e_deadband, damping0, damping1, damping_band, friction0, friction1, friction_v, gain0,
-    gain1)."""
+    gain1, compress0, compress1, compress_p0)."""
     if len(pneumatics) != 8 or pneumatics[0] != P_ATM_K:
         raise ValueError(f"rate kernel assumes P_ATM = {P_ATM_K} Pa, got {pneumatics[0]}")
     pr = np.zeros(N_PARAMS)
@@ -424,6 +429,8 @@ def _p_ff(
         ve = pr[R_FRIC_V]
         t1 = t1 + f0 * math.tanh(v0 / ve)
         t2 = t2 + f1 * math.tanh(v1 / ve)
+    st[S_QFF] = r0
+    st[S_QFF + 1] = r1
     pf = pr[R_PFLOOR]
     p0, p1 = _pressures_for_torque(pr, 0, r0, t1, s, pf)
     p2, p3 = _pressures_for_torque(pr, 1, r1, t2, s, pf)
@@ -471,6 +478,25 @@ def _deliver(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
         st[S_QUEUE + c] = qc - math.copysign(delivered, qc)
         if (qc > 0.0 and fill < 1.0) or (qc < 0.0 and exhaust < 1.0):
             st[S_QUEUE + c] = 0.0
+
+
+@_njit
+def _compress(pr: FloatArray, st: FloatArray) -> None:
+    """Compression increments (= RateFormController._compress_fast): per couple
+    k_j n (p + p0) (V - V_prev) / V at the feed-forward point, added to the queue."""
+    _volumes(pr, st, st[S_QFF], st[S_QFF + 1])
+    poly = pr[R_POLY]
+    p0 = pr[R_COMPRESS_P0]
+    k0 = pr[R_COMPRESS]
+    k1 = pr[R_COMPRESS + 1]
+    if st[S_HAS_VC] > 0.5:
+        for c in range(4):
+            v = st[S_VOL + c]
+            k = k0 if c < 2 else k1
+            st[S_QUEUE + c] += k * poly * (st[S_P + c] + p0) * (v - st[S_VC_PREV + c]) / v
+    for c in range(4):
+        st[S_VC_PREV + c] = st[S_VOL + c]
+    st[S_HAS_VC] = 1.0
 
 
 def _rate_tick(
@@ -543,6 +569,8 @@ def _rate_tick(
             st[S_ED_PREV] = e0
             st[S_ED_PREV + 1] = e1
             st[S_HAS_ED] = 1.0
+        if pr[R_COMPRESS] != 0.0 or pr[R_COMPRESS + 1] != 0.0:
+            _compress(pr, st)
         _deliver(pr, st, q0, q1, dt)
     md = pr[R_MIN_DUTY]
     eb = pr[R_E_BAND]

@@ -95,6 +95,16 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "rate_approach": (math.radians(20.0), math.radians(20.0)),
         "rate_approach_exit": math.radians(1.0),
         "rate_approach_brake": 0.15,
+        # compression feed-forward of the rate form (shoulder, elbow gains; 0 = off): the
+        # pressure change the reference motion causes in each couple at constant air mass,
+        # k n (p + rate_compress_p0) dV/V of the controller's own volume model at the
+        # feed-forward point, queued for the valves on top of the feed-forward increments.
+        # p0 = 0 (gauge pressure: a nearly empty muscle is limp), not p_atm: with p_atm the
+        # slow descents to rest over-vent (seed 1 sweep, shoulder 40 s from rest 2.01 -> 3.15
+        # deg at k = (1, 1)). Seed 1 passive, off -> on: shoulder tracking 12.49 -> 10.96 deg,
+        # circle at 80 mm/s 30.3 -> 21.1 mm (figures in the commit that added it)
+        "rate_compress": (2.0, 1.0),
+        "rate_compress_p0": 0.0,
     },
     "pid": {
         "mode": "direct",
@@ -181,6 +191,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "rate_approach",
         "rate_approach_exit",
         "rate_approach_brake",
+        "rate_compress",
+        "rate_compress_p0",
     )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
@@ -220,6 +232,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         approach=_pair(p["rate_approach"]),
         approach_exit=float(p["rate_approach_exit"]),
         approach_brake=float(p["rate_approach_brake"]),
+        compress=_pair(p["rate_compress"]),
+        compress_p0=float(p["rate_compress_p0"]),
         **rate_opts,
     )
     return AutoInner("fuzzy-pd", inner, c, r)

@@ -1,8 +1,9 @@
 """The rate form's fast tick (RateFormController.update: the numba kernel of
 controller.control.rate_kernel, and its scalar Python fallback) equals the array reference
 (update_reference) within 1e-9 on random inputs, state included: with and without measured
-pressures, feed-forward, inertia, lead, co-contraction, damping and the Coulomb friction
-feed-forward, for the fuzzy-pd table law, a plain per-joint law and a whole-tick RateLaw."""
+pressures, feed-forward, inertia, lead, co-contraction, damping, compression and the Coulomb
+friction feed-forward, for the fuzzy-pd table law, a plain per-joint law and a whole-tick
+RateLaw."""
 
 from __future__ import annotations
 
@@ -131,6 +132,10 @@ VARIANTS = [
     (7, False, {"rate_friction": (1.0, 0.5), "rate_friction_v": 0.5}),
     (8, True, {"rate_friction": (2.0, 0.2)}),
     (9, False, {"rate_friction": (0.0, 0.5), "inertia_ff": False, "rate_lead": 0.0}),
+    # compression feed-forward: off, on the elbow only without lead, with the absolute pressure
+    (10, False, {"rate_compress": (0.0, 0.0)}),
+    (11, False, {"rate_compress": (0.0, 1.5), "rate_lead": 0.0}),
+    (12, True, {"rate_compress": (1.0, 2.5), "rate_compress_p0": 101325.0}),
 ]
 
 
@@ -205,6 +210,8 @@ def table_pair(**kw: object) -> tuple[RateFormController, RateFormController]:
             "min_duty": d["min_duty"],
             "damping": d["rate_damping"],
             "damping_band": d["rate_damping_band"],
+            "compress": d["rate_compress"],
+            "compress_p0": d["rate_compress_p0"],
             **kw,
         }
         return RateFormController(ROBOT, law, PROFILE, **opts)  # type: ignore[arg-type]
@@ -305,7 +312,9 @@ def test_changing_a_tunable_repacks_the_kernel() -> None:
         c.gain = (0.3, 2.5)
         c.damping = (1e4, 5e4)
         c.lead = 0.05
-    assert fast._f_pr[-2:].tolist() == [0.3, 2.5]
+    from controller.control import rate_kernel as rk
+
+    assert fast._f_pr[rk.R_GAIN : rk.R_GAIN + 2].tolist() == [0.3, 2.5]
     drive(ref, fast, np.random.default_rng(10), pressures=False, trials=2, ticks=80)
 
 
