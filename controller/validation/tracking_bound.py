@@ -51,12 +51,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from numpy.lib.stride_tricks import sliding_window_view
 
 from controller.model import units
 from controller.model.params import default_robot
@@ -137,6 +139,23 @@ def force_low(
     pp = np.maximum(pg, pel)
     out: FloatArray = ea * (np.maximum(pp - pel, 0.0) - mu * pp) + sp
     return out
+
+
+def _weighted(
+    force: Callable[..., FloatArray],
+    mu: float,
+    arrays: tuple[FloatArray, FloatArray, FloatArray],
+    highest: bool,
+    ph: FloatArray,
+    scale: float,
+    pg: FloatArray,
+) -> FloatArray:
+    """scale x int F phi per anchor window: F = ``force`` (force_high / force_low) of the
+    couple's per-window samples ``arrays`` (n eta A, p_el, spring; (A, K, T)) at one pressure
+    per anchor ``pg`` (A,), its largest (``highest``) or least value over the tube."""
+    f = force(*arrays, mu, pg[:, None, None])
+    out: FloatArray = (f.max(axis=2) if highest else f.min(axis=2)) @ ph
+    return scale * out
 
 
 class _Chamber:
@@ -436,35 +455,36 @@ class TubeProblem:
             ph0 = bump(w0)[0]
             k0 = ph0.size
             starts = np.arange(0, n - k0 + 1, step)
-            win = np.lib.stride_tricks.sliding_window_view
             need = motion(b_c, st_lo, w0, -1.0)[starts]  # int s tau phi0 >= need
             cap = motion(b_both, st_lo, w0, -1.0)[starts]
-            ea_cw = win(ea_c, k0, axis=0)[starts].transpose(0, 2, 1)  # (A, K, T)
-            pel_cw = win(pel_c, k0, axis=0)[starts].transpose(0, 2, 1)
-            sp_cw = win(sp_c, k0, axis=0)[starts].transpose(0, 2, 1)
-            ea_ow = win(ea_o, k0, axis=0)[starts].transpose(0, 2, 1)
-            pel_ow = win(pel_o, k0, axis=0)[starts].transpose(0, 2, 1)
-            sp_ow = win(sp_o, k0, axis=0)[starts].transpose(0, 2, 1)
 
-            def f_c(
-                pg: FloatArray,
-                ea: FloatArray = ea_cw,
-                pel: FloatArray = pel_cw,
-                sp: FloatArray = sp_cw,
-                ph: FloatArray = ph0,
-            ) -> FloatArray:  # int r max_tube h_c(P) phi0, per anchor
-                out: FloatArray = h(ea, pel, sp, mu_c, pg[:, None, None]).max(axis=2) @ ph
-                return r * dt * out
+            def windows(
+                x: FloatArray, k0: int = k0, at: npt.NDArray[np.intp] = starts
+            ) -> FloatArray:
+                out: FloatArray = sliding_window_view(x, k0, axis=0)[at].transpose(
+                    0, 2, 1
+                )  # (A, K, T)
+                return out
 
-            def f_o(
-                pg: FloatArray,
-                ea: FloatArray = ea_ow,
-                pel: FloatArray = pel_ow,
-                sp: FloatArray = sp_ow,
-                ph: FloatArray = ph0,
-            ) -> FloatArray:  # int r min_tube g_o(m) phi0, per anchor
-                out: FloatArray = g(ea, pel, sp, mu_o, pg[:, None, None]).min(axis=2) @ ph
-                return r * dt * out
+            # int r max_tube h_c(P) phi0 and int r min_tube g_o(m) phi0, per anchor
+            f_c = partial(
+                _weighted,
+                h,
+                mu_c,
+                (windows(ea_c), windows(pel_c), windows(sp_c)),
+                True,
+                ph0,
+                r * dt,
+            )
+            f_o = partial(
+                _weighted,
+                g,
+                mu_o,
+                (windows(ea_o), windows(pel_o), windows(sp_o)),
+                False,
+                ph0,
+                r * dt,
+            )
 
             # anchor of c: sup of its pressure over the window >= p_star
             lo_c = np.zeros(starts.size)
@@ -488,8 +508,8 @@ class TubeProblem:
                 hi_oa = np.where(ok, hi_oa, mid)
             anchored_c = f_c(np.zeros(starts.size)) < need  # else no pressure was needed
             # u = p V^a at the anchor's start; then venting (c) / filling (o) at full duty
-            vmin_c = win(vol_c.min(axis=1), k0)[starts].min(axis=1)
-            vmax_o = win(vol_o.max(axis=1), k0)[starts].max(axis=1)
+            vmin_c = sliding_window_view(vol_c.min(axis=1), k0)[starts].min(axis=1)
+            vmax_o = sliding_window_view(vol_o.max(axis=1), k0)[starts].max(axis=1)
             u_c = (lo_c + patm) * vmin_c**a
             u_o = (lo_o + patm) * vmax_o**a
             ends = starts + k0 - 1
