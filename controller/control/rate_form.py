@@ -31,6 +31,12 @@ decrease (and fill a shortening one). p0 = 0 weights it by the GAUGE pressure (a
 muscle is limp and is barely compressed); p0 = p_atm is the textbook isentropic term, which
 over-vented the slow descents to the rest pose on the twin.
 
+The lag boost (``lag_boost`` = b per joint, 1/rad, default 0 = off; ``lag_boost_band`` = e_b,
+rad): while the joint LAGS its reference (the error e = q_ref - q has the sign of qd_ref) by
+more than e_b, the feedback is scaled by 1 + b (|e| - e_b) (before the dead-zone
+compensation and the clip): the valves open fully sooner when the error grows behind a moving
+reference, not when the arm is ahead of it or at rest.
+
 The last term is a Coulomb friction / hysteresis guess (``friction`` = tau_c per joint, N m,
 default 0; ``friction_v`` = v_eps, rad/s): it follows the reference's velocity ``lead`` s ahead,
 so a reversal of the reference queues a pressure step of 2 tau_c through the same increment
@@ -170,6 +176,8 @@ class RateFormController(Controller):
         approach_brake: float = 0.15,
         compress: tuple[float, float] = (0.0, 0.0),
         compress_p0: float = 0.0,
+        lag_boost: tuple[float, float] = (0.0, 0.0),
+        lag_boost_band: float = math.radians(1.0),
         kernel: bool = True,
     ) -> None:
         if len(damping) != 2 or not all(math.isfinite(d) and d >= 0.0 for d in damping):
@@ -188,6 +196,7 @@ class RateFormController(Controller):
             ("min_duty", min_duty, 0.0, 0.5),
             ("e_deadband", e_deadband, 0.0, 0.2),
             ("compress_p0", compress_p0, 0.0, P_ATM),
+            ("lag_boost_band", lag_boost_band, 0.0, 0.5),
         ):
             if not (math.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {v!r}")
@@ -227,6 +236,10 @@ class RateFormController(Controller):
             raise ValueError(f"compress must be two gains in [0, 3], got {compress}")
         self.compress = (float(compress[0]), float(compress[1]))
         self.compress_p0 = float(compress_p0)
+        if len(lag_boost) != 2 or not all(math.isfinite(b) and 0.0 <= b <= 1e4 for b in lag_boost):
+            raise ValueError(f"lag_boost must be two gains in [0, 1e4] 1/rad, got {lag_boost}")
+        self.lag_boost = (float(lag_boost[0]), float(lag_boost[1]))
+        self.lag_boost_band = float(lag_boost_band)
         # off (approach 0 on both joints): the tick paths skip the approach entirely
         self._approach_on = max(self.approach) > 0.0
         self._approaching = [False, False]
@@ -254,6 +267,8 @@ class RateFormController(Controller):
             "friction_v",
             "compress",
             "compress_p0",
+            "lag_boost",
+            "lag_boost_band",
         }
     )
 
@@ -485,6 +500,11 @@ class RateFormController(Controller):
             else:
                 assert not isinstance(self.law, RateLaw)
                 v = self.gain[j] * self.law(j, e, float(inp.qd_ref[j] - inp.qd[j]))
+            b = self.lag_boost[j]
+            if b > 0.0:
+                x = abs(e) - self.lag_boost_band
+                if x > 0.0 and e * float(inp.qd_ref[j]) > 0.0:
+                    v = v * (1.0 + b * x)
             if v != 0.0 and abs(e) > self.e_deadband:
                 v = math.copysign(self.min_duty + (1.0 - self.min_duty) * min(abs(v), 1.0), v)
             u_fb[2 * j] = v
@@ -593,6 +613,9 @@ class RateFormController(Controller):
                 self.compress[0],
                 self.compress[1],
                 self.compress_p0,
+                self.lag_boost[0],
+                self.lag_boost[1],
+                self.lag_boost_band,
             ),
         )
 
@@ -754,6 +777,15 @@ class RateFormController(Controller):
         eb = self.e_deadband
         v0 = g0 * l0
         v1 = g1 * l1
+        b0, b1 = self.lag_boost
+        if b0 > 0.0 or b1 > 0.0:
+            lb = self.lag_boost_band
+            x = abs(r0 - q0) - lb
+            if b0 > 0.0 and x > 0.0 and (r0 - q0) * w0 > 0.0:
+                v0 = v0 * (1.0 + b0 * x)
+            x = abs(r1 - q1) - lb
+            if b1 > 0.0 and x > 0.0 and (r1 - q1) * w1 > 0.0:
+                v1 = v1 * (1.0 + b1 * x)
         if v0 != 0.0 and abs(r0 - q0) > eb:
             av = abs(v0)
             v0 = math.copysign(md + (1.0 - md) * (1.0 if av > 1.0 else av), v0)

@@ -89,7 +89,9 @@ R_FRIC_V = 67  # its tanh velocity scale, rad/s
 R_GAIN = 68  # (2)
 R_COMPRESS = 70  # (2) gain of the compression increments per joint (0 = off)
 R_COMPRESS_P0 = 72  # the pressure offset of the compression increments, Pa
-N_PARAMS = 73
+R_LAG_BOOST = 73  # (2) feedback boost per radian of lag beyond the band, per joint (0 = off)
+R_LAG_BAND = 75  # the lag boost's band, rad
+N_PARAMS = 76
 
 # ---------------------------------------------------------------- law table layout (tab)
 T_HAS = 0  # 1.0: the per-joint law is the table lookup below; 0.0: law0/law1 are given
@@ -143,7 +145,7 @@ def pack_params(
     RateFormController._f_vol; ``muscles`` per joint (q_min, q_max, x_max, a0, gamma, p_max,
     k_el, slack_fraction, n, r); ``tunables`` = (use_ff, lead, t_q, p_floor, min_duty,
     e_deadband, damping0, damping1, damping_band, friction0, friction1, friction_v, gain0,
-    gain1, compress0, compress1, compress_p0)."""
+    gain1, compress0, compress1, compress_p0, lag_boost0, lag_boost1, lag_boost_band)."""
     if len(pneumatics) != 8 or pneumatics[0] != P_ATM_K:
         raise ValueError(f"rate kernel assumes P_ATM = {P_ATM_K} Pa, got {pneumatics[0]}")
     pr = np.zeros(N_PARAMS)
@@ -576,6 +578,18 @@ def _rate_tick(
     eb = pr[R_E_BAND]
     v0 = pr[R_GAIN] * law0
     v1 = pr[R_GAIN + 1] * law1
+    b0 = pr[R_LAG_BOOST]
+    b1 = pr[R_LAG_BOOST + 1]
+    if b0 > 0.0 or b1 > 0.0:
+        lb = pr[R_LAG_BAND]
+        e = qr[0] - q0
+        x = abs(e) - lb
+        if b0 > 0.0 and x > 0.0 and e * qdr[0] > 0.0:
+            v0 = v0 * (1.0 + b0 * x)
+        e = qr[1] - q1
+        x = abs(e) - lb
+        if b1 > 0.0 and x > 0.0 and e * qdr[1] > 0.0:
+            v1 = v1 * (1.0 + b1 * x)
     if v0 != 0.0 and abs(qr[0] - q0) > eb:
         av = abs(v0)
         v0 = math.copysign(md + (1.0 - md) * (1.0 if av > 1.0 else av), v0)

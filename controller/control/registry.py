@@ -105,6 +105,14 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         # circle at 80 mm/s 30.3 -> 21.1 mm (figures in the commit that added it)
         "rate_compress": (2.0, 1.0),
         "rate_compress_p0": 0.0,
+        # lag boost of the rate form's feedback (shoulder, elbow, 1/rad; 0 = off): while a
+        # joint lags its moving reference (e = q_ref - q with the sign of qd_ref) by more than
+        # rate_lag_boost_band, the feedback is scaled by 1 + b (|e| - band): 1 per degree at the
+        # shoulder, 2 at the elbow (2 at the shoulder: the nominal twin's 20 s shoulder run from
+        # rest 1.48 -> 1.60 deg). Seed 1 passive, off -> on: shoulder tracking 10.96 -> 10.67
+        # deg, circle at 80 mm/s 21.1 -> 18.3 mm (figures in the commit that added it)
+        "rate_lag_boost": (1.0 / math.radians(1.0), 2.0 / math.radians(1.0)),
+        "rate_lag_boost_band": math.radians(1.0),
     },
     "pid": {
         "mode": "direct",
@@ -193,6 +201,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "rate_approach_brake",
         "rate_compress",
         "rate_compress_p0",
+        "rate_lag_boost",
+        "rate_lag_boost_band",
     )
     cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
@@ -234,6 +244,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         approach_brake=float(p["rate_approach_brake"]),
         compress=_pair(p["rate_compress"]),
         compress_p0=float(p["rate_compress_p0"]),
+        lag_boost=_pair(p["rate_lag_boost"]),
+        lag_boost_band=float(p["rate_lag_boost_band"]),
         **rate_opts,
     )
     return AutoInner("fuzzy-pd", inner, c, r)

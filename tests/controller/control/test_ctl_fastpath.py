@@ -1,9 +1,9 @@
 """The rate form's fast tick (RateFormController.update: the numba kernel of
 controller.control.rate_kernel, and its scalar Python fallback) equals the array reference
 (update_reference) within 1e-9 on random inputs, state included: with and without measured
-pressures, feed-forward, inertia, lead, co-contraction, damping, compression and the Coulomb
-friction feed-forward, for the fuzzy-pd table law, a plain per-joint law and a whole-tick
-RateLaw."""
+pressures, feed-forward, inertia, lead, co-contraction, damping, compression, the lag boost
+and the Coulomb friction feed-forward, for the fuzzy-pd table law, a plain per-joint law and a
+whole-tick RateLaw."""
 
 from __future__ import annotations
 
@@ -136,6 +136,10 @@ VARIANTS = [
     (10, False, {"rate_compress": (0.0, 0.0)}),
     (11, False, {"rate_compress": (0.0, 1.5), "rate_lead": 0.0}),
     (12, True, {"rate_compress": (1.0, 2.5), "rate_compress_p0": 101325.0}),
+    # lag boost: off, the shoulder only without a band, the elbow only with a wide band
+    (13, False, {"rate_lag_boost": (0.0, 0.0)}),
+    (14, False, {"rate_lag_boost": (300.0, 0.0), "rate_lag_boost_band": 0.0}),
+    (15, True, {"rate_lag_boost": (0.0, 50.0), "rate_lag_boost_band": 0.05}),
 ]
 
 
@@ -212,6 +216,8 @@ def table_pair(**kw: object) -> tuple[RateFormController, RateFormController]:
             "damping_band": d["rate_damping_band"],
             "compress": d["rate_compress"],
             "compress_p0": d["rate_compress_p0"],
+            "lag_boost": d["rate_lag_boost"],
+            "lag_boost_band": d["rate_lag_boost_band"],
             **kw,
         }
         return RateFormController(ROBOT, law, PROFILE, **opts)  # type: ignore[arg-type]
