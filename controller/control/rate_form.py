@@ -27,7 +27,10 @@ The compression term (``compress`` = k per joint, default 0 = off; ``compress_p0
 a muscle that the reference lengthens loses volume and its air is compressed (n = the guessed
 polytropic exponent, p the estimated gauge pressure, V the controller's own couple volume model
 at the feed-forward point), so the valve must vent that on top of the feed-forward's own
-decrease (and fill a shortening one). p0 = 0 weights it by the GAUGE pressure (a nearly empty
+decrease (and fill a shortening one). Only for a joint whose reference has a velocity of its
+own (qd_ref != 0): a reference that follows the arm (the ROM assessment's) or jumps (a raw
+step) gets none, or the term would turn the arm's own motion into pressure and run away.
+p0 = 0 weights it by the GAUGE pressure (a nearly empty
 muscle is limp and is barely compressed); p0 = p_atm is the textbook isentropic term, which
 over-vented the slow descents to the rest pose on the twin.
 
@@ -481,7 +484,11 @@ class RateFormController(Controller):
                 # valve must remove (supply) it on top of the feed-forward's own increments
                 v_ff = self._pn.volumes(self._q_ff(inp)[0])
                 if self._vc_prev is not None:
-                    k = np.repeat(np.asarray(self.compress), 2)
+                    # only where the reference moves by itself (a reference that follows
+                    # the arm, as in a ROM assessment, has no velocity: the term would feed
+                    # the arm's own motion back as pressure and run away)
+                    moving = np.asarray(inp.qd_ref) != 0.0
+                    k = np.repeat(np.where(moving, np.asarray(self.compress), 0.0), 2)
                     self.queue += (
                         k
                         * self._pn.guess.polytropic
@@ -866,6 +873,9 @@ class RateFormController(Controller):
             poly = self._f_poly
             p0 = self.compress_p0
             k0, k1 = self.compress
+            qd0, qd1 = inp.qd_ref.tolist()
+            k0 = k0 if qd0 != 0.0 else 0.0
+            k1 = k1 if qd1 != 0.0 else 0.0
             vpl = vp.tolist()
             for c in range(4):
                 k = k0 if c < 2 else k1

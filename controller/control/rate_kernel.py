@@ -483,14 +483,15 @@ def _deliver(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
 
 
 @_njit
-def _compress(pr: FloatArray, st: FloatArray) -> None:
+def _compress(pr: FloatArray, st: FloatArray, qdr0: float, qdr1: float) -> None:
     """Compression increments (= RateFormController._compress_fast): per couple
-    k_j n (p + p0) (V - V_prev) / V at the feed-forward point, added to the queue."""
+    k_j n (p + p0) (V - V_prev) / V at the feed-forward point, added to the queue, for the
+    joints whose reference has a velocity of its own (qdr_j != 0)."""
     _volumes(pr, st, st[S_QFF], st[S_QFF + 1])
     poly = pr[R_POLY]
     p0 = pr[R_COMPRESS_P0]
-    k0 = pr[R_COMPRESS]
-    k1 = pr[R_COMPRESS + 1]
+    k0 = pr[R_COMPRESS] if qdr0 != 0.0 else 0.0
+    k1 = pr[R_COMPRESS + 1] if qdr1 != 0.0 else 0.0
     if st[S_HAS_VC] > 0.5:
         for c in range(4):
             v = st[S_VOL + c]
@@ -572,7 +573,7 @@ def _rate_tick(
             st[S_ED_PREV + 1] = e1
             st[S_HAS_ED] = 1.0
         if pr[R_COMPRESS] != 0.0 or pr[R_COMPRESS + 1] != 0.0:
-            _compress(pr, st)
+            _compress(pr, st, qdr[0], qdr[1])
         _deliver(pr, st, q0, q1, dt)
     md = pr[R_MIN_DUTY]
     eb = pr[R_E_BAND]
