@@ -151,6 +151,10 @@ def test_robot_events_are_session_events(lw: Any) -> None:
     f = lw.fake(r)
     s = lw.session(r)
     assert lw.clients.a_therapist.post(f"{URL}/{s['id']}/start").status_code == 200
+    # the fake answers the start on its own thread with ids from the same counter: let it
+    # finish first, or this event's id (taken here) may reach the server after a higher one
+    # and be refused as out of order (seen once in a full CI run)
+    wait_until(lambda: f.state == "running", what="the fake robot running")
     f.send(
         Event(
             id=f.next_id(),
