@@ -749,7 +749,8 @@ class RateFormController(Controller):
         self._started = True
         u = [0.0, 0.0, 0.0, 0.0]
         if self.use_ff:
-            pf = self._p_ff_fast(inp)
+            lp = self._lead_point_fast(inp)
+            pf = self._p_ff_fast(inp, lp)
             prev = self._p_ff_prev
             queue = self.queue.tolist()
             if prev is not None:
@@ -775,7 +776,7 @@ class RateFormController(Controller):
                     queue[3] -= inc
                 self._ed_prev = ed
             if self.compress != (0.0, 0.0):
-                self._compress_fast(inp, p, queue)
+                self._compress_fast(lp[0], lp[1], inp.qd_ref.tolist(), p, queue)
             self._deliver_fast(p, q0, q1, inp.dt, u, queue)
             self.queue = np.array(queue)
         r0, r1 = inp.q_ref.tolist()
@@ -858,32 +859,30 @@ class RateFormController(Controller):
         obs._v = np.array(v)
         return p
 
-    def _compress_fast(self, inp: ControlInput, p: list[float], queue: list[float]) -> None:
-        """The compression increments of update_reference in scalars, into ``queue``."""
-        lead = self.lead
-        r0, r1 = inp.q_ref.tolist()
-        if lead > 0.0:
-            v0, v1 = inp.qd_ref.tolist()
-            a0, a1 = inp.qdd_ref.tolist()
-            r0 = r0 + lead * (v0 + 0.5 * lead * a0)
-            r1 = r1 + lead * (v1 + 0.5 * lead * a1)
+    def _compress_fast(
+        self, r0: float, r1: float, qd_ref: list[float], p: list[float], queue: list[float]
+    ) -> None:
+        """The compression increments of update_reference in scalars, into ``queue``: (r0, r1)
+        the feed-forward point (:meth:`_lead_point_fast`), ``qd_ref`` the reference's rates."""
         vn = self._volumes_fast(r0, r1)
-        vp = self._vc_prev
-        if vp is not None:
+        st, vp = self._st, self._s_vc_prev
+        if st[self._i_has_vc] > 0.5:
             poly = self._f_poly
             p0 = self.compress_p0
             k0, k1 = self.compress
-            qd0, qd1 = inp.qd_ref.tolist()
-            k0 = k0 if qd0 != 0.0 else 0.0
-            k1 = k1 if qd1 != 0.0 else 0.0
-            vpl = vp.tolist()
+            k0 = k0 if qd_ref[0] != 0.0 else 0.0
+            k1 = k1 if qd_ref[1] != 0.0 else 0.0
             for c in range(4):
                 k = k0 if c < 2 else k1
-                queue[c] += k * poly * (p[c] + p0) * (vn[c] - vpl[c]) / vn[c]
-        self._vc_prev = np.array(vn)
+                queue[c] += k * poly * (p[c] + p0) * (vn[c] - float(vp[c])) / vn[c]
+        vp[:] = vn
+        st[self._i_has_vc] = 1.0
 
-    def _p_ff_fast(self, inp: ControlInput) -> list[float]:
-        """Feed-forward couple pressures (4,) for the reference ``lead`` s ahead (= _p_ff)."""
+    def _lead_point_fast(
+        self, inp: ControlInput
+    ) -> tuple[float, float, float, float, float, float]:
+        """The feed-forward point in scalars (= _q_ff): angles, rates and accelerations of the
+        reference ``lead`` s ahead."""
         qr, qdr, qddr = inp.q_ref, inp.qd_ref, inp.qdd_ref
         r0, r1 = float(qr[0]), float(qr[1])
         v0, v1 = float(qdr[0]), float(qdr[1])
@@ -894,6 +893,13 @@ class RateFormController(Controller):
             r1 = r1 + lead * (v1 + 0.5 * lead * a1)
             v0 = v0 + lead * a0
             v1 = v1 + lead * a1
+        return r0, r1, v0, v1, a0, a1
+
+    def _p_ff_fast(
+        self, inp: ControlInput, lp: tuple[float, float, float, float, float, float]
+    ) -> list[float]:
+        """Feed-forward couple pressures (4,) at the feed-forward point ``lp`` (= _p_ff)."""
+        r0, r1, v0, v1, a0, a1 = lp
         g_prox, g_dist = self._f_g
         t2 = g_dist * math.cos(r0 + r1)
         t1 = g_prox * math.cos(r0) + t2

@@ -40,14 +40,13 @@ def test_increments_are_the_model_s_compression(p0: float) -> None:
     c = rate(rate_compress=(2.0, 1.0), rate_compress_p0=p0, rate_lead=0.0)
     q0 = np.array([-0.9, 0.6])
     q1 = q0 + np.array([-0.01, 0.0])
-    z = np.zeros(2)
     w = np.array([-2.0, 0.0])  # the reference's own velocity (0.01 rad in 5 ms)
     p = [60e3, 150e3, 0.0, 80e3]
     queue = [0.0] * 4
     c._vc_prev = None
-    c._compress_fast(ControlInput(0.0, 0.005, q0, w, z, q0, z), p, queue)
+    c._compress_fast(*q0.tolist(), w.tolist(), p, queue)  # rate_lead 0: at q_ref
     assert queue == [0.0] * 4  # the first call only records the volumes
-    c._compress_fast(ControlInput(0.005, 0.005, q1, w, z, q1, z), p, queue)
+    c._compress_fast(*q1.tolist(), w.tolist(), p, queue)
     v0, v1 = c._pn.volumes(q0), c._pn.volumes(q1)
     n = c._pn.guess.polytropic
     want = np.array([2.0, 2.0, 1.0, 1.0]) * n * (np.array(p) + p0) * (v1 - v0) / v1
@@ -59,9 +58,30 @@ def test_increments_are_the_model_s_compression(p0: float) -> None:
         c2 = rate(rate_compress=(1.0, 1.0), rate_lead=0.0)
         q = [0.0] * 4
         c2._vc_prev = None
-        c2._compress_fast(ControlInput(0.0, 0.005, q0, w, z, q0, z), [0.0] * 4, q)
-        c2._compress_fast(ControlInput(0.005, 0.005, q1, w, z, q1, z), [0.0] * 4, q)
+        c2._compress_fast(*q0.tolist(), w.tolist(), [0.0] * 4, q)
+        c2._compress_fast(*q1.tolist(), w.tolist(), [0.0] * 4, q)
         assert q == [0.0] * 4
+
+
+def _descend(path: str, compress: tuple[float, float], ref_velocity: bool = True) -> np.ndarray:
+    """The commands after 40 ticks of a shoulder reference moving down at 0.2 rad/s (measured
+    pressures, so the estimate is known) on one tick path; ``ref_velocity`` False: the
+    reference moves the same way but reports no velocity of its own (as the ROM assessment's)."""
+    c = rate(rate_compress=compress, rate_damping=(0.0, 0.0))
+    if path == "python":
+        c._tick = None
+    q = np.array([-0.9, 0.6])
+    c.reset(q)
+    dt = 0.005
+    w = np.array([-0.2, 0.0])  # rad/s, shoulder down
+    wr = w if ref_velocity else np.zeros(2)
+    p = np.array([90e3, 170e3, 60e3, 60e3])
+    out = np.zeros(4)
+    for k in range(40):
+        qr = q + w * k * dt
+        inp = ControlInput(k * dt, dt, qr, wr, np.zeros(2), qr, w, p, 0.0)
+        out = c.update_reference(inp) if path == "reference" else c.update(inp)
+    return out
 
 
 @pytest.mark.parametrize("path", ["kernel", "python", "reference"])
@@ -69,25 +89,10 @@ def test_a_reference_without_its_own_velocity_gets_no_compression(path: str) -> 
     """A reference that moves with zero velocity, as the ROM assessment's (it follows the
     arm) or a raw step's, gets no compression term on any path: fed the arm's own motion back
     as pressure, the term ran the twin's ROM assessment into a hand-speed stop."""
-
-    def run(compress: tuple[float, float]) -> np.ndarray:
-        c = rate(rate_compress=compress, rate_damping=(0.0, 0.0))
-        if path == "python":
-            c._tick = None
-        q = np.array([-0.9, 0.6])
-        c.reset(q)
-        dt = 0.005
-        w = np.array([-0.2, 0.0])  # the arm moves, the reference follows it without velocity
-        p = np.array([90e3, 170e3, 60e3, 60e3])
-        out = np.zeros(4)
-        z = np.zeros(2)
-        for k in range(40):
-            qr = q + w * k * dt
-            inp = ControlInput(k * dt, dt, qr, z, z, qr, w, p, 0.0)
-            out = c.update_reference(inp) if path == "reference" else c.update(inp)
-        return out
-
-    np.testing.assert_allclose(run((2.0, 1.0)), run((0.0, 0.0)), rtol=0.0, atol=1e-12)
+    # the arm moves down, the reference follows it without a velocity of its own
+    np.testing.assert_allclose(
+        _descend(path, (2.0, 1.0), False), _descend(path, (0.0, 0.0), False), rtol=0.0, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("path", ["kernel", "python", "reference"])
@@ -95,24 +100,7 @@ def test_a_descending_reference_vents_the_flexion_couple_harder(path: str) -> No
     """Same inputs (measured pressures, so the estimate is known): with the compression on,
     the shoulder's flexion couple exhausts harder and the extension couple fills harder than
     without it, on every tick path alike."""
-
-    def run(compress: tuple[float, float]) -> np.ndarray:
-        c = rate(rate_compress=compress, rate_damping=(0.0, 0.0))
-        if path == "python":
-            c._tick = None
-        q = np.array([-0.9, 0.6])
-        c.reset(q)
-        dt = 0.005
-        w = np.array([-0.2, 0.0])  # rad/s, shoulder down
-        p = np.array([90e3, 170e3, 60e3, 60e3])
-        out = np.zeros(4)
-        for k in range(40):
-            qr = q + w * k * dt
-            inp = ControlInput(k * dt, dt, qr, w, np.zeros(2), qr, w, p, 0.0)
-            out = c.update_reference(inp) if path == "reference" else c.update(inp)
-        return out
-
-    off, on = run((0.0, 0.0)), run((2.0, 1.0))
+    off, on = _descend(path, (0.0, 0.0)), _descend(path, (2.0, 1.0))
     assert on[0] < off[0] - 0.02 and on[1] > off[1] + 0.005
     np.testing.assert_allclose(on[2:], off[2:], rtol=0.0, atol=1e-12)
 
