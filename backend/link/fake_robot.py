@@ -107,6 +107,10 @@ class FakeRobot:
         self.state = "idle"
         self.session_id: str | None = None
         self.ids = itertools.count(int(time.time() * 1000))
+        # ids handed to another thread (SyncFakeRobot.next_id) before their message is sent:
+        # the loop's own answers and heartbeats may take and send higher ids in between
+        self.reserved: set[int] = set()
+        self._last_sent = -1
         self.received: list[tuple[int, Message]] = []
         self.welcome: Welcome | None = None
         self.queue: asyncio.Queue[Message] = asyncio.Queue()
@@ -243,6 +247,15 @@ class FakeRobot:
         )
 
     async def send(self, msg: Message) -> None:
+        """Send ``msg``. A message whose id was reserved on another thread and has since been
+        overtaken by a higher one gets a fresh id here, on the loop, so the ids on the wire keep
+        the order of sending as a real robot's do; any other id is sent as given (tests send
+        out-of-order ids on purpose with explicit numbers)."""
+        if msg.id in self.reserved:
+            self.reserved.discard(msg.id)
+            if msg.id <= self._last_sent:
+                msg = msg.model_copy(update={"id": self.next_id()})
+        self._last_sent = max(self._last_sent, msg.id)
         await self._ws.send(encode(msg))
 
     async def send_raw(self, data: bytes | str) -> None:
@@ -302,6 +315,13 @@ class SyncFakeRobot:
 
     def _run(self, coro: Coroutine[Any, Any, T], timeout: float = 30.0) -> T:
         return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
+
+    def next_id(self) -> int:
+        """A message id for a message built on this (the caller's) thread; :meth:`FakeRobot.send`
+        re-stamps it if the loop has sent a higher id before this message goes out."""
+        i = self.robot.next_id()
+        self.robot.reserved.add(i)
+        return i
 
     def __getattr__(self, name: str) -> Any:
         attr = getattr(self.robot, name)

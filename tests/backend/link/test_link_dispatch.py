@@ -142,6 +142,25 @@ def test_robot_state_maps_onto_the_session(
         assert lw.status(s["id"]) == "running"
 
 
+def test_an_id_taken_on_the_test_thread_is_not_overtaken_by_the_fakes_own_sends(lw: Any) -> None:
+    # the race that once lost an event here: the test takes an id, the fake's loop sends a
+    # message with a higher id (an answer, a heartbeat) before the test's message goes out;
+    # the server refuses ids that do not grow, so the fake re-stamps the overtaken one
+    from link_helpers import wait_until
+
+    from controller.protocol import Event, Heartbeat
+
+    r = lw.robot()
+    f = lw.fake(r)
+    s = lw.session(r)
+    assert lw.clients.a_therapist.post(f"{URL}/{s['id']}/start").status_code == 200
+    taken = f.next_id()
+    f.send(Heartbeat(id=f.robot.next_id(), seq=99, t_sent=0.0))  # overtakes it
+    f.send(Event(id=taken, session_id=s["id"], kind="note", priority="info", message="late", t=1.0))
+    hit = wait_until(lambda: [e for e in lw.events(s["id"]) if e["message"] == "late"])
+    assert hit[0]["source"] == "robot"
+
+
 def test_robot_events_are_session_events(lw: Any) -> None:
     from link_helpers import wait_until
 
@@ -151,10 +170,6 @@ def test_robot_events_are_session_events(lw: Any) -> None:
     f = lw.fake(r)
     s = lw.session(r)
     assert lw.clients.a_therapist.post(f"{URL}/{s['id']}/start").status_code == 200
-    # the fake answers the start on its own thread with ids from the same counter: let it
-    # finish first, or this event's id (taken here) may reach the server after a higher one
-    # and be refused as out of order (seen once in a full CI run)
-    wait_until(lambda: f.state == "running", what="the fake robot running")
     f.send(
         Event(
             id=f.next_id(),
