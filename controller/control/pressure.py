@@ -54,6 +54,25 @@ class PneumaticGuess:
     polytropic: float = 1.2
     temperature: float = 293.0  # K
     dead_volume: float = 15e-6  # m^3 of tubing per couple
+    #: per-valve sonic conductances, m^3/(s Pa), in the twin's valve order (couple c: supply
+    #: 2 c, exhaust 2 c + 1), e.g. from a commissioning measurement
+    #: (:mod:`controller.validation.valve_id`); empty: ``conductance`` for every valve
+    valves: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if len(self.valves) not in (0, 8) or not all(
+            math.isfinite(c) and 1e-10 <= c <= 1e-6 for c in self.valves
+        ):
+            raise ValueError(
+                "valves must be 8 sonic conductances in [1e-10, 1e-6] m^3/(s Pa) (supply, "
+                f"exhaust per couple), got {self.valves!r}"
+            )
+
+    def valve_conductance(self, c: int, supply: bool) -> float:
+        """Sonic conductance, m^3/(s Pa), of couple c's supply (``supply``) or exhaust valve."""
+        if self.valves:
+            return float(self.valves[2 * c + (0 if supply else 1)])
+        return self.conductance
 
 
 def _muscle_volume(m: MuscleSpec, x: float) -> float:
@@ -102,15 +121,16 @@ class _Pneumatics:
     def volumes(self, q: FloatArray) -> FloatArray:
         return couple_volumes(self.model, self.muscles, q, self.guess)
 
-    def full_rates(self, p: float, v: float) -> tuple[float, float]:
-        """(fill rate, exhaust rate) in Pa/s (both >= 0) of a couple at gauge p with volume v
+    def full_rates(self, p: float, v: float, c: int) -> tuple[float, float]:
+        """(fill rate, exhaust rate) in Pa/s (both >= 0) of couple c at gauge p with volume v
         and its valve fully open."""
         g = self.guess
         ps = g.supply + P_ATM
         pa = max(p + P_ATM, P_ATM)
         k = g.polytropic * R_AIR * g.temperature / v
-        q_in = g.conductance * RHO0 * ps * _phi(pa / ps, g.critical_ratio) if pa < ps else 0.0
-        q_out = g.conductance * RHO0 * pa * _phi(P_ATM / pa, g.critical_ratio)
+        c_in, c_out = g.valve_conductance(c, True), g.valve_conductance(c, False)
+        q_in = c_in * RHO0 * ps * _phi(pa / ps, g.critical_ratio) if pa < ps else 0.0
+        q_out = c_out * RHO0 * pa * _phi(P_ATM / pa, g.critical_ratio)
         return k * q_in, k * q_out
 
     def opening(self, u: float) -> float:
@@ -145,7 +165,7 @@ class PressureObserver:
             s = self._pn.opening(float(u[c]))
             dv = (v[c] - v_prev[c]) / n_sub
             for _ in range(n_sub):
-                fill, exhaust = self._pn.full_rates(p, v[c])
+                fill, exhaust = self._pn.full_rates(p, v[c], c)
                 rate = s * (fill if u[c] > 0.0 else -exhaust)
                 p += h * rate - g.polytropic * (p + P_ATM) * dv / v[c]
                 p = min(max(p, 0.0), g.supply)
@@ -191,7 +211,7 @@ class PressureLoop:
             err = float(p_des[c] - p[c])
             if abs(err) <= self.hold_band:
                 continue
-            fill, exhaust = self._pn.full_rates(float(p[c]), float(v[c]))
+            fill, exhaust = self._pn.full_rates(float(p[c]), float(v[c]), c)
             want = err / self.tau_p
             full = fill if want > 0.0 else exhaust
             s = min(abs(want) / max(full, 1.0), 1.0)

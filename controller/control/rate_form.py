@@ -530,7 +530,8 @@ class RateFormController(Controller):
         m = self.model
         self._f_ps = g.supply + P_ATM
         self._f_crit = g.critical_ratio
-        self._f_cr = g.conductance * RHO0
+        self._f_cin = [g.valve_conductance(c, True) * RHO0 for c in range(4)]
+        self._f_cout = [g.valve_conductance(c, False) * RHO0 for c in range(4)]
         self._f_nrt = g.polytropic * R_AIR * g.temperature
         self._f_poly = g.polytropic
         self._f_supply = g.supply
@@ -591,7 +592,7 @@ class RateFormController(Controller):
                 P_ATM,
                 self._f_ps,
                 self._f_crit,
-                self._f_cr,
+                g.conductance * RHO0,
                 self._f_nrt,
                 self._f_poly,
                 self._f_supply,
@@ -624,6 +625,7 @@ class RateFormController(Controller):
                 self.lag_boost[1],
                 self.lag_boost_band,
             ),
+            [x for c in range(4) for x in (self._f_cin[c], self._f_cout[c])],
         )
 
     def _volumes_fast(self, q0: float, q1: float) -> list[float]:
@@ -645,17 +647,16 @@ class RateFormController(Controller):
                 out.append(n * (c * (hseg - x / nseg) / 12.0 * (2.0 * dmax * dmax + d02)) + dead)
         return out
 
-    def _rates_fast(self, p: float, v: float) -> tuple[float, float]:
-        """(fill, exhaust) full-open pressure rates, Pa/s (= _Pneumatics.full_rates)."""
+    def _rates_fast(self, p: float, v: float, c: int) -> tuple[float, float]:
+        """(fill, exhaust) full-open pressure rates of couple c, Pa/s (= _Pneumatics.full_rates)."""
         ps = self._f_ps
         pa = p + P_ATM
         if pa < P_ATM:
             pa = P_ATM
         k = self._f_nrt / v
         b = self._f_crit
-        cr = self._f_cr
-        q_in = cr * ps * _phi(pa / ps, b) if pa < ps else 0.0
-        q_out = cr * pa * _phi(P_ATM / pa, b)
+        q_in = self._f_cin[c] * ps * _phi(pa / ps, b) if pa < ps else 0.0
+        q_out = self._f_cout[c] * pa * _phi(P_ATM / pa, b)
         return k * q_in, k * q_out
 
     def update(self, inp: ControlInput) -> FloatArray:
@@ -830,7 +831,7 @@ class RateFormController(Controller):
         sup = self._f_supply
         ps = self._f_ps
         b = self._f_crit
-        cr = self._f_cr
+        cin, cout = self._f_cin, self._f_cout
         nrt = self._f_nrt
         uu = self._u.tolist()
         p = obs.p.tolist()
@@ -848,9 +849,9 @@ class RateFormController(Controller):
                 if pa < P_ATM:
                     pa = P_ATM
                 if uc > 0.0:
-                    rate = s * (k * (cr * ps * _phi(pa / ps, b)) if pa < ps else 0.0)
+                    rate = s * (k * (cin[c] * ps * _phi(pa / ps, b)) if pa < ps else 0.0)
                 else:
-                    rate = s * -(k * (cr * pa * _phi(P_ATM / pa, b)))
+                    rate = s * -(k * (cout[c] * pa * _phi(P_ATM / pa, b)))
                 pc += h * rate - poly * (pc + P_ATM) * dv / vc
                 pc = 0.0 if pc < 0.0 else pc
                 pc = sup if sup < pc else pc
@@ -941,7 +942,7 @@ class RateFormController(Controller):
             qc = queue[c]
             if abs(qc) < 50.0:  # Pa: nothing worth a valve pulse
                 continue
-            fill, exhaust = self._rates_fast(p[c], v[c])
+            fill, exhaust = self._rates_fast(p[c], v[c], c)
             full = fill if qc > 0.0 else exhaust
             full = 1.0 if full < 1.0 else full
             aq = abs(qc)
@@ -964,7 +965,7 @@ class RateFormController(Controller):
             qc = float(self.queue[c])
             if abs(qc) < 50.0:  # Pa: nothing worth a valve pulse
                 continue
-            fill, exhaust = self._pn.full_rates(float(p[c]), float(v[c]))
+            fill, exhaust = self._pn.full_rates(float(p[c]), float(v[c]), c)
             full = max(fill if qc > 0.0 else exhaust, 1.0)
             want = abs(qc) / self.t_q
             s = min(want / full, 1.0)

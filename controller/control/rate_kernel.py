@@ -64,7 +64,7 @@ N_STATE = 45
 # ---------------------------------------------------------------- parameter layout (pr)
 R_PS = 0  # supply + P_ATM
 R_CRIT = 1
-R_CR = 2  # conductance * RHO0
+R_CR = 2  # conductance * RHO0 (the guess's single one; the kernels use R_CV per valve)
 R_NRT = 3  # polytropic * R_AIR * T
 R_POLY = 4
 R_SUPPLY = 5
@@ -91,7 +91,8 @@ R_COMPRESS = 70  # (2) gain of the compression increments per joint (0 = off)
 R_COMPRESS_P0 = 72  # the pressure offset of the compression increments, Pa
 R_LAG_BOOST = 73  # (2) feedback boost per radian of lag beyond the band, per joint (0 = off)
 R_LAG_BAND = 75  # the lag boost's band, rad
-N_PARAMS = 76
+R_CV = 76  # (8) per valve: sonic conductance * RHO0 (couple c: supply 2 c, exhaust 2 c + 1)
+N_PARAMS = 84
 
 # ---------------------------------------------------------------- law table layout (tab)
 T_HAS = 0  # 1.0: the per-joint law is the table lookup below; 0.0: law0/law1 are given
@@ -139,13 +140,16 @@ def pack_params(
     inertia: bool,
     muscles: Sequence[Sequence[float]],
     tunables: Sequence[float],
+    valves: Sequence[float],
 ) -> FloatArray:
     """The kernel's parameter vector. ``pneumatics`` = (p_atm, supply + p_atm, critical ratio,
     conductance rho0, n R T, polytropic, supply, dead duty); ``vol`` per joint the 11 numbers of
     RateFormController._f_vol; ``muscles`` per joint (q_min, q_max, x_max, a0, gamma, p_max,
     k_el, slack_fraction, n, r); ``tunables`` = (use_ff, lead, t_q, p_floor, min_duty,
     e_deadband, damping0, damping1, damping_band, friction0, friction1, friction_v, gain0,
-    gain1, compress0, compress1, compress_p0, lag_boost0, lag_boost1, lag_boost_band)."""
+    gain1, compress0, compress1, compress_p0, lag_boost0, lag_boost1, lag_boost_band);
+    ``valves`` the 8 per-valve conductances rho0 (supply, exhaust per couple; the
+    ``pneumatics`` one is not used by the kernels)."""
     if len(pneumatics) != 8 or pneumatics[0] != P_ATM_K:
         raise ValueError(f"rate kernel assumes P_ATM = {P_ATM_K} Pa, got {pneumatics[0]}")
     pr = np.zeros(N_PARAMS)
@@ -160,9 +164,10 @@ def pack_params(
     pr[R_G : R_G + 2] = gravity
     pr[R_M : R_M + 4] = inertia_terms
     pr[R_INERTIA] = 1.0 if inertia else 0.0
-    if len(tunables) != N_PARAMS - R_USE_FF:
-        raise ValueError("rate kernel: wrong number of tunables")
-    pr[R_USE_FF:] = tunables
+    if len(tunables) != R_CV - R_USE_FF or len(valves) != 8:
+        raise ValueError("rate kernel: wrong number of tunables or valve conductances")
+    pr[R_USE_FF:R_CV] = tunables
+    pr[R_CV:] = valves
     return pr
 
 
@@ -366,10 +371,11 @@ def _predict(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
     sup = pr[R_SUPPLY]
     ps = pr[R_PS]
     b = pr[R_CRIT]
-    cr = pr[R_CR]
     nrt = pr[R_NRT]
     for c in range(4):
         pc = st[S_P + c]
+        cin = pr[R_CV + 2 * c]
+        cout = pr[R_CV + 2 * c + 1]
         uc = st[S_U + c]
         s = abs(uc) - d0
         s = (s if s > 0.0 else 0.0) / (1.0 - d0)
@@ -382,9 +388,9 @@ def _predict(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
             if pa < P_ATM_K:
                 pa = P_ATM_K
             if uc > 0.0:
-                rate = s * (k * (cr * ps * _phi(pa / ps, b)) if pa < ps else 0.0)
+                rate = s * (k * (cin * ps * _phi(pa / ps, b)) if pa < ps else 0.0)
             else:
-                rate = s * -(k * (cr * pa * _phi(P_ATM_K / pa, b)))
+                rate = s * -(k * (cout * pa * _phi(P_ATM_K / pa, b)))
             pc += h * rate - poly * (pc + P_ATM_K) * dv / vc
             pc = 0.0 if pc < 0.0 else pc
             pc = sup if sup < pc else pc
@@ -454,7 +460,6 @@ def _deliver(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
     t_q = pr[R_TQ]
     ps = pr[R_PS]
     b = pr[R_CRIT]
-    cr = pr[R_CR]
     nrt = pr[R_NRT]
     for c in range(4):
         qc = st[S_QUEUE + c]
@@ -465,8 +470,8 @@ def _deliver(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
         if pa < P_ATM_K:
             pa = P_ATM_K
         k = nrt / st[S_VOL + c]
-        q_in = cr * ps * _phi(pa / ps, b) if pa < ps else 0.0
-        q_out = cr * pa * _phi(P_ATM_K / pa, b)
+        q_in = pr[R_CV + 2 * c] * ps * _phi(pa / ps, b) if pa < ps else 0.0
+        q_out = pr[R_CV + 2 * c + 1] * pa * _phi(P_ATM_K / pa, b)
         fill = k * q_in
         exhaust = k * q_out
         full = fill if qc > 0.0 else exhaust

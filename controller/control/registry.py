@@ -13,7 +13,9 @@ Names (``CONTROLLERS``):
 
 Cascade options shared by fuzzy-pd, gpc and pid(cascade): ``inner`` ("auto" | "measured" |
 "observer"), ``feedforward`` (bool), ``inertia_ff`` (bool), ``p_floor`` (Pa), ``tau_p`` (s),
-``hold_band`` (Pa), ``muscle_gamma``, ``muscle_k_el``.
+``hold_band`` (Pa), ``muscle_gamma``, ``muscle_k_el``, ``valve_conductance`` (8 sonic
+conductances, m^3/(s Pa): supply, exhaust per couple, as measured at commissioning by
+:mod:`controller.validation.valve_id`; default: the controller's one catalogue guess).
 
 Unknown names and options raise ValueError naming them.
 """
@@ -31,6 +33,7 @@ from controller.control.gpc import GpcDesign, GpcLaw
 from controller.control.gpc_models import identified_models
 from controller.control.paper_fuzzy import PaperFuzzyController
 from controller.control.pid import PidController, PidGains, PidLaw
+from controller.control.pressure import PneumaticGuess
 from controller.control.rate_form import RateFormController, TableLaw
 from controller.model.params import RobotModel
 from controller.model.patient import PatientProfile
@@ -54,6 +57,7 @@ _CASCADE_KEYS = (
     "muscle_gamma",
     "muscle_k_el",
     "lead",
+    "valve_conductance",
 )
 
 #: Default options per controller (tuned on the twin, docs/controllers.md).
@@ -143,6 +147,20 @@ def _split(options: dict[str, Any], allowed: tuple[str, ...], name: str) -> dict
     return {k: v for k, v in options.items() if k in _CASCADE_KEYS}
 
 
+def _with_guess(cas: dict[str, Any], model: RobotModel) -> dict[str, Any]:
+    """``cas`` with ``valve_conductance`` (when given) turned into the pneumatic ``guess``."""
+    if "valve_conductance" not in cas:
+        return cas
+    out = dict(cas)
+    vals = out.pop("valve_conductance")
+    try:
+        valves = tuple(float(x) for x in vals)
+    except (TypeError, ValueError):
+        raise ValueError(f"valve_conductance must be 8 numbers, m^3/(s Pa), got {vals!r}") from None
+    out["guess"] = PneumaticGuess(supply=model.max_pressure, valves=valves)
+    return out
+
+
 def _pair(v: Any) -> tuple[float, float]:
     if isinstance(v, int | float):
         return (float(v), float(v))
@@ -204,7 +222,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "rate_lag_boost",
         "rate_lag_boost_band",
     )
-    cas = _split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd")
+    cas = _with_guess(_split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd"), model)
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     inner = str(cas.pop("inner", "auto"))
     law = FuzzyPdLaw(
@@ -224,7 +242,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
     rate_law = TableLaw.from_rule_file(p["rule_file"], _pair(p["rate_k_e"]), _pair(p["rate_k_d"]))
     rate_opts = {
         k: cas[k]
-        for k in ("feedforward", "inertia_ff", "p_floor", "muscle_gamma", "muscle_k_el")
+        for k in ("feedforward", "inertia_ff", "p_floor", "muscle_gamma", "muscle_k_el", "guess")
         if k in cas
     }
     r = RateFormController(
@@ -252,7 +270,7 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
 
 
 def _pid(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    cas = _split(o, (*DEFAULTS["pid"], "t_t", "lag_band"), "pid")
+    cas = _with_guess(_split(o, (*DEFAULTS["pid"], "t_t", "lag_band"), "pid"), model)
     p = {**DEFAULTS["pid"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     kp, ki, kd, im = _pair(p["kp"]), _pair(p["ki"]), _pair(p["kd"]), _pair(p["i_max"])
     t_t = float(p.get("t_t", 0.2))
@@ -272,7 +290,7 @@ def _pid(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -
 
 
 def _gpc(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    cas = _split(o, (*DEFAULTS["gpc"], "models"), "gpc")
+    cas = _with_guess(_split(o, (*DEFAULTS["gpc"], "models"), "gpc"), model)
     p = {**DEFAULTS["gpc"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     sh, el = p.get("models") or identified_models()
     lam, umax = _pair(p["lam"]), _pair(p["u_max"])

@@ -102,3 +102,8 @@ def cm3(value: T) -> T:
 def dm3_s_bar(value: T) -> T:
     """Sonic conductance dm^3/(s bar) (ISO 6358 data sheets) -> m^3/(s Pa)."""
     return value * DM3_S_BAR
+
+
+def to_dm3_s_bar(value: T) -> T:
+    """Sonic conductance m^3/(s Pa) -> dm^3/(s bar) (ISO 6358 data sheets)."""
+    return value / DM3_S_BAR

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -73,6 +73,9 @@ class ValidationConfig:
     options: dict[str, Any] = field(default_factory=dict)
     #: grid intervals of the calibration procedure (None: its default; quick: 5)
     calibration_intervals: int | None = None
+    #: measure the unit's 8 valve conductances first (:mod:`controller.validation.valve_id`,
+    #: a bench procedure with temporary pressure gauges) and give them to the controller
+    valve_identification: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -120,6 +123,23 @@ def calibrate(
     )
 
 
+def identify(
+    cfg: ValidationConfig, model: RobotModel, progress: Callable[[str], None] | None = None
+) -> tuple[ValidationConfig, dict[str, Any]]:
+    """``cfg`` with the unit's measured valve conductances in its controller options (when
+    ``cfg.valve_identification``; an explicit ``valve_conductance`` option wins) and the
+    measurement's summary."""
+    if not cfg.valve_identification or "valve_conductance" in cfg.options:
+        return cfg, {}
+    from controller.validation.valve_id import identify_valves, twin_bench
+
+    if progress:
+        progress("measuring the valves' conductances (temporary pressure gauges)")
+    ident = identify_valves(twin_bench(model, cfg.seed, cfg.patient), model, cfg.rate_hz)
+    opts = {**cfg.options, "valve_conductance": list(ident.conductance)}
+    return replace(cfg, options=opts), {"valve_measurement": ident.to_dict()}
+
+
 def run_experiments(
     cfg: ValidationConfig,
     exps: list[Experiment],
@@ -163,12 +183,14 @@ def run_validation(
     if factory is None:
         factory = plant_factory(cfg, model)
     wall0 = time.perf_counter()
+    cfg, valve_info = identify(cfg, model, progress)
     cal, cal_info = calibrate(cfg, factory, model, progress)
     exps = experiments(model, cfg.rate_hz, quick=cfg.quick)
     records, simulated = run_experiments(cfg, exps, factory, model, cal, progress)
     results = score(exps, records, model)
     report = report_header(cfg, cal is not None)
     report.update(results=results, simulated_s=simulated, wall_s=time.perf_counter() - wall0)
+    report.update(valve_info)
     if cal is not None:
         report["calibration_table"] = cal.to_dict()
         report.update(cal_info)
@@ -187,6 +209,7 @@ def report_header(cfg: ValidationConfig, calibrated: bool) -> dict[str, Any]:
         "calibration": "measured" if calibrated else "none",
         "pressure_sensors": cfg.pressure_sensors,
         "options": {k: _jsonable(v) for k, v in cfg.options.items()},
+        "valve_identification": "measured" if cfg.valve_identification else "none",
     }
 
 

@@ -29,6 +29,7 @@ from controller.validation.run import (
     PlantFactory,
     ValidationConfig,
     calibrate,
+    identify,
     plant_factory,
     report_header,
     run_experiments,
@@ -140,6 +141,7 @@ def run_sweep(
         factory = plant_factory(cfg, model)
     wall0 = time.perf_counter()
     exps = sweep_experiments(model, cfg.rate_hz, speeds, periods, quick=cfg.quick)
+    cfg, valve_info = identify(cfg, model, progress)
     cal, cal_info = calibrate(cfg, factory, model, progress)
     records, simulated = run_experiments(cfg, exps, factory, model, cal, progress)
     results = score(exps, records, model)
@@ -147,6 +149,7 @@ def run_sweep(
     report.update(
         sweep=_summarise(exps, results), simulated_s=simulated, wall_s=time.perf_counter() - wall0
     )
+    report.update(valve_info)
     report.update(cal_info)
     return report
 

@@ -100,6 +100,14 @@ def register(app: typer.Typer) -> None:
             int | None,
             typer.Option(help="Grid intervals of the calibration procedure (default 36)"),
         ] = None,
+        valve_id: Annotated[
+            bool,
+            typer.Option(
+                "--valve-id",
+                help="Measure the unit's 8 valve conductances first (bench procedure with "
+                "temporary pressure gauges) and give them to the controller",
+            ),
+        ] = False,
     ) -> None:
         """Run steps per joint (15/30/45 deg), position accuracy, joint trajectories, the
         horizontal and vertical lines and the 300 mm circle on the twin; print each result on the
@@ -128,6 +136,7 @@ def register(app: typer.Typer) -> None:
             pressure_sensors=pressure_sensors,
             options=options,
             calibration_intervals=calibration_intervals,
+            valve_identification=valve_id,
         )
         progress = None if as_json else (lambda msg: typer.echo(f"  {msg}", err=True))
         if sweep:

@@ -2,7 +2,7 @@
 controller.control.rate_kernel, and its scalar Python fallback) equals the array reference
 (update_reference) within 1e-9 on random inputs, state included: with and without measured
 pressures, feed-forward, inertia, lead, co-contraction, damping, compression, the lag boost
-and the Coulomb friction feed-forward, for the fuzzy-pd table law, a plain per-joint law and a
+the Coulomb friction feed-forward and per-valve conductances, for the fuzzy-pd table law, a plain per-joint law and a
 whole-tick RateLaw."""
 
 from __future__ import annotations
@@ -140,6 +140,9 @@ VARIANTS = [
     (13, False, {"rate_lag_boost": (0.0, 0.0)}),
     (14, False, {"rate_lag_boost": (300.0, 0.0), "rate_lag_boost_band": 0.0}),
     (15, True, {"rate_lag_boost": (0.0, 50.0), "rate_lag_boost_band": 0.05}),
+    # measured per-valve conductances (each valve its own, supply != exhaust)
+    (16, False, {"valve_conductance": [6e-9, 2.5e-9, 5e-9, 3.5e-9, 2e-9, 7e-9, 4e-9, 8e-9]}),
+    (17, True, {"valve_conductance": [3e-9, 9e-9, 1e-9, 5e-9, 7e-9, 2e-9, 6e-9, 4.5e-9]}),
 ]
 
 

@@ -1,0 +1,207 @@
+"""Commissioning measurement of each valve's flow: the sonic conductance of the 8 valves.
+
+``python -m controller.validation.valve_id [--seed N] [--json]`` (seed as ``pneumarm validate``).
+
+The controller's pneumatic guess has one catalogue conductance for every valve
+(:class:`~controller.control.pressure.PneumaticGuess`, 0.5 dm^3/(s bar)); a unit's valves differ
+from it and from each other (the twin draws each one; seed 1's shoulder exhausts are about 0.6x
+the guess). The rate form inverts that model for every queued increment and integrates it in its
+pressure observer, so a wrong conductance is a wrong gain on the feed-forward. This is the
+bench procedure that measures them, as the pot calibration measures the pots: a temporary
+pressure gauge on each couple (the twin's pressure sensors, with their noise and
+quantisation), the arm strapped in at a mid pose, and per couple
+
+1. all valves closed for ``settle`` s;
+2. the couple's supply valve fully open for ``fill`` s, then closed for ``pause`` s;
+3. its exhaust valve fully open for ``vent`` s.
+
+Each open phase is fitted by the controller's OWN model of the couple (ISO 6358 flow with the
+guess's critical ratio, its polytropic exponent and its muscle volume model at the measured
+angle, including the volume change of the motion): the one conductance whose simulated
+pressure, started from the measured one, best matches the measured pressure (least squares on
+log C, bounded). Only the 8 numbers reach the controller, as its ``valve_conductance`` option;
+nothing of the twin's parameters is read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import minimize_scalar
+
+from controller.control.muscle_model import ApproxMuscleModel
+from controller.control.pressure import P_ATM, R_AIR, RHO0, PneumaticGuess, _phi, couple_volumes
+from controller.control.valves import couple_to_duty
+from controller.hardware.interface import HardwareInterface, ValveCommand
+from controller.model import units
+from controller.model.params import RobotModel, default_robot
+
+__all__ = ["ValveIdentification", "fit_conductance", "identify_valves", "main"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: (q0 (2,) rad) -> (hardware with pressure sensors, configured and active; close())
+BenchFactory = Callable[[FloatArray], tuple[HardwareInterface, Callable[[], None]]]
+
+#: the pose the arm is strapped at for the measurement (mid-range, both joints)
+POSE = (units.deg(-45.0), units.deg(60.0))
+
+
+@dataclass(frozen=True, slots=True)
+class ValveIdentification:
+    """The 8 measured conductances, m^3/(s Pa) (couple c: supply 2 c, exhaust 2 c + 1), and
+    each fit's RMS pressure residual, Pa."""
+
+    conductance: tuple[float, ...]
+    residual_pa: tuple[float, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "conductance_dm3_s_bar": [round(units.to_dm3_s_bar(c), 4) for c in self.conductance],
+            "residual_kpa": [round(r / 1e3, 3) for r in self.residual_pa],
+        }
+
+
+def _simulate(
+    c_flow: float,
+    supply: bool,
+    p0: float,
+    vol: FloatArray,
+    dt: float,
+    guess: PneumaticGuess,
+) -> FloatArray:
+    """The guess model's gauge pressure (Pa) of one couple with a valve fully open, from p0,
+    along the couple volumes ``vol`` (N,) m^3 (one per sample)."""
+    ps = guess.supply + P_ATM
+    b = guess.critical_ratio
+    n = guess.polytropic
+    nrt = n * R_AIR * guess.temperature
+    out = np.empty(vol.size)
+    p = p0
+    n_sub = max(1, math.ceil(dt / 0.002))
+    h = dt / n_sub
+    for k in range(vol.size):
+        out[k] = p
+        if k == vol.size - 1:
+            break
+        dv = (vol[k + 1] - vol[k]) / n_sub
+        v = vol[k]
+        for _ in range(n_sub):
+            pa = max(p + P_ATM, P_ATM)
+            if supply:
+                q = c_flow * RHO0 * ps * _phi(pa / ps, b) if pa < ps else 0.0
+            else:
+                q = -c_flow * RHO0 * pa * _phi(P_ATM / pa, b)
+            p += h * nrt / v * q - n * (p + P_ATM) * dv / v
+            v += dv
+            p = min(max(p, 0.0), guess.supply)
+    return out
+
+
+def fit_conductance(
+    p_meas: FloatArray, vol: FloatArray, dt: float, supply: bool, guess: PneumaticGuess
+) -> tuple[float, float]:
+    """The conductance (m^3/(s Pa)) whose simulated pressure best fits ``p_meas`` (N,) Pa gauge
+    along the volumes ``vol`` (N,) m^3, and the RMS residual, Pa."""
+
+    def cost(lc: float) -> float:
+        sim = _simulate(10.0**lc, supply, float(p_meas[0]), vol, dt, guess)
+        return float(np.mean((sim - p_meas) ** 2))
+
+    res = minimize_scalar(cost, bounds=(-10.0, -7.0), method="bounded", options={"xatol": 1e-4})
+    lc = float(res.x)
+    return 10.0**lc, math.sqrt(cost(lc))
+
+
+def identify_valves(
+    bench: BenchFactory,
+    model: RobotModel,
+    rate_hz: float = 200.0,
+    settle: float = 0.5,
+    fill: float = 0.3,
+    pause: float = 0.3,
+    vent: float = 0.6,
+    guess: PneumaticGuess | None = None,
+) -> ValveIdentification:
+    """Measure the 8 valves on ``bench`` (a fresh unit at :data:`POSE` per couple)."""
+    g = guess or PneumaticGuess(supply=model.max_pressure)
+    muscles = ApproxMuscleModel.from_robot(model)
+    dt = 1.0 / rate_hz
+    q0 = np.array(POSE)
+    cond = [0.0] * 8
+    resid = [0.0] * 8
+    phases = ((settle, 0.0), (fill, 1.0), (pause, 0.0), (vent, -1.0))
+    for c in range(4):
+        hw, close = bench(q0)
+        try:
+            t = 0.0
+            seg: dict[float, tuple[list[float], list[FloatArray]]] = {1.0: ([], []), -1.0: ([], [])}
+            for length, cmd in phases:
+                u = np.zeros(4)
+                u[c] = cmd
+                duty = couple_to_duty(u)
+                for _ in range(round(length / dt)):
+                    r = hw.read(t, dt)
+                    if r.pressure is None:
+                        raise ValueError("the valve measurement needs pressure sensors")
+                    if cmd != 0.0:
+                        seg[cmd][0].append(float(r.pressure[c]))
+                        seg[cmd][1].append(np.array(r.q, dtype=np.float64))
+                    hw.write(t, dt, ValveCommand(duty.copy()))
+                    t += dt
+        finally:
+            close()
+        for cmd, idx in ((1.0, 2 * c), (-1.0, 2 * c + 1)):
+            pm = np.array(seg[cmd][0])
+            vol = np.array([couple_volumes(model, muscles, q, g)[c] for q in seg[cmd][1]])
+            # the pressure read on the first open tick is the one before the valve moved
+            cond[idx], resid[idx] = fit_conductance(pm, vol, dt, cmd > 0.0, g)
+    return ValveIdentification(tuple(cond), tuple(resid))
+
+
+def twin_bench(model: RobotModel, seed: int | None, patient: str = "passive") -> BenchFactory:
+    """The twin unit of ``seed`` with its pressure sensors fitted, as the bench."""
+    from controller.validation.twin import twin_factory
+
+    fac = twin_factory(model, seed, patient, pressure_sensors=True)
+
+    def make(q0: FloatArray) -> tuple[HardwareInterface, Callable[[], None]]:
+        plant = fac(q0)
+        return plant.hardware, plant.close
+
+    return make
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m controller.validation.valve_id", description=__doc__.split("\n")[0]
+    )
+    ap.add_argument("--seed", type=int, default=1, help="twin seed (0 = nominal); default 1")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    model = default_robot()
+    ident = identify_valves(twin_bench(model, None if args.seed == 0 else args.seed), model)
+    d = ident.to_dict()
+    if args.json:
+        print(json.dumps(d, indent=2))
+    else:
+        names = ("sh-flex", "sh-ext", "el-flex", "el-ext")
+        for c, name in enumerate(names):
+            s, e = d["conductance_dm3_s_bar"][2 * c : 2 * c + 2]
+            rs, re = d["residual_kpa"][2 * c : 2 * c + 2]
+            print(
+                f"{name:8} supply {s:.3f} dm3/(s bar) (rms {rs:.2f} kPa)  "
+                f"exhaust {e:.3f} (rms {re:.2f} kPa)"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
