@@ -29,15 +29,14 @@ import argparse
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import minimize_scalar
 
-from controller.control.muscle_model import ApproxMuscleModel
-from controller.control.pressure import P_ATM, R_AIR, RHO0, PneumaticGuess, _phi, couple_volumes
+from controller.control.pressure import PneumaticGuess, PressureObserver
 from controller.control.valves import couple_to_duty
 from controller.hardware.interface import HardwareInterface, ValveCommand
 from controller.model import units
@@ -70,49 +69,46 @@ class ValveIdentification:
 
 
 def _simulate(
-    c_flow: float,
+    cond: float,
+    c: int,
     supply: bool,
     p0: float,
-    vol: FloatArray,
+    q: FloatArray,
     dt: float,
     guess: PneumaticGuess,
+    model: RobotModel,
 ) -> FloatArray:
-    """The guess model's gauge pressure (Pa) of one couple with a valve fully open, from p0,
-    along the couple volumes ``vol`` (N,) m^3 (one per sample)."""
-    ps = guess.supply + P_ATM
-    b = guess.critical_ratio
-    n = guess.polytropic
-    nrt = n * R_AIR * guess.temperature
-    out = np.empty(vol.size)
-    p = p0
-    n_sub = max(1, math.ceil(dt / 0.002))
-    h = dt / n_sub
-    for k in range(vol.size):
-        out[k] = p
-        if k == vol.size - 1:
-            break
-        dv = (vol[k + 1] - vol[k]) / n_sub
-        v = vol[k]
-        for _ in range(n_sub):
-            pa = max(p + P_ATM, P_ATM)
-            if supply:
-                q = c_flow * RHO0 * ps * _phi(pa / ps, b) if pa < ps else 0.0
-            else:
-                q = -c_flow * RHO0 * pa * _phi(P_ATM / pa, b)
-            p += h * nrt / v * q - n * (p + P_ATM) * dv / v
-            v += dv
-            p = min(max(p, 0.0), guess.supply)
+    """The controller's own pressure model (:class:`PressureObserver` with every valve at
+    ``cond``): couple c's gauge pressure (Pa) with its supply (``supply``) or exhaust valve
+    fully open, from p0, along the measured joint angles ``q`` (N, 2) rad (one per sample)."""
+    obs = PressureObserver(model, replace(guess, valves=(cond,) * 8))
+    p_start = np.zeros(4)
+    p_start[c] = p0
+    obs.reset(q[0], p_start)
+    u = np.zeros(4)
+    u[c] = 1.0 if supply else -1.0
+    out = np.empty(q.shape[0])
+    out[0] = p0
+    for k in range(1, q.shape[0]):
+        out[k] = obs.predict(u, q[k], dt)[c]
     return out
 
 
 def fit_conductance(
-    p_meas: FloatArray, vol: FloatArray, dt: float, supply: bool, guess: PneumaticGuess
+    p_meas: FloatArray,
+    q: FloatArray,
+    dt: float,
+    c: int,
+    supply: bool,
+    guess: PneumaticGuess,
+    model: RobotModel,
 ) -> tuple[float, float]:
-    """The conductance (m^3/(s Pa)) whose simulated pressure best fits ``p_meas`` (N,) Pa gauge
-    along the volumes ``vol`` (N,) m^3, and the RMS residual, Pa."""
+    """The conductance (m^3/(s Pa)) of couple c's supply or exhaust valve whose simulated
+    pressure best fits ``p_meas`` (N,) Pa gauge along the angles ``q`` (N, 2) rad, and the RMS
+    residual, Pa."""
 
     def cost(lc: float) -> float:
-        sim = _simulate(10.0**lc, supply, float(p_meas[0]), vol, dt, guess)
+        sim = _simulate(10.0**lc, c, supply, float(p_meas[0]), q, dt, guess, model)
         return float(np.mean((sim - p_meas) ** 2))
 
     res = minimize_scalar(cost, bounds=(-10.0, -7.0), method="bounded", options={"xatol": 1e-4})
@@ -132,7 +128,6 @@ def identify_valves(
 ) -> ValveIdentification:
     """Measure the 8 valves on ``bench`` (a fresh unit at :data:`POSE` per couple)."""
     g = guess or PneumaticGuess(supply=model.max_pressure)
-    muscles = ApproxMuscleModel.from_robot(model)
     dt = 1.0 / rate_hz
     q0 = np.array(POSE)
     cond = [0.0] * 8
@@ -159,10 +154,11 @@ def identify_valves(
         finally:
             close()
         for cmd, idx in ((1.0, 2 * c), (-1.0, 2 * c + 1)):
+            # the first sample is read before the valve opened: the fit's start
             pm = np.array(seg[cmd][0])
-            vol = np.array([couple_volumes(model, muscles, q, g)[c] for q in seg[cmd][1]])
-            # the pressure read on the first open tick is the one before the valve moved
-            cond[idx], resid[idx] = fit_conductance(pm, vol, dt, cmd > 0.0, g)
+            cond[idx], resid[idx] = fit_conductance(
+                pm, np.array(seg[cmd][1]), dt, c, cmd > 0.0, g, model
+            )
     return ValveIdentification(tuple(cond), tuple(resid))
 
 

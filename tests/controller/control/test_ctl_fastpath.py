@@ -1,9 +1,9 @@
 """The rate form's fast tick (RateFormController.update: the numba kernel of
 controller.control.rate_kernel, and its scalar Python fallback) equals the array reference
 (update_reference) within 1e-9 on random inputs, state included: with and without measured
-pressures, feed-forward, inertia, lead, co-contraction, damping, compression, the lag boost
-the Coulomb friction feed-forward and per-valve conductances, for the fuzzy-pd table law, a plain per-joint law and a
-whole-tick RateLaw."""
+pressures, feed-forward, inertia, lead, co-contraction, damping, compression, the lag boost,
+the Coulomb friction feed-forward and per-valve conductances, for the fuzzy-pd table law, a
+plain per-joint law and a whole-tick RateLaw."""
 
 from __future__ import annotations
 

@@ -29,9 +29,10 @@ ROBOT = default_robot()
 @pytest.mark.parametrize("c_true", [2e-9, 7e-9])
 def test_fit_recovers_the_conductance_of_its_own_model(supply: bool, c_true: float) -> None:
     g = PneumaticGuess(supply=ROBOT.max_pressure)
-    vol = np.linspace(0.9e-3, 0.8e-3, 80)  # the muscle lengthens while the valve is open
-    p = _simulate(c_true, supply, 60e3 if supply else 180e3, vol, 0.005, g)
-    c, rms = fit_conductance(p, vol, 0.005, supply, g)
+    # the joint moves while the valve is open (the couple's volume changes)
+    q = np.column_stack([np.linspace(-0.8, -0.6, 80), np.full(80, 1.0)])
+    p = _simulate(c_true, 0, supply, 60e3 if supply else 180e3, q, 0.005, g, ROBOT)
+    c, rms = fit_conductance(p, q, 0.005, 0, supply, g, ROBOT)
     assert c == pytest.approx(c_true, rel=1e-3)
     assert rms < 10.0
 
