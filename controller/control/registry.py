@@ -23,7 +23,7 @@ Unknown names and options raise ValueError naming them.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from controller.control.base import ControlInput, Controller
@@ -147,12 +147,15 @@ def _split(options: dict[str, Any], allowed: tuple[str, ...], name: str) -> dict
     return {k: v for k, v in options.items() if k in _CASCADE_KEYS}
 
 
-def _with_guess(cas: dict[str, Any], model: RobotModel) -> dict[str, Any]:
-    """``cas`` with ``valve_conductance`` (when given) turned into the pneumatic ``guess``."""
-    if "valve_conductance" not in cas:
+def _with_guess(
+    cas: dict[str, Any], model: RobotModel, valves: Sequence[float] | None
+) -> dict[str, Any]:
+    """``cas`` with ``valve_conductance`` (else the unit's measured ``valves``, when given)
+    turned into the pneumatic ``guess``."""
+    if "valve_conductance" not in cas and valves is None:
         return cas
     out = dict(cas)
-    vals = out.pop("valve_conductance")
+    vals = out.pop("valve_conductance", valves)
     try:
         valves = tuple(float(x) for x in vals)
     except (TypeError, ValueError):
@@ -202,7 +205,12 @@ class AutoInner(Controller):
         return self.active.update(inp)
 
 
-def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
+def _fuzzy_pd(
+    model: RobotModel,
+    profile: PatientProfile | None,
+    o: dict[str, Any],
+    valves: Sequence[float] | None = None,
+) -> Controller:
     rate_keys = (
         "rate_gain",
         "rate_k_e",
@@ -222,7 +230,8 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
         "rate_lag_boost",
         "rate_lag_boost_band",
     )
-    cas = _with_guess(_split(o, (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys), "fuzzy-pd"), model)
+    known = (*DEFAULTS["fuzzy-pd"], "lag_band", *rate_keys)
+    cas = _with_guess(_split(o, known, "fuzzy-pd"), model, valves)
     p = {**DEFAULTS["fuzzy-pd"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     inner = str(cas.pop("inner", "auto"))
     law = FuzzyPdLaw(
@@ -269,8 +278,13 @@ def _fuzzy_pd(model: RobotModel, profile: PatientProfile | None, o: dict[str, An
     return AutoInner("fuzzy-pd", inner, c, r)
 
 
-def _pid(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    cas = _with_guess(_split(o, (*DEFAULTS["pid"], "t_t", "lag_band"), "pid"), model)
+def _pid(
+    model: RobotModel,
+    profile: PatientProfile | None,
+    o: dict[str, Any],
+    valves: Sequence[float] | None = None,
+) -> Controller:
+    cas = _split(o, (*DEFAULTS["pid"], "t_t", "lag_band"), "pid")
     p = {**DEFAULTS["pid"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     kp, ki, kd, im = _pair(p["kp"]), _pair(p["ki"]), _pair(p["kd"]), _pair(p["i_max"])
     t_t = float(p.get("t_t", 0.2))
@@ -284,13 +298,18 @@ def _pid(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -
     if mode != "cascade":
         raise ValueError(f"pid mode must be 'direct' or 'cascade', got {mode!r}")
     law = PidLaw(gains[0], gains[1], _pair(p.get("lag_band", (2.0, 0.5))))
-    c = CascadeController(model, law, profile, **cas)
+    c = CascadeController(model, law, profile, **_with_guess(cas, model, valves))
     c.name = "pid"
     return c
 
 
-def _gpc(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
-    cas = _with_guess(_split(o, (*DEFAULTS["gpc"], "models"), "gpc"), model)
+def _gpc(
+    model: RobotModel,
+    profile: PatientProfile | None,
+    o: dict[str, Any],
+    valves: Sequence[float] | None = None,
+) -> Controller:
+    cas = _with_guess(_split(o, (*DEFAULTS["gpc"], "models"), "gpc"), model, valves)
     p = {**DEFAULTS["gpc"], **{k: v for k, v in o.items() if k not in _CASCADE_KEYS}}
     sh, el = p.get("models") or identified_models()
     lam, umax = _pair(p["lam"]), _pair(p["u_max"])
@@ -301,7 +320,12 @@ def _gpc(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -
     return c
 
 
-def _paper(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any]) -> Controller:
+def _paper(
+    model: RobotModel,
+    profile: PatientProfile | None,
+    o: dict[str, Any],
+    valves: Sequence[float] | None = None,
+) -> Controller:
     unknown = sorted(set(o) - {"rule_file", "error_scale"})
     if unknown:
         raise ValueError(
@@ -311,7 +335,10 @@ def _paper(model: RobotModel, profile: PatientProfile | None, o: dict[str, Any])
     return PaperFuzzyController(o.get("rule_file", "paper"), _pair(o.get("error_scale", 1.0)))
 
 
-_FACTORIES: dict[str, Callable[[RobotModel, PatientProfile | None, dict[str, Any]], Controller]] = {
+_Factory = Callable[
+    [RobotModel, PatientProfile | None, dict[str, Any], Sequence[float] | None], Controller
+]
+_FACTORIES: dict[str, _Factory] = {
     "paper-fuzzy": _paper,
     "fuzzy-pd": _fuzzy_pd,
     "pid": _pid,
@@ -320,15 +347,24 @@ _FACTORIES: dict[str, Callable[[RobotModel, PatientProfile | None, dict[str, Any
 
 
 def make_controller(
-    name: str, model: RobotModel, profile: PatientProfile | None = None, **options: Any
+    name: str,
+    model: RobotModel,
+    profile: PatientProfile | None = None,
+    *,
+    valves: Sequence[float] | None = None,
+    **options: Any,
 ) -> Controller:
     """A new controller by name (``CONTROLLERS``) for the robot and the patient's profile.
 
     The profile feeds the feed-forward (patient's arm from Dempster/Winter); without it the
-    model-based controllers compensate the robot alone. Raises ValueError for an unknown name
-    or option (the message lists the known ones)."""
+    model-based controllers compensate the robot alone. ``valves``: the unit's measured valve
+    conductances (8, m^3/(s Pa); the rig file's [valves]), a property of the robot rather than
+    an option: the controllers with a pneumatic model (fuzzy-pd, gpc, pid cascade) use them, an
+    explicit ``valve_conductance`` option wins, the others (paper-fuzzy, pid direct) have none
+    to use. Raises ValueError for an unknown name or option (the message lists the known
+    ones)."""
     try:
         factory = _FACTORIES[name]
     except KeyError:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}") from None
-    return factory(model, profile, dict(options))
+    return factory(model, profile, dict(options), valves)

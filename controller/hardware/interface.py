@@ -52,6 +52,9 @@ class HardwareCapabilities:
     has_supply_sensor: bool
     pwm_frequency_hz: float
     max_rate_hz: float
+    #: the unit's 8 valve sonic conductances measured at commissioning, m^3/(s Pa) (supply,
+    #: exhaust per couple; controller.validation.valve_id), or None: the controllers' guess
+    valve_conductance: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -71,12 +71,25 @@ class _Daq(BaseModel):
     open_circuit_margin_v: float = Field(default=0.05, ge=0, le=1)
 
 
+class _Valves(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    #: valve order of docs/conventions.md (couple c: supply 2 c, exhaust 2 c + 1)
+    conductance_dm3_s_bar: list[float] = Field(min_length=8, max_length=8)
+
+    @model_validator(mode="after")
+    def _check(self) -> _Valves:
+        if not all(math.isfinite(c) and 0.01 <= c <= 100.0 for c in self.conductance_dm3_s_bar):
+            raise ValueError("each sonic conductance must be in [0.01, 100] dm3/(s bar)")
+        return self
+
+
 class _Rig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     schema_version: int = Field(ge=1, le=1)
     robot_serial: str = Field(min_length=1, max_length=64)
     daq: _Daq
     calibration: dict[str, _Cal]
+    valves: _Valves | None = None
 
     @model_validator(mode="after")
     def _joints(self) -> _Rig:
@@ -100,6 +113,8 @@ class NidaqConfig:
     open_circuit_margin_v: float
     cal_volts: tuple[FloatArray, FloatArray]
     cal_angle: tuple[FloatArray, FloatArray]
+    #: measured valve conductances, m^3/(s Pa), or None (the rig file's optional [valves])
+    valve_conductance: tuple[float, ...] | None = None
 
 
 def load_nidaq_config(path: Path | str) -> NidaqConfig:
@@ -130,6 +145,9 @@ def load_nidaq_config(path: Path | str) -> NidaqConfig:
             units.deg(np.array(cal["shoulder"].angle_deg)),
             units.deg(np.array(cal["elbow"].angle_deg)),
         ),
+        valve_conductance=None
+        if rig.valves is None
+        else tuple(float(units.dm3_s_bar(c)) for c in rig.valves.conductance_dm3_s_bar),
     )
 
 
@@ -162,6 +180,7 @@ class NidaqHardware(HardwareInterface):
             has_supply_sensor=False,
             pwm_frequency_hz=self.config.pwm_frequency,
             max_rate_hz=1000.0,
+            valve_conductance=self.config.valve_conductance,
         )
 
     # lifecycle -----------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from controller.model.params import DEFAULT_ROBOT_FILE, RobotModel, load_robot
 from controller.model.patient import PatientProfile
 from controller.protocol import Capabilities
 from controller.runtime.clock import WallClock
-from controller.runtime.config import RuntimeConfig
+from controller.runtime.config import ControllerFactory, RuntimeConfig
 from controller.runtime.loop import Runtime
 from controller.runtime.spool import Spool
 
@@ -58,8 +58,13 @@ class ControllerOptions:
     robot_file: Path | None = None
 
 
-def _factory(name: str, model: RobotModel, profile: PatientProfile | None) -> Controller:
-    return make_controller(name, model, profile)
+def _factory(valves: tuple[float, ...] | None) -> ControllerFactory:
+    """The controller factory of a unit whose measured valves are ``valves`` (or None)."""
+
+    def make(name: str, model: RobotModel, profile: PatientProfile | None) -> Controller:
+        return make_controller(name, model, profile, valves=valves)
+
+    return make
 
 
 def build_agent(opts: ControllerOptions) -> Agent:
@@ -89,7 +94,7 @@ def build_agent(opts: ControllerOptions) -> Agent:
     # first job's controller is built beside a running loop
     import controller.control.rate_kernel  # noqa: F401
 
-    controllers = ControllerCache(_factory)
+    controllers = ControllerCache(_factory(caps.valve_conductance))
     runtime = Runtime(
         hw,
         model,

@@ -95,3 +95,29 @@ def test_registry_takes_and_checks_the_option(name: str) -> None:
         make_controller(name, ROBOT, PROFILE, valve_conductance=BASE[:5])
     with pytest.raises(ValueError, match="valve_conductance must be 8 numbers"):
         make_controller(name, ROBOT, PROFILE, valve_conductance="fast")
+
+
+def _guess_of(c: object) -> PneumaticGuess:
+    r = c.rate  # type: ignore[attr-defined]
+    assert isinstance(r, RateFormController)
+    g = r._pn.guess
+    assert g is r.observer._pn.guess
+    return g
+
+
+def test_the_units_measured_valves_reach_every_pneumatic_controller() -> None:
+    unit = tuple(1e-9 * (k + 2) for k in range(8))
+    g = _guess_of(make_controller("fuzzy-pd", ROBOT, PROFILE, valves=unit))
+    assert g.valves == unit
+    assert _guess_of(make_controller("fuzzy-pd", ROBOT, PROFILE)).valves == ()
+    # an explicit option wins over the unit's file
+    c = make_controller("fuzzy-pd", ROBOT, PROFILE, valves=unit, valve_conductance=BASE)
+    g = _guess_of(c)
+    assert g.valves == tuple(BASE)
+    for name, opts in (("gpc", {}), ("pid", {"mode": "cascade"})):
+        c = make_controller(name, ROBOT, PROFILE, valves=unit, **opts)
+        assert c.observer._pn.guess.valves == unit  # type: ignore[attr-defined]
+        assert c.loop._pn.guess.valves == unit  # type: ignore[attr-defined]
+    # controllers without a pneumatic model take the unit's valves and have no use for them
+    make_controller("paper-fuzzy", ROBOT, PROFILE, valves=unit)
+    make_controller("pid", ROBOT, PROFILE, valves=unit)

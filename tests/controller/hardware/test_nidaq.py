@@ -202,3 +202,28 @@ def test_non_finite_command_is_refused_and_closes_valves(fake: type[FakeTask]) -
     with pytest.raises(HardwareFault, match="invalid valve command"):
         hw.write(0.0, 0.002, ValveCommand(bad))
     assert _off_writes(fake.log)[-1].writes == [0]
+
+
+VALVES = "\n[valves]\nconductance_dm3_s_bar = [0.56, 0.27, 0.59, 0.30, 0.21, 0.58, 0.57, 0.56]\n"
+
+
+def test_measured_valves_in_the_rig_file_reach_the_capabilities(tmp_path: Path) -> None:
+    assert load_nidaq_config(RIG).valve_conductance is None  # optional: the example has none
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG.read_text() + VALVES)
+    cfg = load_nidaq_config(rig)
+    assert cfg.valve_conductance is not None
+    assert cfg.valve_conductance[1] == pytest.approx(0.27e-8)  # dm3/(s bar) -> m3/(s Pa)
+    assert NidaqHardware(cfg).capabilities.valve_conductance == cfg.valve_conductance
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [("[0.5, 0.5]", "at least 8"), ("[0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.0]", "[0.01, 100]")],
+)
+def test_bad_measured_valves_name_the_field(tmp_path: Path, values: str, message: str) -> None:
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG.read_text() + f"\n[valves]\nconductance_dm3_s_bar = {values}\n")
+    with pytest.raises(ConfigError, match=message) as exc:
+        load_nidaq_config(rig)
+    assert exc.value.field.startswith("valves")
