@@ -83,6 +83,27 @@ class _Valves(BaseModel):
         return self
 
 
+class _Pressure(BaseModel):
+    """Couple pressure transducers (optional; at least at commissioning, for the valve
+    measurement): linear, gauge kPa = (V - zero_v) * kpa_per_v, in the couple order of
+    docs/conventions.md, on the pots' task (same terminal configuration and range)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    ai: list[str] = Field(min_length=4, max_length=4)
+    zero_v: list[float] = Field(min_length=4, max_length=4)
+    kpa_per_v: list[float] = Field(min_length=4, max_length=4)
+
+    @model_validator(mode="after")
+    def _check(self) -> _Pressure:
+        if not all(math.isfinite(v) for v in [*self.zero_v, *self.kpa_per_v]):
+            raise ValueError("transducer scaling must be finite")
+        if not all(0.1 <= g <= 1e4 for g in self.kpa_per_v):
+            raise ValueError("kpa_per_v must be in [0.1, 1e4] kPa per volt")
+        if len(set(self.ai)) != 4:
+            raise ValueError("the four transducers need four different channels")
+        return self
+
+
 class _Rig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     schema_version: int = Field(ge=1, le=1)
@@ -90,6 +111,7 @@ class _Rig(BaseModel):
     daq: _Daq
     calibration: dict[str, _Cal]
     valves: _Valves | None = None
+    pressure: _Pressure | None = None
 
     @model_validator(mode="after")
     def _joints(self) -> _Rig:
@@ -115,6 +137,11 @@ class NidaqConfig:
     cal_angle: tuple[FloatArray, FloatArray]
     #: measured valve conductances, m^3/(s Pa), or None (the rig file's optional [valves])
     valve_conductance: tuple[float, ...] | None = None
+    #: couple pressure transducers (the rig file's optional [pressure]): channels, zero
+    #: volts, Pa per volt; empty without them
+    pressure_channels: tuple[str, ...] = ()
+    pressure_zero_v: tuple[float, ...] = ()
+    pressure_pa_per_v: tuple[float, ...] = ()
 
 
 def load_nidaq_config(path: Path | str) -> NidaqConfig:
@@ -148,6 +175,11 @@ def load_nidaq_config(path: Path | str) -> NidaqConfig:
         valve_conductance=None
         if rig.valves is None
         else tuple(float(units.dm3_s_bar(c)) for c in rig.valves.conductance_dm3_s_bar),
+        pressure_channels=() if rig.pressure is None else tuple(rig.pressure.ai),
+        pressure_zero_v=() if rig.pressure is None else tuple(rig.pressure.zero_v),
+        pressure_pa_per_v=()
+        if rig.pressure is None
+        else tuple(float(units.kpa(g)) for g in rig.pressure.kpa_per_v),
     )
 
 
@@ -176,7 +208,7 @@ class NidaqHardware(HardwareInterface):
     def capabilities(self) -> HardwareCapabilities:
         return HardwareCapabilities(
             kind="nidaq",
-            has_pressure_sensors=False,
+            has_pressure_sensors=bool(self.config.pressure_channels),
             has_supply_sensor=False,
             pwm_frequency_hz=self.config.pwm_frequency,
             max_rate_hz=1000.0,
@@ -197,7 +229,7 @@ class NidaqHardware(HardwareInterface):
         try:
             self._force_valves_closed()
             ai = nidaqmx.Task("pneumarm-pots")
-            for chan in c.ai_channels:
+            for chan in (*c.ai_channels, *c.pressure_channels):
                 ai.ai_channels.add_ai_voltage_chan(
                     chan,
                     terminal_config=getattr(TerminalConfiguration, c.ai_terminal),
@@ -258,14 +290,15 @@ class NidaqHardware(HardwareInterface):
             raw = self._ai.read()
         except Exception as exc:
             self._fail(f"potentiometer read failed: {exc}")
-        volts = np.asarray(raw, dtype=np.float64).reshape(2)
-        q = np.array(
-            [
-                np.interp(volts[i], self.config.cal_volts[i], self.config.cal_angle[i])
-                for i in range(2)
-            ]
-        )
-        return SensorReading(t=t, q=q, volts=volts)
+        c = self.config
+        n_p = len(c.pressure_channels)
+        allv = np.asarray(raw, dtype=np.float64).reshape(2 + n_p)
+        volts = allv[:2].copy()
+        q = np.array([np.interp(volts[i], c.cal_volts[i], c.cal_angle[i]) for i in range(2)])
+        pressure = None
+        if n_p:
+            pressure = (allv[2:] - np.asarray(c.pressure_zero_v)) * np.asarray(c.pressure_pa_per_v)
+        return SensorReading(t=t, q=q, volts=volts, pressure=pressure)
 
     def write(self, t: float, dt: float, command: ValveCommand) -> None:
         if self._do is None or not self._active:

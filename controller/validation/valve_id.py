@@ -1,6 +1,8 @@
 """Commissioning measurement of each valve's flow: the sonic conductance of the 8 valves.
 
-``python -m controller.validation.valve_id [--seed N] [--json]`` (seed as ``pneumarm validate``).
+``python -m controller.validation.valve_id [--seed N | --rig RIG.toml] [--json]`` (seed as
+``pneumarm validate``; ``--rig``: a real NI-DAQmx rig whose rig file has the transducers of
+its ``[pressure]`` table fitted, docs/hardware.md "Valve measurement").
 
 The controller's pneumatic guess has one catalogue conductance for every valve
 (:class:`~controller.control.pressure.PneumaticGuess`, 0.5 dm^3/(s bar)); a unit's valves differ
@@ -14,6 +16,10 @@ quantisation), the arm strapped in at a mid pose, and per couple
 1. all valves closed for ``settle`` s;
 2. the couple's supply valve fully open for ``fill`` s, then closed for ``pause`` s;
 3. its exhaust valve fully open for ``vent`` s.
+
+The procedure stops at once, all valves closed, when a pressure reads above the robot's
+maximum working pressure plus 10 % or an angle leaves the machine's joint range (a bench
+procedure outside the runtime's supervisor must still not drive a unit past its limits).
 
 Each open phase is fitted by the controller's OWN model of the couple (ISO 6358 flow with the
 guess's critical ratio, its polytropic exponent and its muscle volume model at the measured
@@ -42,7 +48,14 @@ from controller.hardware.interface import HardwareInterface, ValveCommand
 from controller.model import units
 from controller.model.params import RobotModel, default_robot
 
-__all__ = ["ValveIdentification", "fit_conductance", "identify_valves", "main"]
+__all__ = [
+    "ValveIdentification",
+    "fit_conductance",
+    "identify_valves",
+    "main",
+    "rig_bench",
+    "twin_bench",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -133,6 +146,9 @@ def identify_valves(
     cond = [0.0] * 8
     resid = [0.0] * 8
     phases = ((settle, 0.0), (fill, 1.0), (pause, 0.0), (vent, -1.0))
+    p_stop = 1.1 * model.max_pressure
+    lo = (float(model.q_min[0]), float(model.q_min[1]))
+    hi = (float(model.q_max[0]), float(model.q_max[1]))
     for c in range(4):
         hw, close = bench(q0)
         try:
@@ -146,6 +162,10 @@ def identify_valves(
                     r = hw.read(t, dt)
                     if r.pressure is None:
                         raise ValueError("the valve measurement needs pressure sensors")
+                    bad = _out_of_limits(r.q, r.pressure, lo, hi, p_stop)
+                    if bad:
+                        hw.write(t, dt, ValveCommand.closed())
+                        raise RuntimeError(f"valve measurement stopped, valves closed: {bad}")
                     if cmd != 0.0:
                         seg[cmd][0].append(float(r.pressure[c]))
                         seg[cmd][1].append(np.array(r.q, dtype=np.float64))
@@ -160,6 +180,39 @@ def identify_valves(
                 pm, np.array(seg[cmd][1]), dt, c, cmd > 0.0, g, model
             )
     return ValveIdentification(tuple(cond), tuple(resid))
+
+
+def _out_of_limits(
+    q: FloatArray,
+    p: FloatArray,
+    lo: tuple[float, float],
+    hi: tuple[float, float],
+    p_stop: float,
+) -> str:
+    """Why a reading stops the measurement ('' when it does not)."""
+    for j, name in enumerate(("shoulder", "elbow")):
+        if not lo[j] <= float(q[j]) <= hi[j]:
+            return f"{name} at {units.to_deg(float(q[j])):.1f} deg, outside the joint range"
+    if not np.all(np.isfinite(p)) or float(np.max(p)) > p_stop:
+        return f"couple pressure {units.to_kpa(float(np.max(p))):.0f} kPa above the limit"
+    return ""
+
+
+def rig_bench(path: str) -> BenchFactory:
+    """A real NI-DAQmx rig (its rig file's [pressure] transducers fitted) as the bench."""
+    from controller.hardware.nidaq import NidaqHardware, load_nidaq_config
+
+    cfg = load_nidaq_config(path)
+    if not cfg.pressure_channels:
+        raise ValueError(f"rig file {path}: the valve measurement needs the [pressure] transducers")
+
+    def make(q0: FloatArray) -> tuple[HardwareInterface, Callable[[], None]]:
+        hw = NidaqHardware(cfg)
+        hw.configure()
+        hw.activate()
+        return hw, hw.deactivate
+
+    return make
 
 
 def twin_bench(model: RobotModel, seed: int | None, patient: str = "passive") -> BenchFactory:
@@ -180,10 +233,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m controller.validation.valve_id", description=__doc__.split("\n")[0]
     )
     ap.add_argument("--seed", type=int, default=1, help="twin seed (0 = nominal); default 1")
+    ap.add_argument("--rig", help="a real rig file (NI-DAQmx) with [pressure] transducers")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     model = default_robot()
-    ident = identify_valves(twin_bench(model, None if args.seed == 0 else args.seed), model)
+    bench = (
+        rig_bench(args.rig)
+        if args.rig
+        else twin_bench(model, None if args.seed == 0 else args.seed)
+    )
+    ident = identify_valves(bench, model)
     d = ident.to_dict()
     if args.json:
         print(json.dumps(d, indent=2))

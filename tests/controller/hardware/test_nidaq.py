@@ -227,3 +227,86 @@ def test_bad_measured_valves_name_the_field(tmp_path: Path, values: str, message
     with pytest.raises(ConfigError, match=message) as exc:
         load_nidaq_config(rig)
     assert exc.value.field.startswith("valves")
+
+
+PRESSURE = (
+    '\n[pressure]\nai = ["Dev1/ai2", "Dev1/ai3", "Dev1/ai4", "Dev1/ai5"]\n'
+    "zero_v = [0.5, 0.5, 0.5, 0.5]\nkpa_per_v = [62.5, 62.5, 62.5, 62.5]\n"
+)
+
+
+def test_pressure_transducers_are_read_on_the_pots_task(
+    fake: type[FakeTask], tmp_path: Path
+) -> None:
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG.read_text() + PRESSURE)
+    hw = NidaqHardware(load_nidaq_config(rig))
+    assert hw.capabilities.has_pressure_sensors
+    assert not NidaqHardware(load_nidaq_config(RIG)).capabilities.has_pressure_sensors
+    fake.volts = [5.0, 5.64, 0.5, 1.5, 2.5, 4.5]
+    hw.configure()
+    hw.activate()
+    r = hw.read(0.0, 0.002)
+    ai = next(t for t in fake.log if t.name == "pneumarm-pots")
+    assert [c[1] for c in ai.channels] == [
+        "Dev1/ai0",
+        "Dev1/ai1",
+        *[f"Dev1/ai{k}" for k in (2, 3, 4, 5)],
+    ]
+    assert r.volts.tolist() == [5.0, 5.64]
+    assert r.q[0] == pytest.approx(math.radians(-10.0))
+    assert r.pressure is not None
+    np.testing.assert_allclose(r.pressure, [0.0, 62.5e3, 125e3, 250e3])
+
+
+def test_bad_transducer_table_names_the_field(tmp_path: Path) -> None:
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG.read_text() + PRESSURE.replace('"Dev1/ai5"', '"Dev1/ai2"'))
+    with pytest.raises(ConfigError, match="four different channels") as exc:
+        load_nidaq_config(rig)
+    assert exc.value.field.startswith("pressure")
+
+
+def test_valve_measurement_on_a_rig_drives_each_valve_in_turn(
+    fake: type[FakeTask], tmp_path: Path
+) -> None:
+    """``valve_id --rig``: the bench procedure through the NI-DAQmx driver (faked): per
+    couple its supply valve, then its exhaust valve, fully open, every valve low at the end;
+    a rig without transducers is refused."""
+    from controller.model import default_robot
+    from controller.validation.valve_id import identify_valves, rig_bench
+
+    with pytest.raises(ValueError, match=r"needs the \[pressure\] transducers"):
+        rig_bench(str(RIG))
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG.read_text() + PRESSURE)
+    fake.volts = [5.0, 5.64, 2.0, 2.0, 2.0, 2.0]  # 93.75 kPa everywhere, the arm still
+    ident = identify_valves(rig_bench(str(rig)), default_robot(), rate_hz=100.0)
+    assert len(ident.conductance) == 8
+    streams = [t for t in fake.log if t.name == "pneumarm-valves"]
+    assert len(streams) == 4  # one configure/activate per couple
+    for c, task in enumerate(streams):
+        words = [w for chunk in task.writes for w in (chunk if isinstance(chunk, list) else [])]
+        opened = {w for w in words if w}
+        assert opened == {1 << (2 * c), 1 << (2 * c + 1)}  # this couple's supply and exhaust
+        first_supply = next(i for i, w in enumerate(words) if w == 1 << (2 * c))
+        first_exhaust = next(i for i, w in enumerate(words) if w == 1 << (2 * c + 1))
+        assert first_supply < first_exhaust
+        assert task.closed
+    assert _off_writes(fake.log)  # the lines driven low on the way out
+
+
+def test_valve_measurement_stops_with_valves_closed_beyond_the_limits(
+    fake: type[FakeTask], tmp_path: Path
+) -> None:
+    from controller.model import default_robot
+    from controller.validation.valve_id import identify_valves, rig_bench
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG.read_text() + PRESSURE)
+    fake.volts = [5.0, 5.64, 2.0, 2.0, 5.0, 2.0]  # couple 2 at 281 kPa > 1.1 x 240 kPa
+    with pytest.raises(RuntimeError, match="stopped, valves closed: couple pressure 281 kPa"):
+        identify_valves(rig_bench(str(rig)), default_robot(), rate_hz=100.0)
+    stream = next(t for t in fake.log if t.name == "pneumarm-valves")
+    assert stream.writes[-1] and not any(stream.writes[-1])  # the last words: all closed
+    assert stream.closed
