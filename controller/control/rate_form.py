@@ -64,7 +64,6 @@ from controller.control.pressure import (
     RHO0,
     PneumaticGuess,
     PressureObserver,
-    _phi,
     _Pneumatics,
 )
 from controller.fuzzy.compiled import CompiledFuzzy
@@ -398,7 +397,7 @@ class RateFormController(Controller):
         self._approaching = [False, False]
 
     def _approach_phase(self, inp: ControlInput, u: FloatArray) -> None:
-        """The step approach, in place on the tick's commands ``u`` (4,) (all three paths).
+        """The step approach, in place on the tick's commands ``u`` (4,) (both tick paths).
 
         Per joint with ``approach[j]`` > 0: when the reference is at rest (|qd_ref|, |qdd_ref|
         below 1e-3) and |e| exceeds ``approach[j]`` rad, both couples of the joint go to full
@@ -450,6 +449,25 @@ class RateFormController(Controller):
         p, _ = self.muscles.pressures(q_ff, tau, inp.stiffness, self.p_floor)
         return p
 
+    def _compression(self, q_ff: FloatArray, qd_ref: FloatArray, p: FloatArray) -> FloatArray:
+        """The compression increments (4,) Pa of one tick (zeros on the first): the air the
+        reference motion compresses (or expands) in each couple, which the valve must remove
+        (supply) on top of the feed-forward's own increments, k n (p + p0) dV/V of the couple
+        volumes at the feed-forward point ``q_ff``; records the volumes for the next tick."""
+        v_ff = self._pn.volumes(q_ff)
+        out = np.zeros(4)
+        if self._vc_prev is not None:
+            # only where the reference moves by itself (a reference that follows the arm, as
+            # in a ROM assessment, has no velocity: the term would feed the arm's own motion
+            # back as pressure and run away)
+            moving = np.asarray(qd_ref) != 0.0
+            k = np.repeat(np.where(moving, np.asarray(self.compress), 0.0), 2)
+            out = (
+                k * self._pn.guess.polytropic * (p + self.compress_p0) * (v_ff - self._vc_prev)
+            ) / v_ff
+        self._vc_prev = v_ff
+        return out
+
     def update_reference(self, inp: ControlInput) -> FloatArray:
         """The reference (array) form of :meth:`update`: same state, same result within
         rounding (tests compare the two on random inputs)."""
@@ -480,22 +498,7 @@ class RateFormController(Controller):
                         self.queue[2 * j + 1] -= inc
                 self._ed_prev = ed
             if self.compress != (0.0, 0.0):
-                # the air the reference motion compresses (or expands) in each couple: the
-                # valve must remove (supply) it on top of the feed-forward's own increments
-                v_ff = self._pn.volumes(self._q_ff(inp)[0])
-                if self._vc_prev is not None:
-                    # only where the reference moves by itself (a reference that follows
-                    # the arm, as in a ROM assessment, has no velocity: the term would feed
-                    # the arm's own motion back as pressure and run away)
-                    moving = np.asarray(inp.qd_ref) != 0.0
-                    k = np.repeat(np.where(moving, np.asarray(self.compress), 0.0), 2)
-                    self.queue += (
-                        k
-                        * self._pn.guess.polytropic
-                        * (p + self.compress_p0)
-                        * (v_ff - self._vc_prev)
-                    ) / v_ff
-                self._vc_prev = v_ff
+                self.queue += self._compression(self._q_ff(inp)[0], inp.qd_ref, p)
             self.last_p_ff = p_ff
             u_ff = self._deliver(p, inp.q, inp.dt)
         u_fb = np.zeros(4)
@@ -522,20 +525,12 @@ class RateFormController(Controller):
         self._u = u
         return u
 
-    # ------------------------------------------------------------------ fast path
+    # ------------------------------------------------------------------ kernel
     def _prepare_fast(self) -> None:
-        """Constants of the scalar tick and the kernel's parameter vector (repacked whenever an
-        attribute in ``_PACKED`` is set; the Python path reads the tunables per tick)."""
+        """The kernel's parameter and table vectors (repacked whenever an attribute in
+        ``_PACKED`` is set)."""
         g = self._pn.guess
         m = self.model
-        self._f_ps = g.supply + P_ATM
-        self._f_crit = g.critical_ratio
-        self._f_cin = [g.valve_conductance(c, True) * RHO0 for c in range(4)]
-        self._f_cout = [g.valve_conductance(c, False) * RHO0 for c in range(4)]
-        self._f_nrt = g.polytropic * R_AIR * g.temperature
-        self._f_poly = g.polytropic
-        self._f_supply = g.supply
-        self._f_d0 = g.dead_duty
         vol = []
         for j, spec in enumerate((m.shoulder_muscle, m.elbow_muscle)):
             jm = self._pn.muscles.joints[j]
@@ -554,11 +549,9 @@ class RateFormController(Controller):
                     g.dead_volume,
                 )
             )
-        self._f_vol = vol
         ff = self.ff
         d = ff.dyn
-        self._f_g = (ff._g_prox, ff._g_distal)
-        self._f_m = (
+        inertia_terms = (
             d.ia + d.ib + d.ma * d.lca**2 + d.mb * (d.l1**2 + d.lcb**2) + d.mj2 * d.l1**2,
             d.mb * 2.0 * d.l1 * d.lcb,
             d.ib + d.mb * d.lcb**2,
@@ -590,17 +583,17 @@ class RateFormController(Controller):
         self._f_pr = rk.pack_params(
             (
                 P_ATM,
-                self._f_ps,
-                self._f_crit,
+                g.supply + P_ATM,
+                g.critical_ratio,
                 g.conductance * RHO0,
-                self._f_nrt,
-                self._f_poly,
-                self._f_supply,
-                self._f_d0,
+                g.polytropic * R_AIR * g.temperature,
+                g.polytropic,
+                g.supply,
+                g.dead_duty,
             ),
             vol,
-            (self._f_g[0], self._f_g[1]),
-            self._f_m,
+            (ff._g_prox, ff._g_distal),
+            inertia_terms,
             ff.inertia,
             mus,
             (
@@ -625,60 +618,29 @@ class RateFormController(Controller):
                 self.lag_boost[1],
                 self.lag_boost_band,
             ),
-            [x for c in range(4) for x in (self._f_cin[c], self._f_cout[c])],
+            [g.valve_conductance(c, s) * RHO0 for c in range(4) for s in (True, False)],
         )
-
-    def _volumes_fast(self, q0: float, q1: float) -> list[float]:
-        """couple_volumes in scalars: (4,) m^3 at the joint angles."""
-        out = []
-        sq = math.sqrt
-        for q, (lo, hi, k, xm, mc, hseg, nseg, d0, dd, n, dead) in zip(
-            (q0, q1), self._f_vol, strict=True
-        ):
-            d02 = d0 * d0
-            c = nseg * math.pi
-            for x in ((q - lo) * k, (hi - q) * k):
-                x = 0.0 if x < 0.0 else x
-                x = xm if xm < x else x
-                r = x / mc
-                r = 0.0 if r < 0.0 else r
-                r = 1.0 if r > 1.0 else r
-                dmax = d0 + dd * sq(r)
-                out.append(n * (c * (hseg - x / nseg) / 12.0 * (2.0 * dmax * dmax + d02)) + dead)
-        return out
-
-    def _rates_fast(self, p: float, v: float, c: int) -> tuple[float, float]:
-        """(fill, exhaust) full-open pressure rates of couple c, Pa/s (= _Pneumatics.full_rates)."""
-        ps = self._f_ps
-        pa = p + P_ATM
-        if pa < P_ATM:
-            pa = P_ATM
-        k = self._f_nrt / v
-        b = self._f_crit
-        q_in = self._f_cin[c] * ps * _phi(pa / ps, b) if pa < ps else 0.0
-        q_out = self._f_cout[c] * pa * _phi(P_ATM / pa, b)
-        return k * q_in, k * q_out
 
     def update(self, inp: ControlInput) -> FloatArray:
         """Couple commands (4,) for one tick: :meth:`update_reference` in one numba call
         (:mod:`controller.control.rate_kernel`; cost in docs/controllers.md). A
         :class:`TableLaw` is looked up inside the kernel; any other law is evaluated first, in
         Python (it sees the input only, so only the state left behind when it raises differs
-        from the reference's order). Inputs the kernel does not take (arrays other than
-        float64), or ``kernel=False``, go through the scalar Python path."""
+        from the reference's order). Input arrays of another type (float32, int) are converted
+        to float64 for the kernel; ``kernel=False`` runs :meth:`update_reference` instead."""
         tick = self._tick
+        if tick is None:
+            return self.update_reference(inp)
         law = self.law
         tab = self._f_tab
-        if tick is not None and tab is not self._no_table:
+        if tab is not self._no_table:
             l0 = l1 = 0.0  # the kernel looks the table law up itself
         else:
             l0, l1 = self._law_values(inp)
-        if tick is None:
-            return self._update_py(inp, l0, l1)
         st = self._st
         obs = self.observer
         # the observer's arrays are views of the state; resync when something replaced them
-        # (reset, update_reference, the Python path)
+        # (reset, update_reference)
         if obs.p is not self._obs_p:
             self._obs_p[:] = obs.p
             obs.p = self._obs_p
@@ -690,27 +652,33 @@ class RateFormController(Controller):
                 self._obs_v[:] = ov
                 st[self._i_has_v] = 1.0
         meas = inp.pressure
-        try:
-            status = tick(
-                st,
-                self._f_pr,
-                tab,
-                inp.q,
-                inp.qd,
-                inp.q_ref,
-                inp.qd_ref,
-                inp.qdd_ref,
-                self._no_meas if meas is None else meas,
-                meas is not None,
-                inp.dt,
-                inp.stiffness,
-                l0,
-                l1,
-            )
-        except TypeError:  # argument types outside the kernel's signature (nothing ran)
-            if tab is not self._no_table:
-                l0, l1 = self._law_values(inp)
-            return self._update_py(inp, l0, l1)
+        m = self._no_meas if meas is None else meas
+        q, qd, q_ref, qd_ref, qdd_ref = inp.q, inp.qd, inp.q_ref, inp.qd_ref, inp.qdd_ref
+        for attempt in (0, 1):
+            try:
+                status = tick(
+                    st,
+                    self._f_pr,
+                    tab,
+                    q,
+                    qd,
+                    q_ref,
+                    qd_ref,
+                    qdd_ref,
+                    m,
+                    meas is not None,
+                    float(inp.dt),
+                    float(inp.stiffness),
+                    l0,
+                    l1,
+                )
+                break
+            except TypeError:  # array types outside the kernel's signature (nothing ran)
+                if attempt:
+                    raise
+                q, qd, q_ref, qd_ref, qdd_ref, m = (
+                    np.asarray(a, dtype=np.float64) for a in (q, qd, q_ref, qd_ref, qdd_ref, m)
+                )
         if status != 0:  # a NaN input of the table law (nothing changed)
             assert isinstance(law, TableLaw)
             bad = status - 1
@@ -731,229 +699,6 @@ class RateFormController(Controller):
         w0, w1 = inp.qd_ref.tolist()
         d0, d1 = inp.qd.tolist()
         return law(0, r0 - q0, w0 - d0), law(1, r1 - q1, w1 - d1)
-
-    def _update_py(self, inp: ControlInput, l0: float, l1: float) -> FloatArray:
-        """The scalar Python form of :meth:`update_reference` (Python floats instead of 2- and
-        4-element arrays), given the feedback law's raw outputs ``l0``, ``l1`` per joint."""
-        obs = self.observer
-        q0, q1 = inp.q.tolist()
-        w0, w1 = inp.qd_ref.tolist()
-        d0, d1 = inp.qd.tolist()
-        meas = inp.pressure
-        if meas is not None and math.isfinite(float(meas[0] + meas[1] + meas[2] + meas[3])):
-            p = meas.tolist()
-            obs.p = np.array(p)
-        elif self._started:
-            p = self._predict_fast(q0, q1, inp.dt)
-        else:
-            p = obs.p.tolist()
-        self._started = True
-        u = [0.0, 0.0, 0.0, 0.0]
-        if self.use_ff:
-            lp = self._lead_point_fast(inp)
-            pf = self._p_ff_fast(inp, lp)
-            prev = self._p_ff_prev
-            queue = self.queue.tolist()
-            if prev is not None:
-                pv = prev.tolist()
-                for c in range(4):
-                    queue[c] += pf[c] - pv[c]
-            self._p_ff_prev = self.last_p_ff = np.array(pf)
-            k0, k1 = self.damping
-            if k0 != 0.0 or k1 != 0.0:
-                band = self.damping_band
-                e0 = w0 - d0
-                e1 = w1 - d1
-                e0 = e0 - band if e0 > band else (e0 + band if e0 < -band else 0.0)
-                e1 = e1 - band if e1 > band else (e1 + band if e1 < -band else 0.0)
-                ed = (e0, e1)
-                ep = self._ed_prev
-                if ep is not None:
-                    inc = k0 * (ed[0] - ep[0])
-                    queue[0] += inc
-                    queue[1] -= inc
-                    inc = k1 * (ed[1] - ep[1])
-                    queue[2] += inc
-                    queue[3] -= inc
-                self._ed_prev = ed
-            if self.compress != (0.0, 0.0):
-                self._compress_fast(lp[0], lp[1], inp.qd_ref.tolist(), p, queue)
-            self._deliver_fast(p, q0, q1, inp.dt, u, queue)
-            self.queue = np.array(queue)
-        r0, r1 = inp.q_ref.tolist()
-        md = self.min_duty
-        g0, g1 = self.gain
-        eb = self.e_deadband
-        v0 = g0 * l0
-        v1 = g1 * l1
-        b0, b1 = self.lag_boost
-        if b0 > 0.0 or b1 > 0.0:
-            lb = self.lag_boost_band
-            x = abs(r0 - q0) - lb
-            if b0 > 0.0 and x > 0.0 and (r0 - q0) * w0 > 0.0:
-                v0 = v0 * (1.0 + b0 * x)
-            x = abs(r1 - q1) - lb
-            if b1 > 0.0 and x > 0.0 and (r1 - q1) * w1 > 0.0:
-                v1 = v1 * (1.0 + b1 * x)
-        if v0 != 0.0 and abs(r0 - q0) > eb:
-            av = abs(v0)
-            v0 = math.copysign(md + (1.0 - md) * (1.0 if av > 1.0 else av), v0)
-        if v1 != 0.0 and abs(r1 - q1) > eb:
-            av = abs(v1)
-            v1 = math.copysign(md + (1.0 - md) * (1.0 if av > 1.0 else av), v1)
-        self.last_u_fb = np.array([v0, -v0, v1, -v1])
-        u[0] += v0
-        u[1] -= v0
-        u[2] += v1
-        u[3] -= v1
-        for c in range(4):
-            x = u[c]
-            if x > 1.0:
-                u[c] = 1.0 if x != math.inf else 0.0
-            elif x < -1.0:
-                u[c] = -1.0 if x != -math.inf else 0.0
-            elif x != x:
-                u[c] = 0.0
-        out = np.array(u)
-        self._approach_phase(inp, out)
-        self._u = out
-        return out
-
-    def _predict_fast(self, q0: float, q1: float, dt: float) -> list[float]:
-        """PressureObserver.predict in scalars; keeps the observer's state in step."""
-        obs = self.observer
-        v = self._volumes_fast(q0, q1)
-        vp = v if obs._v is None else obs._v.tolist()
-        n_sub = max(1, math.ceil(dt / 0.002))
-        h = dt / n_sub
-        d0 = self._f_d0
-        poly = self._f_poly
-        sup = self._f_supply
-        ps = self._f_ps
-        b = self._f_crit
-        cin, cout = self._f_cin, self._f_cout
-        nrt = self._f_nrt
-        uu = self._u.tolist()
-        p = obs.p.tolist()
-        for c in range(4):
-            pc = p[c]
-            uc = uu[c]
-            s = abs(uc) - d0
-            s = (s if s > 0.0 else 0.0) / (1.0 - d0)
-            vc = v[c]
-            dv = (vc - vp[c]) / n_sub
-            k = nrt / vc
-            for _ in range(n_sub):
-                # _Pneumatics.full_rates, inlined: only the direction the valve passes
-                pa = pc + P_ATM
-                if pa < P_ATM:
-                    pa = P_ATM
-                if uc > 0.0:
-                    rate = s * (k * (cin[c] * ps * _phi(pa / ps, b)) if pa < ps else 0.0)
-                else:
-                    rate = s * -(k * (cout[c] * pa * _phi(P_ATM / pa, b)))
-                pc += h * rate - poly * (pc + P_ATM) * dv / vc
-                pc = 0.0 if pc < 0.0 else pc
-                pc = sup if sup < pc else pc
-            p[c] = pc
-        obs.p = np.array(p)
-        obs._v = np.array(v)
-        return p
-
-    def _compress_fast(
-        self, r0: float, r1: float, qd_ref: list[float], p: list[float], queue: list[float]
-    ) -> None:
-        """The compression increments of update_reference in scalars, into ``queue``: (r0, r1)
-        the feed-forward point (:meth:`_lead_point_fast`), ``qd_ref`` the reference's rates."""
-        vn = self._volumes_fast(r0, r1)
-        st, vp = self._st, self._s_vc_prev
-        if st[self._i_has_vc] > 0.5:
-            poly = self._f_poly
-            p0 = self.compress_p0
-            k0, k1 = self.compress
-            k0 = k0 if qd_ref[0] != 0.0 else 0.0
-            k1 = k1 if qd_ref[1] != 0.0 else 0.0
-            for c in range(4):
-                k = k0 if c < 2 else k1
-                queue[c] += k * poly * (p[c] + p0) * (vn[c] - float(vp[c])) / vn[c]
-        vp[:] = vn
-        st[self._i_has_vc] = 1.0
-
-    def _lead_point_fast(
-        self, inp: ControlInput
-    ) -> tuple[float, float, float, float, float, float]:
-        """The feed-forward point in scalars (= _q_ff): angles, rates and accelerations of the
-        reference ``lead`` s ahead."""
-        qr, qdr, qddr = inp.q_ref, inp.qd_ref, inp.qdd_ref
-        r0, r1 = float(qr[0]), float(qr[1])
-        v0, v1 = float(qdr[0]), float(qdr[1])
-        a0, a1 = float(qddr[0]), float(qddr[1])
-        lead = self.lead
-        if lead > 0.0:
-            r0 = r0 + lead * (v0 + 0.5 * lead * a0)
-            r1 = r1 + lead * (v1 + 0.5 * lead * a1)
-            v0 = v0 + lead * a0
-            v1 = v1 + lead * a1
-        return r0, r1, v0, v1, a0, a1
-
-    def _p_ff_fast(
-        self, inp: ControlInput, lp: tuple[float, float, float, float, float, float]
-    ) -> list[float]:
-        """Feed-forward couple pressures (4,) at the feed-forward point ``lp`` (= _p_ff)."""
-        r0, r1, v0, v1, a0, a1 = lp
-        g_prox, g_dist = self._f_g
-        t2 = g_dist * math.cos(r0 + r1)
-        t1 = g_prox * math.cos(r0) + t2
-        if self.ff.inertia:
-            c2 = math.cos(r1)
-            m_a, m_b, m22, h0 = self._f_m
-            m11 = m_a + m_b * c2
-            m12 = m22 + h0 * c2
-            h = h0 * math.sin(r1)
-            t1 = t1 + (m11 * a0 + m12 * a1) + -h * (2.0 * v0 * v1 + v1 * v1)
-            t2 = t2 + (m12 * a0 + m22 * a1) + h * v0 * v0
-        f0, f1 = self.friction
-        if f0 != 0.0 or f1 != 0.0:
-            ve = self.friction_v
-            t1 = t1 + f0 * math.tanh(v0 / ve)
-            t2 = t2 + f1 * math.tanh(v1 / ve)
-        j0, j1 = self.muscles.joints
-        s = inp.stiffness
-        pf = self.p_floor
-        p0, p1, _ = j0.pressures_for_torque(r0, t1, s, pf)
-        p2, p3, _ = j1.pressures_for_torque(r1, t2, s, pf)
-        return [p0, p1, p2, p3]
-
-    def _deliver_fast(
-        self,
-        p: list[float],
-        q0: float,
-        q1: float,
-        dt: float,
-        out: list[float],
-        queue: list[float],
-    ) -> None:
-        """_deliver in scalars: sets the feed-forward duties in ``out``, empties ``queue``."""
-        vv = self.observer.volumes
-        v = vv.tolist() if vv is not None else self._volumes_fast(q0, q1)
-        d0 = self._f_d0
-        t_q = self.t_q
-        for c in range(4):
-            qc = queue[c]
-            if abs(qc) < 50.0:  # Pa: nothing worth a valve pulse
-                continue
-            fill, exhaust = self._rates_fast(p[c], v[c], c)
-            full = fill if qc > 0.0 else exhaust
-            full = 1.0 if full < 1.0 else full
-            aq = abs(qc)
-            s = aq / t_q / full
-            s = 1.0 if s > 1.0 else s
-            out[c] = math.copysign(d0 + (1.0 - d0) * s, qc)
-            delivered = s * full * dt
-            delivered = aq if aq < delivered else delivered
-            queue[c] = qc - math.copysign(delivered, qc)
-            if (qc > 0.0 and fill < 1.0) or (qc < 0.0 and exhaust < 1.0):
-                queue[c] = 0.0
 
     def _deliver(self, p: FloatArray, q: FloatArray, dt: float) -> FloatArray:
         """Feed-forward duties that deliver the queued pressure increments; empties the queue

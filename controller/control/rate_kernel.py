@@ -1,18 +1,19 @@
 """The rate form's tick as one numba kernel (:meth:`RateFormController.update`'s fast path).
 
-:func:`rate_tick` does, in one call, what the scalar Python path of
-:mod:`controller.control.rate_form` does per tick: pressure estimate (measured, or the
-open-loop observer's prediction), feed-forward couple pressures ``lead`` s ahead (gravity +
-inertia through the approximate muscle model with co-contraction), the queue of pressure
-increments (plus the velocity-damping increments), the valve-model inverse that delivers
-them, the dead-zone-compensated feedback and the final clip. The per-joint feedback law itself
-(a Python callable) is evaluated by the caller and passed in as two numbers: it depends on the
-input only, so evaluating it first changes nothing but the state left behind when it raises.
+:func:`rate_tick` does, in one call, what the array reference
+(:meth:`~controller.control.rate_form.RateFormController.update_reference`) does per tick:
+pressure estimate (measured, or the open-loop observer's prediction), feed-forward couple
+pressures ``lead`` s ahead (gravity + inertia through the approximate muscle model with
+co-contraction), the queue of pressure increments (plus the velocity-damping increments), the
+valve-model inverse that delivers them, the dead-zone-compensated feedback and the final
+clip. A per-joint feedback law that is not a table (a Python callable) is evaluated by the
+caller and passed in as two numbers: it depends on the input only, so evaluating it first
+changes nothing but the state left behind when it raises.
 
 State and parameters live in preallocated float64 arrays (layout below), packed once by
 :func:`pack_params` (the controller repacks when a tunable changes): no allocation per tick.
-The arithmetic is written in the same order as the Python paths (``update_reference`` is the
-oracle: tests/controller/control/test_ctl_fastpath.py compares them within 1e-9).
+The arithmetic is written in the same order as ``update_reference``, the oracle
+(tests/controller/control/test_ctl_fastpath.py compares the two within 1e-9).
 
 Everything the kernel calls is in this module: numba's on-disk cache (``cache=True``, written to
 ``__pycache__`` beside this file, or numba's user cache dir when that is read-only) keys a
@@ -243,7 +244,8 @@ def _lookup(tab: FloatArray, b: int, x: float, y: float) -> tuple[float, int]:
 
 @_njit
 def _volumes(pr: FloatArray, st: FloatArray, q0: float, q1: float) -> None:
-    """Couple volumes (4,) m^3 at the joint angles into st[S_VOL:] (= _volumes_fast)."""
+    """Couple volumes (4,) m^3 at the joint angles into st[S_VOL:]
+    (= controller.control.pressure.couple_volumes)."""
     for j in range(2):
         q = q0 if j == 0 else q1
         b = R_VOL + VOL_N * j
@@ -361,7 +363,7 @@ def _pressures_for_torque(
 
 @_njit
 def _predict(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) -> None:
-    """PressureObserver.predict (= RateFormController._predict_fast) on st in place."""
+    """PressureObserver.predict on st in place."""
     _volumes(pr, st, q0, q1)
     has_v = st[S_HAS_V] > 0.5
     n_sub = max(1, math.ceil(dt / 0.002))
@@ -404,8 +406,9 @@ def _predict(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
 def _p_ff(
     pr: FloatArray, st: FloatArray, qr: FloatArray, qdr: FloatArray, qddr: FloatArray, s: float
 ) -> None:
-    """Feed-forward couple pressures (4,) ``lead`` s ahead into st[S_LAST_PFF:] (= _p_ff_fast):
-    gravity + inertia + the Coulomb friction guess f_j tanh(qd_j / v_eps)."""
+    """Feed-forward couple pressures (4,) ``lead`` s ahead into st[S_LAST_PFF:]
+    (= RateFormController._p_ff): gravity + inertia + the Coulomb friction guess
+    f_j tanh(qd_j / v_eps)."""
     r0 = qr[0]
     r1 = qr[1]
     v0 = qdr[0]
@@ -450,7 +453,8 @@ def _p_ff(
 
 @_njit
 def _deliver(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) -> None:
-    """Feed-forward duties into st[S_U:] that deliver st[S_QUEUE:] (= _deliver_fast)."""
+    """Feed-forward duties into st[S_U:] that deliver st[S_QUEUE:]
+    (= RateFormController._deliver)."""
     if st[S_HAS_V] > 0.5:
         for c in range(4):
             st[S_VOL + c] = st[S_V + c]
@@ -465,7 +469,7 @@ def _deliver(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
         qc = st[S_QUEUE + c]
         if abs(qc) < 50.0:  # Pa: nothing worth a valve pulse
             continue
-        # _rates_fast
+        # _Pneumatics.full_rates
         pa = st[S_P + c] + P_ATM_K
         if pa < P_ATM_K:
             pa = P_ATM_K
@@ -489,7 +493,7 @@ def _deliver(pr: FloatArray, st: FloatArray, q0: float, q1: float, dt: float) ->
 
 @_njit
 def _compress(pr: FloatArray, st: FloatArray, qdr0: float, qdr1: float) -> None:
-    """Compression increments (= RateFormController._compress_fast): per couple
+    """Compression increments (= RateFormController._compression): per couple
     k_j n (p + p0) (V - V_prev) / V at the feed-forward point, added to the queue, for the
     joints whose reference has a velocity of its own (qdr_j != 0)."""
     _volumes(pr, st, st[S_QFF], st[S_QFF + 1])

@@ -87,7 +87,7 @@ def test_off_below_the_threshold_when_the_reference_moves_and_by_default() -> No
         np.testing.assert_allclose(a, b, atol=1e-12)
 
 
-def test_kernel_python_and_reference_paths_agree() -> None:
+def test_kernel_and_reference_paths_agree() -> None:
     fast = rate(approach=(units.deg(5.0), units.deg(5.0)))
     slow = rate(approach=(units.deg(5.0), units.deg(5.0)), kernel=False)
     ref = copy.deepcopy(fast)

@@ -1,7 +1,7 @@
 """The rate form's compression feed-forward (``rate_compress``, ``rate_compress_p0``): the
 pressure change that the reference motion causes in each couple at constant air mass,
 k n (p + p0) dV/V of the controller's own volume model at the feed-forward point, is queued for
-the valves; the three tick paths agree (also in test_ctl_fastpath.py)."""
+the valves; both tick paths agree (also in test_ctl_fastpath.py)."""
 
 from __future__ import annotations
 
@@ -41,26 +41,23 @@ def test_increments_are_the_model_s_compression(p0: float) -> None:
     q0 = np.array([-0.9, 0.6])
     q1 = q0 + np.array([-0.01, 0.0])
     w = np.array([-2.0, 0.0])  # the reference's own velocity (0.01 rad in 5 ms)
-    p = [60e3, 150e3, 0.0, 80e3]
-    queue = [0.0] * 4
+    p = np.array([60e3, 150e3, 0.0, 80e3])
     c._vc_prev = None
-    c._compress_fast(*q0.tolist(), w.tolist(), p, queue)  # rate_lead 0: at q_ref
-    assert queue == [0.0] * 4  # the first call only records the volumes
-    c._compress_fast(*q1.tolist(), w.tolist(), p, queue)
+    first = c._compression(q0, w, p)  # rate_lead 0: at q_ref
+    assert first.tolist() == [0.0] * 4  # the first call only records the volumes
+    queue = c._compression(q1, w, p)
     v0, v1 = c._pn.volumes(q0), c._pn.volumes(q1)
     n = c._pn.guess.polytropic
-    want = np.array([2.0, 2.0, 1.0, 1.0]) * n * (np.array(p) + p0) * (v1 - v0) / v1
+    want = np.array([2.0, 2.0, 1.0, 1.0]) * n * (p + p0) * (v1 - v0) / v1
     np.testing.assert_allclose(queue, want, rtol=1e-12, atol=1e-9)
     assert queue[0] < -50.0 and queue[1] > 10.0
     assert queue[2] == 0.0 and queue[3] == 0.0
     # gauge pressure (p0 = 0): an empty couple gets nothing; with p_atm it does
     if p0 == 0.0:
         c2 = rate(rate_compress=(1.0, 1.0), rate_lead=0.0)
-        q = [0.0] * 4
         c2._vc_prev = None
-        c2._compress_fast(*q0.tolist(), w.tolist(), [0.0] * 4, q)
-        c2._compress_fast(*q1.tolist(), w.tolist(), [0.0] * 4, q)
-        assert q == [0.0] * 4
+        c2._compression(q0, w, np.zeros(4))
+        assert c2._compression(q1, w, np.zeros(4)).tolist() == [0.0] * 4
 
 
 def _descend(path: str, compress: tuple[float, float], ref_velocity: bool = True) -> np.ndarray:
@@ -68,8 +65,6 @@ def _descend(path: str, compress: tuple[float, float], ref_velocity: bool = True
     pressures, so the estimate is known) on one tick path; ``ref_velocity`` False: the
     reference moves the same way but reports no velocity of its own (as the ROM assessment's)."""
     c = rate(rate_compress=compress, rate_damping=(0.0, 0.0))
-    if path == "python":
-        c._tick = None
     q = np.array([-0.9, 0.6])
     c.reset(q)
     dt = 0.005
@@ -84,7 +79,7 @@ def _descend(path: str, compress: tuple[float, float], ref_velocity: bool = True
     return out
 
 
-@pytest.mark.parametrize("path", ["kernel", "python", "reference"])
+@pytest.mark.parametrize("path", ["kernel", "reference"])
 def test_a_reference_without_its_own_velocity_gets_no_compression(path: str) -> None:
     """A reference that moves with zero velocity, as the ROM assessment's (it follows the
     arm) or a raw step's, gets no compression term on any path: fed the arm's own motion back
@@ -95,7 +90,7 @@ def test_a_reference_without_its_own_velocity_gets_no_compression(path: str) -> 
     )
 
 
-@pytest.mark.parametrize("path", ["kernel", "python", "reference"])
+@pytest.mark.parametrize("path", ["kernel", "reference"])
 def test_a_descending_reference_vents_the_flexion_couple_harder(path: str) -> None:
     """Same inputs (measured pressures, so the estimate is known): with the compression on,
     the shoulder's flexion couple exhausts harder and the extension couple fills harder than

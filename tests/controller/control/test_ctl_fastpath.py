@@ -1,6 +1,6 @@
 """The rate form's fast tick (RateFormController.update: the numba kernel of
-controller.control.rate_kernel, and its scalar Python fallback) equals the array reference
-(update_reference) within 1e-9 on random inputs, state included: with and without measured
+controller.control.rate_kernel) equals the array reference (update_reference, also what
+``kernel=False`` runs) within 1e-9 on random inputs, state included: with and without measured
 pressures, feed-forward, inertia, lead, co-contraction, damping, compression, the lag boost,
 the Coulomb friction feed-forward and per-valve conductances, for the fuzzy-pd table law, a
 plain per-joint law and a whole-tick RateLaw."""
@@ -35,17 +35,18 @@ def pair(**options: object) -> tuple[RateFormController, RateFormController]:
 
 
 class Spy:
-    """Counts the calls of the Python fallback of one controller."""
+    """Counts the ticks of one controller that went through the array reference instead of
+    the kernel."""
 
     def __init__(self, c: RateFormController) -> None:
         self.calls = 0
-        inner = c._update_py
+        inner = c.update_reference
 
-        def spy(inp: ControlInput, l0: float, l1: float) -> FloatArray:
+        def spy(inp: ControlInput) -> FloatArray:
             self.calls += 1
-            return inner(inp, l0, l1)
+            return inner(inp)
 
-        c._update_py = spy  # type: ignore[method-assign]
+        c.update_reference = spy  # type: ignore[method-assign]
 
 
 def retype(inp: ControlInput, dtype: type) -> ControlInput:
@@ -146,18 +147,14 @@ VARIANTS = [
 ]
 
 
-@pytest.mark.parametrize("path", ["kernel", "python"])
 @pytest.mark.parametrize(("seed", "pressures", "options"), VARIANTS)
 def test_fast_tick_equals_the_array_reference(
-    path: str, seed: int, pressures: bool, options: dict[str, object]
+    seed: int, pressures: bool, options: dict[str, object]
 ) -> None:
     ref, fast = pair(**options)
-    if path == "python":
-        fast._tick = None
     spy = Spy(fast)
     drive(ref, fast, np.random.default_rng(seed), pressures=pressures)
-    # the kernel ran every tick (or never, when switched off)
-    assert spy.calls == (0 if path == "kernel" else 6 * 150)
+    assert spy.calls == 0  # the kernel ran every tick
 
 
 def law_tanh(j: int, e: float, ed: float) -> float:
@@ -179,7 +176,7 @@ class Whole(RateLaw):
         return np.asarray(np.tanh(4.0 * e + 20.0 * self.i + 0.1 * (inp.qd_ref - inp.qd)))
 
 
-@pytest.mark.parametrize("path", ["kernel", "python"])
+@pytest.mark.parametrize("path", ["kernel", "reference"])
 @pytest.mark.parametrize("law", ["joint", "whole"])
 @pytest.mark.parametrize("pressures", [False, True])
 def test_other_laws_and_options(path: str, law: str, pressures: bool) -> None:
@@ -228,7 +225,7 @@ def table_pair(**kw: object) -> tuple[RateFormController, RateFormController]:
     return make(), make()
 
 
-@pytest.mark.parametrize("path", ["kernel", "python"])
+@pytest.mark.parametrize("path", ["kernel", "reference"])
 @pytest.mark.parametrize("pressures", [False, True])
 def test_table_law_in_the_kernel_equals_the_reference(path: str, pressures: bool) -> None:
     ref, fast = table_pair(kernel=path == "kernel")
@@ -263,26 +260,26 @@ def test_table_law_nan_input_raises_and_changes_nothing(
         fast.update(bad)
     np.testing.assert_array_equal(fast._st, before)
     fast._tick = None
-    with pytest.raises(FuzzyInputError) as python_err:
+    with pytest.raises(FuzzyInputError) as reference_err:
         fast.update(bad)
-    assert str(kernel_err.value) == str(python_err.value)
+    assert str(kernel_err.value) == str(reference_err.value)
     assert isinstance(fast.law, TableLaw)
     name = fast.law.tables[1].input_names[which]  # the elbow's error / error-rate input
     assert str(kernel_err.value) == f"input {name!r} is NaN"
 
 
-def test_arrays_the_kernel_does_not_take_go_through_the_python_path() -> None:
+def test_arrays_of_another_type_are_converted_for_the_kernel() -> None:
     ref, fast = pair()
     spy = Spy(fast)
     drive(ref, fast, np.random.default_rng(7), pressures=True, trials=2, ticks=60, dtype=np.float32)
-    # float32 inputs: the kernel refused them (TypeError before it ran), the Python path gave
-    # the reference's commands for the same values
-    assert spy.calls == 2 * 60
+    # float32 inputs: the kernel refused them (TypeError before it ran), then ran on the same
+    # values as float64 and gave the reference's commands
+    assert spy.calls == 0
 
 
 def test_switching_paths_mid_run_keeps_one_state() -> None:
-    """The kernel and the Python path share the state (queue, observer, previous values):
-    alternating them tick by tick still equals the reference."""
+    """The kernel and the array reference share the state (queue, observer, previous values):
+    alternating them tick by tick still equals a reference-only run."""
     ref, fast = pair()
     kernel = fast._tick
 
@@ -345,7 +342,7 @@ def test_a_nan_reference_raises_on_both_paths() -> None:
 def test_friction_feedforward_changes_the_pressures_by_the_expected_torque() -> None:
     """With the friction guess on, the feed-forward pressures differ from the same controller
     without it exactly as the muscle model's pressures for tau_ff + tau_c tanh(qd_ff / v_eps)
-    (so the tests above compare a term that is really there), on all three paths; and the
+    (so the tests above compare a term that is really there), on both paths; and the
     increments of a reversal of the reference go to the queue."""
     base, fric = pair()[0], pair(rate_friction=(1.0, 0.5), rate_friction_v=0.02)[0]
     py = pair(rate_friction=(1.0, 0.5), rate_friction_v=0.02)[0]

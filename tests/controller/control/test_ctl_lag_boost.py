@@ -1,7 +1,7 @@
 """The rate form's lag boost (``rate_lag_boost``, ``rate_lag_boost_band``): while a joint lags
 its moving reference (e = q_ref - q with the sign of qd_ref) by more than the band, the
 feedback is scaled by 1 + b (|e| - band); ahead of the reference, inside the band or with the
-reference at rest it is not. The three tick paths agree (also in test_ctl_fastpath.py)."""
+reference at rest it is not. Both tick paths agree (also in test_ctl_fastpath.py)."""
 
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def test_the_default_is_one_and_two_per_degree_beyond_one_degree() -> None:
     assert r.lag_boost_band == pytest.approx(BAND)
 
 
-@pytest.mark.parametrize("path", ["kernel", "python", "reference"])
+@pytest.mark.parametrize("path", ["kernel", "reference"])
 def test_boost_only_while_lagging_beyond_the_band(path: str) -> None:
     b = (100.0, 40.0)
     e = np.array([0.05, -0.03])  # rad, both beyond the band
