@@ -176,6 +176,7 @@ class RateFormController(Controller):
         approach: tuple[float, float] = (0.0, 0.0),
         approach_exit: float = math.radians(1.0),
         approach_brake: float = 0.15,
+        approach_hold: tuple[bool, bool] = (False, False),
         compress: tuple[float, float] = (0.0, 0.0),
         compress_p0: float = 0.0,
         lag_boost: tuple[float, float] = (0.0, 0.0),
@@ -234,6 +235,9 @@ class RateFormController(Controller):
         self.approach = (float(approach[0]), float(approach[1]))
         self.approach_exit = float(approach_exit)
         self.approach_brake = float(approach_brake)
+        if len(approach_hold) != 2 or not all(isinstance(h, bool) for h in approach_hold):
+            raise ValueError(f"approach_hold must be two booleans, got {approach_hold!r}")
+        self.approach_hold = (approach_hold[0], approach_hold[1])
         if len(compress) != 2 or not all(math.isfinite(k) and 0.0 <= k <= 3.0 for k in compress):
             raise ValueError(f"compress must be two gains in [0, 3], got {compress}")
         self.compress = (float(compress[0]), float(compress[1]))
@@ -245,6 +249,9 @@ class RateFormController(Controller):
         # off (approach 0 on both joints): the tick paths skip the approach entirely
         self._approach_on = max(self.approach) > 0.0
         self._approaching = [False, False]
+        # after a hand-over, until the joint's velocity error is inside the damping band:
+        # the damping's memory follows the arm (no increments), see _approach_phase
+        self._damping_hold = [False, False]
         self._prepare_fast()
 
     # ------------------------------------------------------------------ state (views of _st)
@@ -395,6 +402,29 @@ class RateFormController(Controller):
         self.last_p_ff = np.zeros(4)
         self.last_u_fb = np.zeros(4)
         self._approaching = [False, False]
+        self._damping_hold = [False, False]
+
+    def _hold_damping(self, inp: ControlInput) -> None:
+        """After a step approach's hand-over on a joint with ``approach_hold`` (both tick
+        paths, before the tick): while the joint's dead-banded velocity error is not zero, the
+        damping's memory is set to it, so the tick queues no damping increment. The arm's speed
+        at the hand-over was built by the full-duty phase, not against a damping offset;
+        without the hold its deceleration released the offset of that speed as a push towards
+        the target (the elbow's 30 deg
+        step overshot 1.5 deg with measured valves, docs/controllers.md "Step approach"). On
+        the shoulder that push shortens the slow step down (2.82 -> 3.53 s with the hold); off
+        by default (figures in the registry's DEFAULTS)."""
+        st = self._st
+        if st[self._i_has_ed] < 0.5:
+            self._damping_hold = [False, False]
+            return
+        for j in (0, 1):
+            if not self._damping_hold[j]:
+                continue
+            ed = _dead(float(inp.qd_ref[j] - inp.qd[j]), self.damping_band)
+            self._s_ed_prev[j] = ed
+            if ed == 0.0:
+                self._damping_hold[j] = False
 
     def _approach_phase(self, inp: ControlInput, u: FloatArray) -> None:
         """The step approach, in place on the tick's commands ``u`` (4,) (both tick paths).
@@ -427,6 +457,7 @@ class RateFormController(Controller):
                 closing = closing if closing > 0.0 else 0.0
                 if abs(e) < self.approach_exit + self.approach_brake * closing:
                     self._approaching[j] = False
+                    self._damping_hold[j] = self.approach_hold[j]
                     self._s_queue[2 * j] = 0.0
                     self._s_queue[2 * j + 1] = 0.0
                 else:
@@ -471,6 +502,8 @@ class RateFormController(Controller):
     def update_reference(self, inp: ControlInput) -> FloatArray:
         """The reference (array) form of :meth:`update`: same state, same result within
         rounding (tests compare the two on random inputs)."""
+        if self._damping_hold[0] or self._damping_hold[1]:
+            self._hold_damping(inp)
         # present pressures: measured when available, else the (drifting) estimate
         if inp.pressure is not None and np.all(np.isfinite(inp.pressure)):
             p = np.asarray(inp.pressure, dtype=np.float64)
@@ -631,6 +664,8 @@ class RateFormController(Controller):
         tick = self._tick
         if tick is None:
             return self.update_reference(inp)
+        if self._damping_hold[0] or self._damping_hold[1]:
+            self._hold_damping(inp)
         law = self.law
         tab = self._f_tab
         if tab is not self._no_table:

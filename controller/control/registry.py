@@ -99,6 +99,13 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "rate_approach": (math.radians(20.0), math.radians(20.0)),
         "rate_approach_exit": math.radians(1.0),
         "rate_approach_brake": 0.15,
+        # after the approach's hand-over, no damping increments until the joint has slowed to
+        # the damping band (shoulder, elbow; off by default): the deceleration releases the
+        # damping offset of a speed the full-duty phase built, a push towards the target. Elbow
+        # 30 deg step with measured valves: seed 1 1.78 -> 1.13 s, moderate 1.79 -> 1.16 s; but
+        # 0.05-0.17 s slower on the nominal twin, seed 2 and with the guessed valves; the
+        # shoulder's slow step down needs the push (2.82 -> 3.53 s); docs/controllers.md
+        "rate_approach_hold": (False, False),
         # compression feed-forward of the rate form (shoulder, elbow gains; 0 = off): the
         # pressure change the reference motion causes in each couple at constant air mass,
         # k n (p + rate_compress_p0) dV/V of the controller's own volume model at the
@@ -164,6 +171,14 @@ def _with_guess(
     return out
 
 
+def _flags(v: Any) -> tuple[bool, bool]:
+    """Two booleans (one per joint) from a bool or a pair; anything else raises ValueError."""
+    a, b = (v, v) if isinstance(v, bool) else tuple(v)
+    if not (isinstance(a, bool) and isinstance(b, bool)):
+        raise ValueError(f"expected two booleans (shoulder, elbow), got {v!r}")
+    return (a, b)
+
+
 def _pair(v: Any) -> tuple[float, float]:
     if isinstance(v, int | float):
         return (float(v), float(v))
@@ -225,6 +240,7 @@ def _fuzzy_pd(
         "rate_approach",
         "rate_approach_exit",
         "rate_approach_brake",
+        "rate_approach_hold",
         "rate_compress",
         "rate_compress_p0",
         "rate_lag_boost",
@@ -269,6 +285,7 @@ def _fuzzy_pd(
         approach=_pair(p["rate_approach"]),
         approach_exit=float(p["rate_approach_exit"]),
         approach_brake=float(p["rate_approach_brake"]),
+        approach_hold=_flags(p["rate_approach_hold"]),
         compress=_pair(p["rate_compress"]),
         compress_p0=float(p["rate_compress_p0"]),
         lag_boost=_pair(p["rate_lag_boost"]),

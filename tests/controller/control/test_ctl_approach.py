@@ -1,5 +1,6 @@
 """The rate form's step approach (``approach``): full duty towards a resting reference far
-away, hand-over to the feedback law ahead of the target, same result on all three paths."""
+away, hand-over to the feedback law ahead of the target, the damping hold after it, same
+result on both tick paths."""
 
 from __future__ import annotations
 
@@ -138,3 +139,48 @@ def test_the_removed_experiment_options_are_refused(name: str) -> None:
     # measured and not adopted, then removed: a stale option fails loudly, not silently
     with pytest.raises(ValueError, match=name):
         make_controller("fuzzy-pd", ROBOT, PROFILE, **{name: 0.0})
+
+
+@pytest.mark.parametrize("path", ["kernel", "reference"])
+def test_damping_hold_after_the_hand_over(path: str) -> None:
+    """``approach_hold``: from the hand-over until the joint's velocity error is inside the
+    damping band, the deceleration queues no damping increment (without it, it queues the
+    release of the damping offset of the hand-over speed: a push towards the target)."""
+    ON2 = (units.deg(5.0), units.deg(5.0))
+    target = Q0 + np.array([0.0, units.deg(30.0)])  # an elbow step up
+
+    def run(hold: bool) -> list[float]:
+        c = rate(approach=ON2, approach_hold=(False, hold), kernel=path == "kernel")
+        c.reset(Q0)
+        q = Q0.copy()
+        c.update(inp(0.0, target, q))
+        # the arm arrives fast, hand-over 3 deg short at 30 deg/s (inside 1 + 0.15 x 30 deg)
+        q = target - np.array([0.0, units.deg(3.0)])
+        c.update(inp(0.005, target, q, np.array([0.0, units.deg(30.0)])))
+        assert c._approaching == [False, False]
+        assert c._damping_hold == [False, hold]
+        queues = []
+        for k, speed in enumerate((20.0, 10.0, 4.0, 1.0, 0.5)):  # decelerating
+            q = q + np.array([0.0, units.deg(speed) * 0.005])
+            before = c.queue[2]
+            c.update(inp(0.01 + 0.005 * k, target, q, np.array([0.0, units.deg(speed)])))
+            queues.append(float(c.queue[2] - before))
+        assert c._damping_hold == [False, False]  # released inside the band (2.9 deg/s)
+        return queues
+
+    held, free = run(True), run(False)
+    # without the hold, the elbow flexion couple's queue grows by the released damping
+    # (2e4 Pa s/rad x the fall of the dead-banded velocity error), minus what was delivered
+    assert max(free) > 1e3
+    assert max(held) < 0.1 * max(free)
+
+
+def test_the_hold_is_off_by_default_and_checked() -> None:
+    c = make_controller("fuzzy-pd", ROBOT, PROFILE, inner="rate")
+    assert c.rate.approach_hold == (False, False)  # type: ignore[attr-defined]
+    c = make_controller("fuzzy-pd", ROBOT, PROFILE, inner="rate", rate_approach_hold=[False, True])
+    assert c.rate.approach_hold == (False, True)  # type: ignore[attr-defined]
+    with pytest.raises(ValueError, match="two booleans"):
+        make_controller("fuzzy-pd", ROBOT, PROFILE, rate_approach_hold=(1, 0))
+    with pytest.raises(ValueError, match="approach_hold must be two booleans"):
+        rate(approach_hold=(True,))
