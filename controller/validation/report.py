@@ -71,6 +71,15 @@ def goal_status(key: str, metric: str, value: Any) -> str:
     return "ok" if float(value) <= goal else "MISS"
 
 
+def valve_lines(report: dict[str, Any]) -> list[str]:
+    """The measured valves of a report run with ``--valve-id`` (none otherwise)."""
+    vm = report.get("valve_measurement")
+    if not vm:
+        return []
+    c = " ".join(f"{x:.3f}" for x in vm["conductance_dm3_s_bar"])
+    return [f"valves measured (supply, exhaust per couple), dm3/(s bar): {c}"]
+
+
 def render_text(report: dict[str, Any]) -> str:
     """A table: each figure on the true angle and in the sensor frame, beside the paper's
     figure and the goal."""
@@ -109,6 +118,7 @@ def render_text(report: dict[str, Any]) -> str:
             "sensor calibration residual after the table (true - calibrated), deg: "
             f"{_fmt(report.get('calibration_residual_deg'))}"
         )
+    lines.extend(valve_lines(report))
     lines.append(
         f"simulated {report.get('simulated_s', 0.0):.0f} s in "
         f"{report.get('wall_s', 0.0):.1f} s wall clock"

@@ -25,6 +25,7 @@ from typing import Any
 
 from controller.model.params import RobotModel, default_robot
 from controller.validation.experiments import Experiment, sweep_experiments
+from controller.validation.report import valve_lines
 from controller.validation.run import (
     PlantFactory,
     ValidationConfig,
@@ -187,6 +188,7 @@ def render_sweep(report: dict[str, Any]) -> str:
         v = tr["highest_speed_meeting_goal_deg_s"]
         lines.append(f"  goal met up to: {'no swept speed' if v is None else f'{v:.2f} deg/s'}")
     lines.append("")
+    lines.extend(valve_lines(report))
     lines.append(f"simulated {report['simulated_s']:.0f} s in {report['wall_s']:.1f} s wall")
     return "\n".join(lines)
 

@@ -100,6 +100,11 @@ def test_validate_gives_the_measured_valves_to_the_controller() -> None:
     assert len(vc) == 8 and all(1e-10 < v < 1e-7 for v in vc)
     assert len(rep["valve_measurement"]["conductance_dm3_s_bar"]) == 8
     assert "track_shoulder" in rep["results"]
+    from controller.validation.report import render_text
+
+    text = render_text(rep)
+    assert "valves measured (supply, exhaust per couple), dm3/(s bar): " in text
+    assert "valves measured" not in render_text({**rep, "valve_measurement": None})
     # an explicit option wins over the measurement
     mine = [5e-9] * 8
     cfg = ValidationConfig(
