@@ -173,10 +173,10 @@ def _with_guess(
 
 def _flags(v: Any) -> tuple[bool, bool]:
     """Two booleans (one per joint) from a bool or a pair; anything else raises ValueError."""
-    a, b = (v, v) if isinstance(v, bool) else tuple(v)
-    if not (isinstance(a, bool) and isinstance(b, bool)):
+    pair = (v, v) if isinstance(v, bool) else tuple(v) if isinstance(v, list | tuple) else ()
+    if len(pair) != 2 or not all(isinstance(x, bool) for x in pair):
         raise ValueError(f"expected two booleans (shoulder, elbow), got {v!r}")
-    return (a, b)
+    return (pair[0], pair[1])
 
 
 def _pair(v: Any) -> tuple[float, float]:

@@ -180,7 +180,8 @@ def test_the_hold_is_off_by_default_and_checked() -> None:
     assert c.rate.approach_hold == (False, False)  # type: ignore[attr-defined]
     c = make_controller("fuzzy-pd", ROBOT, PROFILE, inner="rate", rate_approach_hold=[False, True])
     assert c.rate.approach_hold == (False, True)  # type: ignore[attr-defined]
-    with pytest.raises(ValueError, match="two booleans"):
-        make_controller("fuzzy-pd", ROBOT, PROFILE, rate_approach_hold=(1, 0))
+    for bad in ((1, 0), "true", 1, (True, False, True)):
+        with pytest.raises(ValueError, match="two booleans"):
+            make_controller("fuzzy-pd", ROBOT, PROFILE, rate_approach_hold=bad)
     with pytest.raises(ValueError, match="approach_hold must be two booleans"):
         rate(approach_hold=(True,))
