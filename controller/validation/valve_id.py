@@ -77,7 +77,7 @@ class ValveIdentification:
     def to_dict(self) -> dict[str, Any]:
         return {
             "conductance_dm3_s_bar": [round(units.to_dm3_s_bar(c), 4) for c in self.conductance],
-            "residual_kpa": [round(r / 1e3, 3) for r in self.residual_pa],
+            "residual_kpa": [round(units.to_kpa(r), 3) for r in self.residual_pa],
         }
 
 
