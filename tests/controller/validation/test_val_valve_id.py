@@ -5,10 +5,12 @@ measured values to the controller."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 from controller.control.pressure import PneumaticGuess
 from controller.model import default_robot
@@ -21,6 +23,7 @@ from controller.validation.valve_id import (
     identify_valves,
     twin_bench,
 )
+from pneumarm.cli import app
 
 ROBOT = default_robot()
 
@@ -114,3 +117,18 @@ def test_validate_gives_the_measured_valves_to_the_controller() -> None:
 
     same, info = identify(cfg, ROBOT)
     assert same.options["valve_conductance"] == mine and info == {}
+
+
+def test_the_cli_flag_runs_the_measurement_for_a_sweep() -> None:
+    result = CliRunner().invoke(
+        app,
+        ["validate", "--sweep", "--quick", "--valve-id", "--json", "--sweep-speeds", "30"],
+    )
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output)
+    assert data["valve_identification"] == "measured"
+    assert len(data["options"]["valve_conductance"]) == 8
+    assert len(data["valve_measurement"]["conductance_dm3_s_bar"]) == 8
+    result = CliRunner().invoke(app, ["validate", "--sweep", "--quick", "--sweep-speeds", "30"])
+    assert result.exit_code == 0, result.output
+    assert "valves measured" not in result.output
