@@ -49,6 +49,7 @@ from controller.model import units
 from controller.model.params import RobotModel, default_robot
 
 __all__ = [
+    "BenchFactory",
     "ValveIdentification",
     "fit_conductance",
     "identify_valves",

@@ -6,18 +6,22 @@ measured values to the controller."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from controller.control.pressure import PneumaticGuess
+from controller.hardware.interface import HardwareInterface
 from controller.model import default_robot
 from controller.plant.params import TwinParams
 from controller.validation.run import ValidationConfig, run_validation
 from controller.validation.twin import twin_factory
 from controller.validation.valve_id import (
+    BenchFactory,
     _simulate,
     fit_conductance,
     identify_valves,
@@ -26,6 +30,16 @@ from controller.validation.valve_id import (
 from pneumarm.cli import app
 
 ROBOT = default_robot()
+
+
+def _bench(fac: Any) -> BenchFactory:
+    """A twin factory (its params possibly replaced) as a valve-measurement bench."""
+
+    def make(q0: np.ndarray) -> tuple[HardwareInterface, Callable[[], None]]:
+        plant = fac(q0)
+        return plant.hardware, plant.close
+
+    return make
 
 
 @pytest.mark.parametrize("supply", [True, False])
@@ -68,16 +82,9 @@ def test_a_slower_valve_is_measured_slower(
     valves = list(params.valves)
     valves[3] = replace(valves[3], conductance=valves[3].conductance / 2.0)  # sh-ext exhaust
     slow = replace(params, valves=tuple(valves))
-    fac = twin_factory(ROBOT, 1)
-    fac.params = slow
-
-    def bench(q0: np.ndarray) -> tuple[object, object]:
-        plant = fac(q0)
-        return plant.hardware, plant.close
-
-    # the same unit with its pressure sensors
-    fac.pressure_sensors = True
-    got = identify_valves(bench, ROBOT).conductance  # type: ignore[arg-type]
+    fac = twin_factory(ROBOT, 1, pressure_sensors=True)
+    fac.params = slow  # the same unit, one valve slower
+    got = identify_valves(_bench(fac), ROBOT).conductance
     base = seed1[0]
     assert got[3] / base[3] == pytest.approx(0.5, abs=0.08)
     others = [k for k in range(8) if k != 3]
@@ -85,14 +92,8 @@ def test_a_slower_valve_is_measured_slower(
 
 
 def test_without_pressure_sensors_the_measurement_refuses() -> None:
-    fac = twin_factory(ROBOT, 1)
-
-    def bench(q0: np.ndarray) -> tuple[object, object]:
-        plant = fac(q0)
-        return plant.hardware, plant.close
-
     with pytest.raises(ValueError, match="needs pressure sensors"):
-        identify_valves(bench, ROBOT)  # type: ignore[arg-type]
+        identify_valves(_bench(twin_factory(ROBOT, 1)), ROBOT)
 
 
 def test_validate_gives_the_measured_valves_to_the_controller() -> None:
