@@ -448,6 +448,7 @@ class RateFormController(Controller):
             still = abs(float(inp.qd_ref[j])) < 1e-3 and abs(float(inp.qdd_ref[j])) < 1e-3
             if not still:
                 self._approaching[j] = False
+                self._damping_hold[j] = False
                 continue
             s = 1.0 if e > 0.0 else -1.0
             if not self._approaching[j] and abs(e) > on:
@@ -664,7 +665,9 @@ class RateFormController(Controller):
         tick = self._tick
         if tick is None:
             return self.update_reference(inp)
-        if self._damping_hold[0] or self._damping_hold[1]:
+        held = self._damping_hold[0] or self._damping_hold[1]
+        if held:  # undone below if the tick refuses its input (nothing may change then)
+            saved = (self._s_ed_prev.copy(), list(self._damping_hold))
             self._hold_damping(inp)
         law = self.law
         tab = self._f_tab
@@ -715,6 +718,9 @@ class RateFormController(Controller):
                     np.asarray(a, dtype=np.float64) for a in (q, qd, q_ref, qd_ref, qdd_ref, m)
                 )
         if status != 0:  # a NaN input of the table law (nothing changed)
+            if held:
+                self._s_ed_prev[:] = saved[0]
+                self._damping_hold = saved[1]
             assert isinstance(law, TableLaw)
             bad = status - 1
             raise law.nan_error(bad // 2, bad % 2)

@@ -144,11 +144,12 @@ def pack_params(
     valves: Sequence[float],
 ) -> FloatArray:
     """The kernel's parameter vector. ``pneumatics`` = (p_atm, supply + p_atm, critical ratio,
-    conductance rho0, n R T, polytropic, supply, dead duty); ``vol`` per joint the 11 numbers of
-    RateFormController._f_vol; ``muscles`` per joint (q_min, q_max, x_max, a0, gamma, p_max,
-    k_el, slack_fraction, n, r); ``tunables`` = (use_ff, lead, t_q, p_floor, min_duty,
-    e_deadband, damping0, damping1, damping_band, friction0, friction1, friction_v, gain0,
-    gain1, compress0, compress1, compress_p0, lag_boost0, lag_boost1, lag_boost_band);
+    conductance rho0, n R T, polytropic, supply, dead duty); ``vol`` per joint the 11 numbers
+    of the couple volume geometry (RateFormController._prepare_fast); ``muscles`` per joint
+    (q_min, q_max, x_max, a0, gamma, p_max, k_el, slack_fraction, n, r); ``tunables`` =
+    (use_ff, lead, t_q, p_floor, min_duty, e_deadband, damping0, damping1, damping_band,
+    friction0, friction1, friction_v, gain0, gain1, compress0, compress1, compress_p0,
+    lag_boost0, lag_boost1, lag_boost_band);
     ``valves`` the 8 per-valve conductances rho0 (supply, exhaust per couple; the
     ``pneumatics`` one is not used by the kernels)."""
     if len(pneumatics) != 8 or pneumatics[0] != P_ATM_K:

@@ -167,7 +167,10 @@ def _with_guess(
         valves = tuple(float(x) for x in vals)
     except (TypeError, ValueError):
         raise ValueError(f"valve_conductance must be 8 numbers, m^3/(s Pa), got {vals!r}") from None
-    out["guess"] = PneumaticGuess(supply=model.max_pressure, valves=valves)
+    try:
+        out["guess"] = PneumaticGuess(supply=model.max_pressure, valves=valves)
+    except ValueError as exc:
+        raise ValueError(f"valve_conductance: {exc}") from None
     return out
 
 

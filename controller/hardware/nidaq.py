@@ -78,8 +78,12 @@ class _Valves(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> _Valves:
-        if not all(math.isfinite(c) and 0.01 <= c <= 100.0 for c in self.conductance_dm3_s_bar):
-            raise ValueError("each sonic conductance must be in [0.01, 100] dm3/(s bar)")
+        for k, c in enumerate(self.conductance_dm3_s_bar):
+            if not (math.isfinite(c) and 0.01 <= c <= 100.0):
+                raise ValueError(
+                    f"conductance_dm3_s_bar[{k}] = {c!r}: each sonic conductance must be in "
+                    "[0.01, 100] dm3/(s bar)"
+                )
         return self
 
 
@@ -92,13 +96,18 @@ class _Pressure(BaseModel):
     ai: list[str] = Field(min_length=4, max_length=4)
     zero_v: list[float] = Field(min_length=4, max_length=4)
     kpa_per_v: list[float] = Field(min_length=4, max_length=4)
+    #: report the pressures to the controllers in normal operation (fuzzy-pd then runs its
+    #: torque cascade on them); false: read only by the commissioning valve measurement
+    use_in_control: bool = False
 
     @model_validator(mode="after")
     def _check(self) -> _Pressure:
-        if not all(math.isfinite(v) for v in [*self.zero_v, *self.kpa_per_v]):
-            raise ValueError("transducer scaling must be finite")
-        if not all(0.1 <= g <= 1e4 for g in self.kpa_per_v):
-            raise ValueError("kpa_per_v must be in [0.1, 1e4] kPa per volt")
+        for k, v in enumerate(self.zero_v):
+            if not math.isfinite(v):
+                raise ValueError(f"zero_v[{k}] = {v!r} must be finite")
+        for k, g in enumerate(self.kpa_per_v):
+            if not (math.isfinite(g) and 0.1 <= g <= 1e4):
+                raise ValueError(f"kpa_per_v[{k}] = {g!r} must be in [0.1, 1e4] kPa per volt")
         if len(set(self.ai)) != 4:
             raise ValueError("the four transducers need four different channels")
         return self
@@ -142,6 +151,8 @@ class NidaqConfig:
     pressure_channels: tuple[str, ...] = ()
     pressure_zero_v: tuple[float, ...] = ()
     pressure_pa_per_v: tuple[float, ...] = ()
+    #: the transducers' pressures reach the controllers in normal operation
+    pressure_in_control: bool = False
 
 
 def load_nidaq_config(path: Path | str) -> NidaqConfig:
@@ -180,6 +191,7 @@ def load_nidaq_config(path: Path | str) -> NidaqConfig:
         pressure_pa_per_v=()
         if rig.pressure is None
         else tuple(float(units.kpa(g)) for g in rig.pressure.kpa_per_v),
+        pressure_in_control=rig.pressure is not None and rig.pressure.use_in_control,
     )
 
 
@@ -197,8 +209,14 @@ def pwm_samples(duty: FloatArray, t0: float, n: int, rate: float, freq: float) -
 class NidaqHardware(HardwareInterface):
     """A Pneumarm rig on an NI multifunction DAQ."""
 
-    def __init__(self, config: NidaqConfig) -> None:
+    def __init__(self, config: NidaqConfig, read_pressure: bool | None = None) -> None:
+        """``read_pressure``: read the ``[pressure]`` transducers (default: when the rig file
+        says ``use_in_control``; the commissioning valve measurement asks for them)."""
         self.config = config
+        want = config.pressure_in_control if read_pressure is None else read_pressure
+        if want and not config.pressure_channels:
+            raise ValueError("this rig file has no [pressure] transducers to read")
+        self._pressure_channels = config.pressure_channels if want else ()
         self._ai: Any = None
         self._do: Any = None
         self._nidaqmx: Any = None
@@ -208,7 +226,7 @@ class NidaqHardware(HardwareInterface):
     def capabilities(self) -> HardwareCapabilities:
         return HardwareCapabilities(
             kind="nidaq",
-            has_pressure_sensors=bool(self.config.pressure_channels),
+            has_pressure_sensors=bool(self._pressure_channels),
             has_supply_sensor=False,
             pwm_frequency_hz=self.config.pwm_frequency,
             max_rate_hz=1000.0,
@@ -229,7 +247,7 @@ class NidaqHardware(HardwareInterface):
         try:
             self._force_valves_closed()
             ai = nidaqmx.Task("pneumarm-pots")
-            for chan in (*c.ai_channels, *c.pressure_channels):
+            for chan in (*c.ai_channels, *self._pressure_channels):
                 ai.ai_channels.add_ai_voltage_chan(
                     chan,
                     terminal_config=getattr(TerminalConfiguration, c.ai_terminal),
@@ -291,7 +309,7 @@ class NidaqHardware(HardwareInterface):
         except Exception as exc:
             self._fail(f"potentiometer read failed: {exc}")
         c = self.config
-        n_p = len(c.pressure_channels)
+        n_p = len(self._pressure_channels)
         allv = np.asarray(raw, dtype=np.float64).reshape(2 + n_p)
         volts = allv[:2].copy()
         q = np.array([np.interp(volts[i], c.cal_volts[i], c.cal_angle[i]) for i in range(2)])

@@ -127,15 +127,19 @@ def identify(
     cfg: ValidationConfig, model: RobotModel, progress: Callable[[str], None] | None = None
 ) -> tuple[ValidationConfig, dict[str, Any]]:
     """``cfg`` with the unit's measured valve conductances in its controller options (when
-    ``cfg.valve_identification``; an explicit ``valve_conductance`` option wins) and the
-    measurement's summary."""
-    if not cfg.valve_identification or "valve_conductance" in cfg.options:
+    ``cfg.valve_identification``: on the twin of ``cfg``, its seed, patient and body mass) and
+    the measurement's summary. An explicit ``valve_conductance`` option wins: nothing is
+    measured and the report says so (``valve_identification`` "given")."""
+    if not cfg.valve_identification:
         return cfg, {}
+    if "valve_conductance" in cfg.options:
+        return replace(cfg, valve_identification=False), {}
     from controller.validation.valve_id import identify_valves, twin_bench
 
     if progress:
         progress("measuring the valves' conductances (temporary pressure gauges)")
-    ident = identify_valves(twin_bench(model, cfg.seed, cfg.patient), model, cfg.rate_hz)
+    bench = twin_bench(model, cfg.seed, cfg.patient, cfg.body_mass)
+    ident = identify_valves(bench, model, cfg.rate_hz)
     opts = {**cfg.options, "valve_conductance": list(ident.conductance)}
     return replace(cfg, options=opts), {"valve_measurement": ident.to_dict()}
 
@@ -209,7 +213,9 @@ def report_header(cfg: ValidationConfig, calibrated: bool) -> dict[str, Any]:
         "calibration": "measured" if calibrated else "none",
         "pressure_sensors": cfg.pressure_sensors,
         "options": {k: _jsonable(v) for k, v in cfg.options.items()},
-        "valve_identification": "measured" if cfg.valve_identification else "none",
+        "valve_identification": "measured"
+        if cfg.valve_identification
+        else ("given" if "valve_conductance" in cfg.options else "none"),
     }
 
 

@@ -25,8 +25,13 @@ Each open phase is fitted by the controller's OWN model of the couple (ISO 6358 
 guess's critical ratio, its polytropic exponent and its muscle volume model at the measured
 angle, including the volume change of the motion): the one conductance whose simulated
 pressure, started from the measured one, best matches the measured pressure (least squares on
-log C, bounded). Only the 8 numbers reach the controller, as its ``valve_conductance`` option;
-nothing of the twin's parameters is read.
+log C, bounded). A fit is refused, naming the valve, when the pressure moved less than
+10 kPa while the valve was open (a stuck gauge, no supply, a valve that does not open) or when
+it runs into the search's bounds. Only the 8 numbers reach the controller, as its
+``valve_conductance`` option; nothing of the twin's parameters is read. The fit takes the
+supply at the robot's working pressure (the guess's): a regulator set elsewhere shows up in
+the supply valves' conductances. On a rig the loop is paced in wall-clock time at
+``rate_hz``, as the runtime's.
 """
 
 from __future__ import annotations
@@ -47,10 +52,14 @@ from controller.control.valves import couple_to_duty
 from controller.hardware.interface import HardwareInterface, ValveCommand
 from controller.model import units
 from controller.model.params import RobotModel, default_robot
+from controller.runtime.clock import WallClock
+from controller.runtime.safety_types import SafetyConfig
 
 __all__ = [
+    "Bench",
     "BenchFactory",
     "ValveIdentification",
+    "bench_of",
     "fit_conductance",
     "identify_valves",
     "main",
@@ -60,8 +69,18 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 
-#: (q0 (2,) rad) -> (hardware with pressure sensors, configured and active; close())
-BenchFactory = Callable[[FloatArray], tuple[HardwareInterface, Callable[[], None]]]
+#: (q0 (2,) rad) -> (hardware with pressure sensors, configured and active; close();
+#: pace(t): return at bench time t s from the start, i.e. wait on real hardware, at once on
+#: the twin)
+Bench = tuple[HardwareInterface, Callable[[], None], Callable[[float], None]]
+BenchFactory = Callable[[FloatArray], Bench]
+
+#: a fit is accepted only when the pressure moved at least this much while the valve was open
+#: (a stuck gauge, no supply or a valve that does not open would fit the search's bound), Pa
+MIN_SWING = 10e3
+#: potentiometer volts outside this band are an open circuit or a short (the runtime's rule)
+#: and a pressure below P_MIN an unplugged transducer; either stops the measurement
+P_MIN = -20e3
 
 #: the pose the arm is strapped at for the measurement (mid-range, both joints)
 POSE = (units.deg(-45.0), units.deg(60.0))
@@ -125,8 +144,18 @@ def fit_conductance(
         sim = _simulate(10.0**lc, c, supply, float(p_meas[0]), q, dt, guess, model)
         return float(np.mean((sim - p_meas) ** 2))
 
-    res = minimize_scalar(cost, bounds=(-10.0, -7.0), method="bounded", options={"xatol": 1e-4})
+    lo, hi = -10.0, -7.0
+    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-4})
     lc = float(res.x)
+    which = f"couple {c} {'supply' if supply else 'exhaust'} valve"
+    swing = float(np.max(p_meas) - np.min(p_meas))
+    if swing < MIN_SWING:
+        raise ValueError(
+            f"{which}: the pressure moved {units.to_kpa(swing):.1f} kPa while it was open (at "
+            f"least {units.to_kpa(MIN_SWING):.0f} expected): gauge, supply or valve not working"
+        )
+    if min(lc - lo, hi - lc) < 1e-3:
+        raise ValueError(f"{which}: the fit ran into its bound ({10.0**lc:.3g} m^3/(s Pa))")
     return 10.0**lc, math.sqrt(cost(lc))
 
 
@@ -150,8 +179,10 @@ def identify_valves(
     p_stop = 1.1 * model.max_pressure
     lo = (float(model.q_min[0]), float(model.q_min[1]))
     hi = (float(model.q_max[0]), float(model.q_max[1]))
+    safety = SafetyConfig()
+    vlim = (safety.volts_min, safety.volts_max)
     for c in range(4):
-        hw, close = bench(q0)
+        hw, close, pace = bench(q0)
         try:
             t = 0.0
             seg: dict[float, tuple[list[float], list[FloatArray]]] = {1.0: ([], []), -1.0: ([], [])}
@@ -160,13 +191,18 @@ def identify_valves(
                 u[c] = cmd
                 duty = couple_to_duty(u)
                 for _ in range(round(length / dt)):
+                    pace(t)
                     r = hw.read(t, dt)
                     if r.pressure is None:
                         raise ValueError("the valve measurement needs pressure sensors")
-                    bad = _out_of_limits(r.q, r.pressure, lo, hi, p_stop)
+                    bad = _out_of_limits(r.q, r.volts, r.pressure, lo, hi, vlim, p_stop)
                     if bad:
-                        hw.write(t, dt, ValveCommand.closed())
-                        raise RuntimeError(f"valve measurement stopped, valves closed: {bad}")
+                        stop = RuntimeError(f"valve measurement stopped, valves closed: {bad}")
+                        try:
+                            hw.write(t, dt, ValveCommand.closed())
+                        except Exception as exc:  # the reason first; close() drives them low
+                            raise stop from exc
+                        raise stop
                     if cmd != 0.0:
                         seg[cmd][0].append(float(r.pressure[c]))
                         seg[cmd][1].append(np.array(r.q, dtype=np.float64))
@@ -185,17 +221,30 @@ def identify_valves(
 
 def _out_of_limits(
     q: FloatArray,
+    volts: FloatArray | None,
     p: FloatArray,
     lo: tuple[float, float],
     hi: tuple[float, float],
+    vlim: tuple[float, float],
     p_stop: float,
 ) -> str:
     """Why a reading stops the measurement ('' when it does not)."""
     for j, name in enumerate(("shoulder", "elbow")):
+        if volts is not None and not vlim[0] <= float(volts[j]) <= vlim[1]:
+            return (
+                f"{name} potentiometer at {float(volts[j]):.2f} V, outside "
+                f"[{vlim[0]:g}, {vlim[1]:g}] V (open circuit or short)"
+            )
         if not lo[j] <= float(q[j]) <= hi[j]:
             return f"{name} at {units.to_deg(float(q[j])):.1f} deg, outside the joint range"
-    if not np.all(np.isfinite(p)) or float(np.max(p)) > p_stop:
-        return f"couple pressure {units.to_kpa(float(np.max(p))):.0f} kPa above the limit"
+    for c in range(4):
+        pc = float(p[c])
+        if not math.isfinite(pc):
+            return f"couple {c} pressure reading is not a number"
+        if pc > p_stop:
+            return f"couple {c} pressure {units.to_kpa(pc):.0f} kPa above the limit"
+        if pc < P_MIN:
+            return f"couple {c} pressure {units.to_kpa(pc):.0f} kPa (transducer unplugged?)"
     return ""
 
 
@@ -207,26 +256,43 @@ def rig_bench(path: str) -> BenchFactory:
     if not cfg.pressure_channels:
         raise ValueError(f"rig file {path}: the valve measurement needs the [pressure] transducers")
 
-    def make(q0: FloatArray) -> tuple[HardwareInterface, Callable[[], None]]:
-        hw = NidaqHardware(cfg)
+    def make(q0: FloatArray) -> Bench:
+        hw = NidaqHardware(cfg, read_pressure=True)
         hw.configure()
         hw.activate()
-        return hw, hw.deactivate
+        clock = WallClock()
+        start = clock.now()
+
+        def pace(t: float) -> None:  # the control rate in wall-clock time, as the runtime's
+            clock.sleep_until(start + t)
+
+        return hw, hw.deactivate, pace
 
     return make
 
 
-def twin_bench(model: RobotModel, seed: int | None, patient: str = "passive") -> BenchFactory:
-    """The twin unit of ``seed`` with its pressure sensors fitted, as the bench."""
+def twin_bench(
+    model: RobotModel, seed: int | None, patient: str = "passive", body_mass: float = 80.0
+) -> BenchFactory:
+    """The twin unit of ``seed`` (with that patient strapped in) and its pressure sensors
+    fitted, as the bench."""
     from controller.validation.twin import twin_factory
 
-    fac = twin_factory(model, seed, patient, pressure_sensors=True)
+    return bench_of(twin_factory(model, seed, patient, body_mass, pressure_sensors=True))
 
-    def make(q0: FloatArray) -> tuple[HardwareInterface, Callable[[], None]]:
+
+def bench_of(fac: Callable[[FloatArray], Any]) -> BenchFactory:
+    """A validation PlantFactory (a fresh twin at rest at q0) as a bench."""
+
+    def make(q0: FloatArray) -> Bench:
         plant = fac(q0)
-        return plant.hardware, plant.close
+        return plant.hardware, plant.close, _no_wait
 
     return make
+
+
+def _no_wait(t: float) -> None:
+    """The twin's bench runs in simulated time: no waiting."""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

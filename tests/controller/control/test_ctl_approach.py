@@ -185,3 +185,31 @@ def test_the_hold_is_off_by_default_and_checked() -> None:
             make_controller("fuzzy-pd", ROBOT, PROFILE, rate_approach_hold=bad)
     with pytest.raises(ValueError, match="approach_hold must be two booleans"):
         rate(approach_hold=(True,))
+
+
+def _handed_over() -> tuple[RateFormController, np.ndarray, np.ndarray]:
+    """An elbow step up with the hold on, just past the hand-over (the hold active)."""
+    c = rate(approach=(units.deg(5.0), units.deg(5.0)), approach_hold=(False, True))
+    c.reset(Q0)
+    target = Q0 + np.array([0.0, units.deg(30.0)])
+    c.update(inp(0.0, target, Q0))
+    q = target - np.array([0.0, units.deg(3.0)])
+    c.update(inp(0.005, target, q, np.array([0.0, units.deg(30.0)])))
+    assert c._damping_hold == [False, True]
+    return c, target, q
+
+
+def test_a_refused_tick_leaves_the_hold_as_it_was() -> None:
+    c, target, q = _handed_over()
+    before = c._st.copy()
+    bad = inp(0.01, target, np.array([q[0], np.nan]), np.array([0.0, units.deg(20.0)]))
+    with pytest.raises(ValueError):  # the fuzzy table refuses the NaN error
+        c.update(bad)
+    np.testing.assert_array_equal(c._st, before)
+    assert c._damping_hold == [False, True]
+
+
+def test_the_hold_ends_when_the_reference_moves() -> None:
+    c, target, q = _handed_over()
+    c.update(inp(0.01, target, q, np.array([0.0, units.deg(20.0)]), np.array([0.0, 0.05])))
+    assert c._damping_hold == [False, False]

@@ -238,11 +238,19 @@ PRESSURE = (
 def test_pressure_transducers_are_read_on_the_pots_task(
     fake: type[FakeTask], tmp_path: Path
 ) -> None:
+    """The [pressure] transducers: read for the commissioning measurement (read_pressure), and
+    reported to the controllers only when the rig file says use_in_control."""
     rig = tmp_path / "rig.toml"
     rig.write_text(RIG.read_text() + PRESSURE)
-    hw = NidaqHardware(load_nidaq_config(rig))
+    cfg = load_nidaq_config(rig)
+    assert not NidaqHardware(cfg).capabilities.has_pressure_sensors  # commissioning only
+    on = tmp_path / "on.toml"
+    on.write_text(RIG.read_text() + PRESSURE + "use_in_control = true\n")
+    assert NidaqHardware(load_nidaq_config(on)).capabilities.has_pressure_sensors
+    with pytest.raises(ValueError, match="no \\[pressure\\] transducers"):
+        NidaqHardware(load_nidaq_config(RIG), read_pressure=True)
+    hw = NidaqHardware(cfg, read_pressure=True)
     assert hw.capabilities.has_pressure_sensors
-    assert not NidaqHardware(load_nidaq_config(RIG)).capabilities.has_pressure_sensors
     fake.volts = [5.0, 5.64, 0.5, 1.5, 2.5, 4.5]
     hw.configure()
     hw.activate()
@@ -265,24 +273,44 @@ def test_bad_transducer_table_names_the_field(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="four different channels") as exc:
         load_nidaq_config(rig)
     assert exc.value.field.startswith("pressure")
+    rig.write_text(RIG.read_text() + PRESSURE.replace("kpa_per_v = [62.5,", "kpa_per_v = [0.0,"))
+    with pytest.raises(ConfigError, match=r"kpa_per_v\[0\] = 0.0"):
+        load_nidaq_config(rig)
+
+
+def _rig_with_gauges(tmp_path: Path) -> str:
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG.read_text() + PRESSURE)
+    return str(rig)
 
 
 def test_valve_measurement_on_a_rig_drives_each_valve_in_turn(
-    fake: type[FakeTask], tmp_path: Path
+    fake: type[FakeTask], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """``valve_id --rig``: the bench procedure through the NI-DAQmx driver (faked): per
-    couple its supply valve, then its exhaust valve, fully open, every valve low at the end;
-    a rig without transducers is refused."""
+    couple its supply valve, then its exhaust valve, fully open, paced tick by tick in
+    wall-clock time (the deadlines recorded, not slept), every valve low at the end; a rig
+    without transducers is refused."""
     from controller.model import default_robot
-    from controller.validation.valve_id import identify_valves, rig_bench
+    from controller.runtime.clock import WallClock
+    from controller.validation import valve_id
 
     with pytest.raises(ValueError, match=r"needs the \[pressure\] transducers"):
-        rig_bench(str(RIG))
-    rig = tmp_path / "rig.toml"
-    rig.write_text(RIG.read_text() + PRESSURE)
+        valve_id.rig_bench(str(RIG))
+    deadlines: list[float] = []
+    monkeypatch.setattr(WallClock, "sleep_until", lambda self, t: deadlines.append(t))
+    # the fits themselves are tested on the twin: here a gauge that does not move would be
+    # refused (next test), so the fit is replaced to follow the driving of all four couples
+    monkeypatch.setattr(valve_id, "fit_conductance", lambda *a: (5e-9, 0.0))
     fake.volts = [5.0, 5.64, 2.0, 2.0, 2.0, 2.0]  # 93.75 kPa everywhere, the arm still
-    ident = identify_valves(rig_bench(str(rig)), default_robot(), rate_hz=100.0)
-    assert len(ident.conductance) == 8
+    ident = valve_id.identify_valves(
+        valve_id.rig_bench(_rig_with_gauges(tmp_path)), default_robot(), rate_hz=100.0
+    )
+    assert ident.conductance == (5e-9,) * 8
+    per_couple = round((0.5 + 0.3 + 0.3 + 0.6) * 100)
+    assert len(deadlines) == 4 * per_couple
+    steps = np.diff(deadlines[:per_couple])
+    np.testing.assert_allclose(steps, 0.01, rtol=0, atol=1e-9)  # one tick apart
     streams = [t for t in fake.log if t.name == "pneumarm-valves"]
     assert len(streams) == 4  # one configure/activate per couple
     for c, task in enumerate(streams):
@@ -296,17 +324,43 @@ def test_valve_measurement_on_a_rig_drives_each_valve_in_turn(
     assert _off_writes(fake.log)  # the lines driven low on the way out
 
 
-def test_valve_measurement_stops_with_valves_closed_beyond_the_limits(
-    fake: type[FakeTask], tmp_path: Path
+def test_a_gauge_that_does_not_move_is_refused(
+    fake: type[FakeTask], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from controller.model import default_robot
+    from controller.runtime.clock import WallClock
     from controller.validation.valve_id import identify_valves, rig_bench
 
-    rig = tmp_path / "rig.toml"
-    rig.write_text(RIG.read_text() + PRESSURE)
-    fake.volts = [5.0, 5.64, 2.0, 2.0, 5.0, 2.0]  # couple 2 at 281 kPa > 1.1 x 240 kPa
-    with pytest.raises(RuntimeError, match="stopped, valves closed: couple pressure 281 kPa"):
-        identify_valves(rig_bench(str(rig)), default_robot(), rate_hz=100.0)
+    monkeypatch.setattr(WallClock, "sleep_until", lambda self, t: None)
+    fake.volts = [5.0, 5.64, 2.0, 2.0, 2.0, 2.0]  # constant: stuck gauges or no supply
+    with pytest.raises(ValueError, match=r"couple 0 supply valve: the pressure moved 0\.0 kPa"):
+        identify_valves(rig_bench(_rig_with_gauges(tmp_path)), default_robot(), rate_hz=100.0)
+
+
+@pytest.mark.parametrize(
+    ("volts", "reason"),
+    [
+        ([5.0, 5.64, 2.0, 2.0, 5.0, 2.0], "couple 2 pressure 281 kPa above the limit"),
+        ([5.0, 5.64, 2.0, 0.0, 2.0, 2.0], r"couple 1 pressure -31 kPa \(transducer unplugged"),
+        ([0.0, 5.64, 2.0, 2.0, 2.0, 2.0], "shoulder potentiometer at 0.00 V"),
+        ([5.0, 10.0, 2.0, 2.0, 2.0, 2.0], "elbow potentiometer at 10.00 V"),
+    ],
+)
+def test_valve_measurement_stops_with_valves_closed_beyond_the_limits(
+    fake: type[FakeTask],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    volts: list[float],
+    reason: str,
+) -> None:
+    from controller.model import default_robot
+    from controller.runtime.clock import WallClock
+    from controller.validation.valve_id import identify_valves, rig_bench
+
+    monkeypatch.setattr(WallClock, "sleep_until", lambda self, t: None)
+    fake.volts = volts
+    with pytest.raises(RuntimeError, match="stopped, valves closed: " + reason):
+        identify_valves(rig_bench(_rig_with_gauges(tmp_path)), default_robot(), rate_hz=100.0)
     stream = next(t for t in fake.log if t.name == "pneumarm-valves")
     assert stream.writes[-1] and not any(stream.writes[-1])  # the last words: all closed
     assert stream.closed

@@ -6,23 +6,20 @@ measured values to the controller."""
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from controller.control.pressure import PneumaticGuess
-from controller.hardware.interface import HardwareInterface
 from controller.model import default_robot
 from controller.plant.params import TwinParams
 from controller.validation.run import ValidationConfig, run_validation
 from controller.validation.twin import twin_factory
 from controller.validation.valve_id import (
-    BenchFactory,
     _simulate,
+    bench_of,
     fit_conductance,
     identify_valves,
     twin_bench,
@@ -32,14 +29,6 @@ from pneumarm.cli import app
 ROBOT = default_robot()
 
 
-def _bench(fac: Any) -> BenchFactory:
-    """A twin factory (its params possibly replaced) as a valve-measurement bench."""
-
-    def make(q0: np.ndarray) -> tuple[HardwareInterface, Callable[[], None]]:
-        plant = fac(q0)
-        return plant.hardware, plant.close
-
-    return make
 
 
 @pytest.mark.parametrize("supply", [True, False])
@@ -47,11 +36,15 @@ def _bench(fac: Any) -> BenchFactory:
 def test_fit_recovers_the_conductance_of_its_own_model(supply: bool, c_true: float) -> None:
     g = PneumaticGuess(supply=ROBOT.max_pressure)
     # the joint moves while the valve is open (the couple's volume changes)
-    q = np.column_stack([np.linspace(-0.8, -0.6, 80), np.full(80, 1.0)])
+    q = np.column_stack([np.linspace(-0.8, -0.6, 200), np.full(200, 1.0)])
     p = _simulate(c_true, 0, supply, 60e3 if supply else 180e3, q, 0.005, g, ROBOT)
     c, rms = fit_conductance(p, q, 0.005, 0, supply, g, ROBOT)
     assert c == pytest.approx(c_true, rel=1e-3)
     assert rms < 10.0
+    # a gauge that does not move (stuck, no supply, a valve that does not open) is refused
+    stuck = r"couple 0 (supply|exhaust) valve: the pressure moved 0.0"
+    with pytest.raises(ValueError, match=stuck):
+        fit_conductance(np.full(200, p[0]), q, 0.005, 0, supply, g, ROBOT)
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +77,7 @@ def test_a_slower_valve_is_measured_slower(
     slow = replace(params, valves=tuple(valves))
     fac = twin_factory(ROBOT, 1, pressure_sensors=True)
     fac.params = slow  # the same unit, one valve slower
-    got = identify_valves(_bench(fac), ROBOT).conductance
+    got = identify_valves(bench_of(fac), ROBOT).conductance
     base = seed1[0]
     assert got[3] / base[3] == pytest.approx(0.5, abs=0.08)
     others = [k for k in range(8) if k != 3]
@@ -93,7 +86,7 @@ def test_a_slower_valve_is_measured_slower(
 
 def test_without_pressure_sensors_the_measurement_refuses() -> None:
     with pytest.raises(ValueError, match="needs pressure sensors"):
-        identify_valves(_bench(twin_factory(ROBOT, 1)), ROBOT)
+        identify_valves(bench_of(twin_factory(ROBOT, 1)), ROBOT)
 
 
 def test_validate_gives_the_measured_valves_to_the_controller() -> None:
