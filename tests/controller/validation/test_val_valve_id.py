@@ -111,6 +111,10 @@ def test_validate_gives_the_measured_valves_to_the_controller() -> None:
 
     same, info = identify(cfg, ROBOT)
     assert same.options["valve_conductance"] == mine and info == {}
+    from controller.validation.run import report_header
+
+    assert report_header(same, True)["valve_identification"] == "given"
+    assert report_header(ValidationConfig(), True)["valve_identification"] == "none"
 
 
 def test_the_cli_flag_runs_the_measurement_for_a_sweep() -> None:
