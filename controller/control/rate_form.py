@@ -77,6 +77,11 @@ FloatArray = npt.NDArray[np.float64]
 JointLaw = Callable[[int, float, float], float]
 
 
+def _f64(a: npt.ArrayLike) -> FloatArray:
+    """``a`` as a float64 array (the kernel's argument type)."""
+    return np.asarray(a, dtype=np.float64)
+
+
 def _dead(x: float, band: float) -> float:
     """x with a dead zone of half-width ``band`` (continuous: x - band above it)."""
     if x > band:
@@ -691,32 +696,18 @@ class RateFormController(Controller):
                 st[self._i_has_v] = 1.0
         meas = inp.pressure
         m = self._no_meas if meas is None else meas
-        q, qd, q_ref, qd_ref, qdd_ref = inp.q, inp.qd, inp.q_ref, inp.qd_ref, inp.qdd_ref
-        for attempt in (0, 1):
-            try:
-                status = tick(
-                    st,
-                    self._f_pr,
-                    tab,
-                    q,
-                    qd,
-                    q_ref,
-                    qd_ref,
-                    qdd_ref,
-                    m,
-                    meas is not None,
-                    float(inp.dt),
-                    float(inp.stiffness),
-                    l0,
-                    l1,
-                )
-                break
-            except TypeError:  # array types outside the kernel's signature (nothing ran)
-                if attempt:
-                    raise
-                q, qd, q_ref, qd_ref, qdd_ref, m = (
-                    np.asarray(a, dtype=np.float64) for a in (q, qd, q_ref, qd_ref, qdd_ref, m)
-                )
+        dt, stiff, has_p = float(inp.dt), float(inp.stiffness), meas is not None
+        try:
+            status = tick(
+                st, self._f_pr, tab, inp.q, inp.qd, inp.q_ref, inp.qd_ref, inp.qdd_ref, m,
+                has_p, dt, stiff, l0, l1,
+            )  # fmt: skip
+        except TypeError:  # array types outside the kernel's signature (nothing ran): convert
+            f = _f64
+            status = tick(
+                st, self._f_pr, tab, f(inp.q), f(inp.qd), f(inp.q_ref), f(inp.qd_ref),
+                f(inp.qdd_ref), f(m), has_p, dt, stiff, l0, l1,
+            )  # fmt: skip
         if status != 0:  # a NaN input of the table law (nothing changed)
             if held:
                 self._s_ed_prev[:] = saved[0]

@@ -466,25 +466,19 @@ class TubeProblem:
                 )  # (A, K, T)
                 return out
 
+            def anchored(
+                force: Callable[..., FloatArray],
+                mu: float,
+                arrays: tuple[FloatArray, FloatArray, FloatArray],
+                high: bool,
+                ph0: FloatArray = ph0,
+            ) -> Callable[[FloatArray], FloatArray]:
+                ea, pel, sp = (windows(x) for x in arrays)
+                return partial(_weighted, force, mu, (ea, pel, sp), high, ph0, r * dt)
+
             # int r max_tube h_c(P) phi0 and int r min_tube g_o(m) phi0, per anchor
-            f_c = partial(
-                _weighted,
-                h,
-                mu_c,
-                (windows(ea_c), windows(pel_c), windows(sp_c)),
-                True,
-                ph0,
-                r * dt,
-            )
-            f_o = partial(
-                _weighted,
-                g,
-                mu_o,
-                (windows(ea_o), windows(pel_o), windows(sp_o)),
-                False,
-                ph0,
-                r * dt,
-            )
+            f_c = anchored(h, mu_c, (ea_c, pel_c, sp_c), True)
+            f_o = anchored(g, mu_o, (ea_o, pel_o, sp_o), False)
 
             # anchor of c: sup of its pressure over the window >= p_star
             lo_c = np.zeros(starts.size)
