@@ -1,0 +1,584 @@
+"""The best open-loop valve schedule found on the exact twin, for each missed goal (issue 3).
+
+``python -m controller.validation.optimum [CASE ...] [--maxfev N] [--horizon H]
+[--horizon-fev N] [--json] [--quick]`` asks, for a validation experiment whose goal the
+controller misses: how well could ANY valve command do on this very twin, knowing its exact
+dynamics and the whole reference in advance? It answers with the best schedule a local search
+finds, not a bound (the bound is :mod:`controller.validation.tracking_bound`): a figure far
+above the goal says that the goal is out of reach in practice on this unit; one within the
+goal says that the controller, not the plant, misses it (docs/controllers.md, "The best
+open-loop schedule found").
+
+The method (:func:`optimise`):
+
+1. The experiment runs in closed loop with the default controller (measured pot calibration,
+   as ``pneumarm validate``) up to ``t0``; from there, the couples of the case's joints get a
+   schedule instead of the controller's commands: one command in [-1, 1] per couple and
+   segment (the case's ``blocks``), searched as a differential and a common-mode part per
+   joint (:func:`to_couples`). The other joint stays under the controller. The run is the
+   validate's loop (:class:`~controller.validation.loop.ClosedLoop`) on a fresh twin of the
+   same seed, so the part before ``t0`` is the same every time.
+2. The objective is a smooth maximum (the ``P_NORM``-norm) of the case's error over its
+   scored window: the joint's |q_ref - q| (deg), the hand's distance to its path (mm), or for
+   a step the distance to the target from ``t_goal`` s after each step (deg): the arm within
+   1 deg from then on means the step meets the 2.5 s goal.
+3. The search starts from the controller's own commands averaged per segment. A
+   receding-horizon pass (:func:`receding`) chooses the segments in turn, each from a deep
+   copy of the run at its start over the next ``horizon`` segments; then Powell's method
+   (scipy, bounded) refines the whole schedule for at most ``maxfev`` whole runs. The best
+   schedule seen is reported with its TRUE max error (the hidden angle, as validate scores
+   it), beside the closed loop's and the start schedule's.
+
+Everything is the twin's truth: this is the most a controller with a perfect model and
+perfect preview could get from these valves by a schedule of this resolution, as far as a
+local search finds it. A finer schedule or a global optimiser could do better; a figure here
+is an upper bound on the optimum, never a lower one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from functools import partial
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import Bounds, minimize
+
+from controller.control.base import ControlInput, Controller
+from controller.kinematics.planar import fk_batch
+from controller.model import units
+from controller.model.params import RobotModel, default_robot
+from controller.validation.calibration import CalibratedHardware, SensorCalibration
+from controller.validation.experiments import Experiment, experiments, sweep_experiments
+from controller.validation.loop import ClosedLoop, Record
+from controller.validation.run import (
+    ValidationConfig,
+    _controller,
+    calibrate,
+    identify,
+    plant_factory,
+)
+
+__all__ = [
+    "CASES",
+    "OptimumCase",
+    "OptimumResult",
+    "Schedule",
+    "case_error",
+    "optimise",
+    "optimum_report",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The receding-horizon pass: segments chosen together, runs per segment.
+HORIZON = 4
+HORIZON_FEV = 60
+
+#: The smooth maximum's exponent (the objective is (mean |e|^P)^(1/P) over the window).
+P_NORM = 16.0
+
+
+@dataclass(frozen=True, slots=True)
+class OptimumCase:
+    """One experiment and what is optimised. ``experiment``: the reference's name in
+    :func:`~controller.validation.experiments.experiments` or ``sweep_experiments``;
+    ``joints``: whose couples get the schedule; ``t0``: when the schedule starts (s);
+    ``blocks``: its segments, (until s, segment length s) in order (until None: the end),
+    then one last segment to the end; ``t_goal``: for a step, the time after each step from
+    which the arm must stay within 1 deg (s); ``goal``: the figure's goal (deg or mm)."""
+
+    name: str
+    experiment: str
+    joints: tuple[int, ...]
+    t0: float
+    blocks: tuple[tuple[float | None, float], ...]
+    goal: float
+    patient: str = "passive"
+    t_goal: float | None = None
+    detail: str = ""
+
+
+#: The missed goals of docs/controllers.md, on seed 1.
+CASES: dict[str, OptimumCase] = {
+    c.name: c
+    for c in (
+        OptimumCase(
+            "track_shoulder_rest",
+            "track_shoulder_rest",
+            (0,),
+            4.0,
+            ((None, 0.5),),
+            1.5,
+            detail="shoulder 40 deg raised cosine, T = 10 s x 2, from the rest pose (deg)",
+        ),
+        OptimumCase(
+            "track_elbow_rest_moderate",
+            "track_elbow_rest",
+            (1,),
+            4.0,
+            ((None, 0.5),),
+            1.5,
+            patient="spastic-moderate",
+            detail="elbow 40 deg raised cosine, T = 10 s x 2, from the rest pose, "
+            "moderate spasticity (deg)",
+        ),
+        OptimumCase(
+            "circle_100",
+            "sweep_circle_100",
+            (0, 1),
+            4.0,
+            ((None, 0.5),),
+            12.0,
+            detail="300 mm circle at a peak 100 mm/s (mm)",
+        ),
+        OptimumCase(
+            "step_shoulder",
+            "step_sh_30",
+            (0,),
+            6.0,
+            ((12.0, 0.5), (15.0, 0.1)),
+            1.0,
+            t_goal=2.5,
+            detail="shoulder 30 deg step, up and back down: max |e| from 2.5 s after each "
+            "step to the end of its hold (deg; within 1 deg meets the 2.5 s goal); the "
+            "schedule from 2 s into the first hold",
+        ),
+    )
+}
+
+#: The test's case: the quick validate's shoulder trajectory, 2 s segments.
+QUICK_CASE = OptimumCase(
+    "quick_track_shoulder",
+    "track_shoulder_rest",
+    (0,),
+    2.0,
+    ((None, 2.0),),
+    1.5,
+    detail="quick: shoulder raised cosine, T = 8 s x 1, from the rest pose (deg)",
+)
+
+
+def segment_starts(case: OptimumCase, t_end: float) -> FloatArray:
+    """The start times (s) of the case's segments on a reference ending at ``t_end``."""
+    out: list[float] = []
+    t = case.t0
+    for until, seg in case.blocks:
+        stop = t_end if until is None else min(until, t_end)
+        n = max(0, math.ceil((stop - t) / seg - 1e-9))
+        out.extend(t + i * seg for i in range(n))
+        t = stop
+    if t < t_end - 1e-9:
+        out.append(t)  # the last segment, to the end
+    return np.asarray(out)
+
+
+class Schedule(Controller):
+    """``inner``'s commands, with the couples of ``joints`` replaced from ``starts[0]`` on by
+    ``values`` (couples x segments; segment k covers [starts[k], starts[k + 1]), the last one
+    to the end)."""
+
+    name = "schedule"
+
+    def __init__(
+        self, inner: Controller, joints: Sequence[int], starts: FloatArray, values: FloatArray
+    ) -> None:
+        self.inner = inner
+        self.couples = [c for j in joints for c in (2 * j, 2 * j + 1)]
+        self.starts = np.asarray(starts, dtype=np.float64)
+        self.values = np.clip(np.asarray(values, dtype=np.float64), -1.0, 1.0)
+        if self.values.shape != (len(self.couples), self.starts.size):
+            raise ValueError(
+                f"schedule: values of shape {self.values.shape} for couples {self.couples} "
+                f"and {self.starts.size} segments"
+            )
+
+    def reset(self, q: FloatArray) -> None:
+        self.inner.reset(q)
+
+    def update(self, inp: ControlInput) -> FloatArray:
+        u = self.inner.update(inp)
+        k = int(np.searchsorted(self.starts, inp.t + 1e-9, side="right")) - 1
+        if k < 0:
+            return u
+        out = np.array(u, dtype=np.float64)
+        out[self.couples] = self.values[:, k]
+        return out
+
+
+def to_couples(z: FloatArray) -> FloatArray:
+    """Couple commands (flexion, extension per joint) from the search's variables (the
+    differential d and the common mode c per joint and segment): u_f = d + c, u_e = c - d,
+    clipped to [-1, 1]. Along d the two couples move the joint the same way (the paper's
+    mirror); along c both fill or vent together (co-contraction)."""
+    z = np.asarray(z, dtype=np.float64)
+    out = np.empty_like(z)
+    out[0::2] = z[0::2] + z[1::2]
+    out[1::2] = z[1::2] - z[0::2]
+    return np.clip(out, -1.0, 1.0)
+
+
+def to_variables(u: FloatArray) -> FloatArray:
+    """The inverse of :func:`to_couples` (within the clip): d = (u_f - u_e) / 2, c = mean."""
+    u = np.asarray(u, dtype=np.float64)
+    out = np.empty_like(u)
+    out[0::2] = 0.5 * (u[0::2] - u[1::2])
+    out[1::2] = 0.5 * (u[0::2] + u[1::2])
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class OptimumResult:
+    """One case: the TRUE max error (deg or mm) of the closed loop, of the start schedule (the
+    closed loop's commands averaged per segment, run open-loop), and of the best schedule
+    found; the objective (smooth maximum) of the start and of the best schedule; the whole
+    runs of the final search and the horizon runs of the receding pass before it; the wall
+    time; the best schedule (couples x segments)."""
+
+    case: str
+    unit: str
+    goal: float
+    closed_loop: float
+    start: float
+    best: float
+    start_objective: float
+    best_objective: float
+    evaluations: int
+    horizon_runs: int
+    parameters: int
+    wall_s: float
+    schedule: list[list[float]]
+    detail: str
+
+
+def _find(model: RobotModel, rate_hz: float, name: str, quick: bool) -> Experiment:
+    speed = name.removeprefix("sweep_circle_")
+    pool = experiments(model, rate_hz, quick=quick)
+    if speed != name:
+        pool = sweep_experiments(model, rate_hz, speeds=(units.mm(float(speed)),), periods=())
+    for ex in pool:
+        if ex.reference.name == name:
+            return ex
+    raise ValueError(f"optimum: no experiment named {name!r}")
+
+
+def case_error(case: OptimumCase, ex: Experiment, rec: Record, model: RobotModel) -> FloatArray:
+    """The case's error per sample of its scored window (deg or mm), on the TRUE angle."""
+    t = rec.t
+    m = _window(case, ex, t)
+    if case.t_goal is not None:  # steps: the distance to each step's target
+        target = np.full(t.size, np.nan)
+        j = ex.reference.windows[0].joint
+        for w, held in zip(ex.reference.windows, _holds(ex, t), strict=True):
+            target[held] = w.target
+        return np.asarray(units.to_deg(np.abs(rec.q_true[m, j] - target[m])))
+    if ex.kind == "cartesian":
+        assert ex.reference.p is not None
+        p = fk_batch(rec.q_true[m], model.l1, model.l2)
+        return np.asarray(units.to_mm(np.linalg.norm(p - ex.reference.p[: t.size][m], axis=1)))
+    j = ex.reference.windows[0].joint
+    return np.asarray(units.to_deg(np.abs(rec.q_ref[m, j] - rec.q_true[m, j])))
+
+
+class _Problem:
+    def __init__(
+        self, case: OptimumCase, cfg: ValidationConfig, model: RobotModel, quick: bool
+    ) -> None:
+        self.case, self.cfg, self.model = case, cfg, model
+        self.ex = _find(model, cfg.rate_hz, case.experiment, quick)
+        self.factory = plant_factory(cfg, model)
+        cal: SensorCalibration | None
+        cal, _ = calibrate(cfg, self.factory, model)
+        self.cal = cal
+        self.starts = segment_starts(case, float(self.ex.reference.t[-1]))
+        self.nseg = int(self.starts.size)
+        self.evals = 0
+
+    def loop(self, values: FloatArray | None) -> ClosedLoop:
+        """A fresh run of the experiment (not started), the couple schedule ``values``."""
+        plant = self.factory(self.ex.reference.q[0])
+        hw = plant.hardware if self.cal is None else CalibratedHardware(plant.hardware, self.cal)
+        ctl = _controller(self.cfg, self.model)
+        if values is not None:
+            ctl = Schedule(ctl, self.case.joints, self.starts, values)
+        return ClosedLoop(hw, ctl, self.ex.reference, self.cfg.rate_hz, plant.true_angles)
+
+    def run(self, values: FloatArray | None) -> Record:
+        loop = self.loop(values)
+        loop.advance(self.ex.reference.t.size)
+        return loop.record()
+
+    def tick(self, t: float) -> int:
+        """The first tick at or after t (s)."""
+        return int(np.searchsorted(self.ex.reference.t, t - 1e-9))
+
+    def segment_end(self, s: int) -> int:
+        """The tick after segment s (the reference's end for the last one)."""
+        if s >= self.nseg - 1:
+            return int(self.ex.reference.t.size)
+        return self.tick(float(self.starts[s + 1]))
+
+    def error(self, values: FloatArray | None) -> FloatArray:
+        return case_error(self.case, self.ex, self.run(values), self.model)
+
+    def averaged(self, rec: Record) -> FloatArray:
+        """The closed loop's commands of the case's couples averaged per segment."""
+        couples = [c for j in self.case.joints for c in (2 * j, 2 * j + 1)]
+        out = np.zeros((len(couples), self.nseg))
+        k = np.searchsorted(self.starts, rec.t + 1e-9, side="right") - 1
+        for s in range(self.nseg):
+            m = k == s
+            if m.any():
+                out[:, s] = rec.u[m][:, couples].mean(axis=0)
+        return out
+
+
+def _smooth_max(e: FloatArray) -> float:
+    return float(np.mean(e**P_NORM) ** (1.0 / P_NORM)) if e.size else 0.0
+
+
+def _holds(ex: Experiment, t: FloatArray) -> list[npt.NDArray[np.bool_]]:
+    """Per step window, its samples: [t0, t1), the last one to t1 inclusive (a window's end
+    is the next one's step)."""
+    ws = ex.reference.windows
+    return [
+        (t >= w.t0) & ((t <= w.t1) if i == len(ws) - 1 else (t < w.t1)) for i, w in enumerate(ws)
+    ]
+
+
+def _window(case: OptimumCase, ex: Experiment, t: FloatArray) -> npt.NDArray[np.bool_]:
+    """The samples of ``t`` that the case scores."""
+    if case.t_goal is not None:  # steps: from t_goal after each step to the end of its hold
+        m = np.zeros(t.size, dtype=bool)
+        for w, held in zip(ex.reference.windows, _holds(ex, t), strict=True):
+            m |= held & (t >= w.t0 + case.t_goal - 1e-9)
+        return m
+    w = ex.reference.windows[0]
+    return (t >= w.t0) & (t <= w.t1)
+
+
+def _horizon(prob: _Problem, snap: ClosedLoop, s: int, hi: int, k_end: int, y: FloatArray) -> float:
+    """The smooth maximum of the case's error over ticks snap.k .. k_end - 1 with segments
+    s .. hi - 1 of the schedule set to the variables ``y`` (:func:`to_couples`), run from the
+    snapshot ``snap``."""
+    prob.evals += 1
+    trial = copy.deepcopy(snap)
+    assert isinstance(trial.controller, Schedule)
+    trial.controller.values[:, s:hi] = to_couples(np.asarray(y).reshape(-1, hi - s))
+    trial.advance(k_end)
+    rec = trial.record()
+    e = case_error(prob.case, prob.ex, rec, prob.model)
+    idx = np.flatnonzero(_window(prob.case, prob.ex, rec.t))
+    return _smooth_max(e[idx >= snap.k])
+
+
+def receding(
+    prob: _Problem,
+    z: FloatArray,
+    horizon: int,
+    maxfev: int,
+    progress: Callable[[str], None] | None = None,
+) -> FloatArray:
+    """A receding-horizon pass over the schedule's variables ``z`` (:func:`to_couples`; rows
+    per joint d, c; one column per segment): for each segment s in turn, the run is
+    snapshotted at its start and segments s .. s + horizon - 1 are chosen by Powell's method
+    (at most ``maxfev`` runs of those segments from the snapshot, the later segments as they
+    are) to minimise the smooth maximum of the error over them (extended to the next scored
+    samples where they have none); segment s is then kept. Each run from a snapshot covers
+    only the horizon, so a pass costs about as much as a few hundred whole runs. Returns the
+    new variables."""
+    z = np.array(z, dtype=np.float64)
+    case = prob.case
+    loop = prob.loop(to_couples(z))
+    assert isinstance(loop.controller, Schedule)
+    loop.advance(prob.tick(case.t0))
+    ref_t = prob.ex.reference.t
+    scored = np.flatnonzero(_window(case, prob.ex, ref_t))
+    for s in range(prob.nseg):
+        hi = min(s + horizon, prob.nseg)
+        k_end = prob.segment_end(hi - 1)
+        ahead = scored[scored >= loop.k]
+        if ahead.size and ahead[0] >= k_end:  # nothing scored in the horizon: look further
+            k_end = min(int(ahead[0]) + (k_end - loop.k), ref_t.size)
+        f = partial(_horizon, prob, copy.deepcopy(loop), s, hi, k_end)
+        y0 = z[:, s:hi].ravel()
+        res = minimize(
+            f,
+            y0,
+            method="Powell",
+            bounds=Bounds(-1.0, 1.0),
+            options={"maxfev": maxfev, "xtol": 1e-3, "ftol": 1e-5},
+        )
+        yb = np.asarray(res.x) if float(res.fun) < f(y0) else y0  # ties keep the start
+        z[:, s:hi] = yb.reshape(-1, hi - s)
+        loop.controller.values[:, s] = to_couples(z[:, s : s + 1])[:, 0]
+        loop.advance(prob.segment_end(s))
+        if progress:
+            progress(f"{case.name}: receding segment {s + 1}/{prob.nseg}, {prob.evals} runs")
+    return z
+
+
+def optimise(
+    case: OptimumCase,
+    seed: int | None = 1,
+    maxfev: int = 2000,
+    quick: bool = False,
+    valve_identification: bool = False,
+    model: RobotModel | None = None,
+    progress: Callable[[str], None] | None = None,
+    horizon: int = HORIZON,
+    horizon_fev: int = HORIZON_FEV,
+) -> OptimumResult:
+    """The best open-loop schedule found for ``case`` on the twin of ``seed`` (module
+    docstring): a receding-horizon pass (``horizon`` segments, at most ``horizon_fev`` runs
+    each; 0: none), then Powell's method on the whole schedule (at most ``maxfev`` whole
+    runs). ``quick``: the validate's quick experiments and calibration (tests)."""
+    model = model or default_robot()
+    cfg = ValidationConfig(
+        seed=seed, patient=case.patient, quick=quick, valve_identification=valve_identification
+    )
+    cfg, _ = identify(cfg, model)
+    prob = _Problem(case, cfg, model, quick)
+    wall0 = time.perf_counter()
+    closed = prob.run(None)
+    closed_max = float(np.max(case_error(case, prob.ex, closed, model)))
+    x0 = prob.averaged(closed)
+    z0 = to_variables(x0)
+    shape = z0.shape
+    best: dict[str, Any] = {"f": math.inf, "z": z0.ravel().copy()}
+
+    def f(z: FloatArray) -> float:
+        prob.evals += 1
+        val = _smooth_max(prob.error(to_couples(z.reshape(shape))))
+        if val < best["f"]:
+            best.update(f=val, z=np.array(z, dtype=np.float64))
+            if progress:
+                progress(f"{case.name}: eval {prob.evals}, smooth max {val:.3f}")
+        return val
+
+    e0 = prob.error(x0)
+    start_max, start_obj = float(np.max(e0)), _smooth_max(e0)
+    z1 = z0
+    if horizon > 0:
+        z1 = receding(prob, z0, horizon, horizon_fev, progress)
+    whole = prob.evals
+    f(z1.ravel())
+    minimize(
+        f,
+        z1.ravel(),
+        method="Powell",
+        bounds=Bounds(-1.0, 1.0),
+        options={"maxfev": maxfev, "xtol": 1e-3, "ftol": 1e-5},
+    )
+    xb = to_couples(np.asarray(best["z"]).reshape(shape))
+    best_max = float(np.max(prob.error(xb)))
+    return OptimumResult(
+        case=case.name,
+        unit="mm" if prob.ex.kind == "cartesian" else "deg",
+        goal=case.goal,
+        closed_loop=closed_max,
+        start=start_max,
+        best=best_max,
+        start_objective=start_obj,
+        best_objective=float(best["f"]),
+        evaluations=prob.evals - whole,
+        horizon_runs=whole,
+        parameters=int(xb.size),
+        wall_s=time.perf_counter() - wall0,
+        schedule=np.round(xb, 4).tolist(),
+        detail=case.detail,
+    )
+
+
+def optimum_report(
+    names: Sequence[str],
+    seed: int | None = 1,
+    maxfev: int = 2000,
+    quick: bool = False,
+    valve_identification: bool = False,
+    progress: Callable[[str], None] | None = None,
+    horizon: int = HORIZON,
+    horizon_fev: int = HORIZON_FEV,
+) -> dict[str, Any]:
+    """:func:`optimise` for each named case (``quick``: the test's case only)."""
+    cases = [QUICK_CASE] if quick else [CASES[n] for n in names]
+    out = []
+    for c in cases:
+        r = optimise(
+            c,
+            seed=seed,
+            maxfev=maxfev,
+            quick=quick,
+            valve_identification=valve_identification,
+            progress=progress,
+            horizon=horizon,
+            horizon_fev=horizon_fev,
+        )
+        out.append(asdict(r))
+    return {
+        "seed": seed,
+        "maxfev": maxfev,
+        "horizon": horizon,
+        "horizon_fev": horizon_fev,
+        "valve_identification": valve_identification,
+        "results": out,
+    }
+
+
+def _render(rep: dict[str, Any]) -> str:
+    lines = [
+        f"open-loop optimum on the exact twin (seed {rep['seed']}; receding horizon "
+        f"{rep['horizon']} segments x {rep['horizon_fev']} runs, then at most {rep['maxfev']} "
+        "whole runs per case; not a bound)",
+    ]
+    for r in rep["results"]:
+        u = r["unit"]
+        lines.append(
+            f"  {r['case']}: closed loop {r['closed_loop']:.2f} {u}, start schedule "
+            f"{r['start']:.2f}, best found {r['best']:.2f} (goal {r['goal']:g}; "
+            f"{r['parameters']} commands, {r['horizon_runs']} horizon + {r['evaluations']} whole "
+            f"runs, {r['wall_s']:.0f} s)"
+        )
+        lines.append(f"    {r['detail']}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m controller.validation.optimum")
+    ap.add_argument("cases", nargs="*", help=f"cases (default all): {', '.join(CASES)}")
+    ap.add_argument("--seed", type=int, default=1, help="twin draw; 0 = nominal")
+    ap.add_argument("--maxfev", type=int, default=2000, help="optimiser evaluations per case")
+    ap.add_argument("--horizon", type=int, default=HORIZON, help="segments per receding step")
+    ap.add_argument("--horizon-fev", type=int, default=HORIZON_FEV, help="runs per segment")
+    ap.add_argument("--valve-id", action="store_true", help="the controller gets measured valves")
+    ap.add_argument("--quick", action="store_true", help="the test's short case")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    names = a.cases or list(CASES)
+    bad = [n for n in names if n not in CASES]
+    if bad:
+        ap.error(f"unknown case(s) {', '.join(bad)}: choose from {', '.join(CASES)}")
+    rep = optimum_report(
+        names,
+        seed=a.seed or None,
+        maxfev=a.maxfev,
+        quick=a.quick,
+        valve_identification=a.valve_id,
+        progress=lambda s: print(s, file=sys.stderr, flush=True),
+        horizon=a.horizon,
+        horizon_fev=a.horizon_fev,
+    )
+    print(json.dumps(rep) if a.json else _render(rep))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,180 @@
+"""The open-loop optimum (``python -m controller.validation.optimum``): the schedule replaces
+exactly the named couples from t0 on, the errors are the validate's, the optimiser never
+returns something worse than where it started, and its figure is reproducible."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from controller.control.base import ControlInput, Controller
+from controller.model import default_robot, units
+from controller.validation.optimum import (
+    CASES,
+    QUICK_CASE,
+    OptimumCase,
+    Schedule,
+    _find,
+    _horizon,
+    _Problem,
+    _smooth_max,
+    _window,
+    case_error,
+    main,
+    optimise,
+    receding,
+    segment_starts,
+    to_couples,
+    to_variables,
+)
+from controller.validation.run import ValidationConfig
+
+MODEL = default_robot()
+
+
+class _Const(Controller):
+    name = "const"
+
+    def __init__(self) -> None:
+        self.resets = 0
+
+    def reset(self, q: np.ndarray) -> None:
+        self.resets += 1
+
+    def update(self, inp: ControlInput) -> np.ndarray:
+        return np.array([0.1, 0.2, 0.3, 0.4])
+
+
+def _inp(t: float) -> ControlInput:
+    z = np.zeros(2)
+    return ControlInput(t=t, dt=0.005, q_ref=z, qd_ref=z, qdd_ref=z, q=z, qd=z)
+
+
+def test_schedule_replaces_only_its_couples_from_t0() -> None:
+    inner = _Const()
+    vals = np.array([[0.5, -0.5, 2.0], [-1.0, 0.0, 1.0]])  # the elbow's two couples
+    s = Schedule(inner, (1,), np.array([1.0, 1.5, 2.0]), vals)
+    s.reset(np.zeros(2))
+    assert inner.resets == 1
+    assert s.update(_inp(0.99)).tolist() == [0.1, 0.2, 0.3, 0.4]
+    assert s.update(_inp(1.0)).tolist() == [0.1, 0.2, 0.5, -1.0]
+    assert s.update(_inp(1.6)).tolist() == [0.1, 0.2, -0.5, 0.0]
+    # the last segment holds to the end, clipped to [-1, 1]
+    assert s.update(_inp(9.0)).tolist() == [0.1, 0.2, 1.0, 1.0]
+    with pytest.raises(ValueError, match="shape"):
+        Schedule(inner, (0, 1), np.array([1.0, 1.5, 2.0]), vals)
+
+
+def test_segments_and_variables() -> None:
+    case = CASES["step_shoulder"]
+    st = segment_starts(case, 20.0)
+    # 0.5 s in the hold from 6 s, 0.1 s from the step down at 12 s to 15 s, then one to the end
+    assert st[0] == 6.0 and st[11] == pytest.approx(11.5) and st[12] == pytest.approx(12.0)
+    assert np.allclose(np.diff(st[12:]), 0.1) and st[-2:].tolist() == pytest.approx([14.9, 15.0])
+    assert segment_starts(QUICK_CASE, 9.0).tolist() == [2.0, 4.0, 6.0, 8.0]
+    u = np.array([[0.5, -1.0, 0.2], [-0.5, 1.0, 0.6]])
+    z = to_variables(u)
+    assert z[:, 0].tolist() == [0.5, 0.0]  # pure differential (the mirror)
+    assert z[:, 2].tolist() == pytest.approx([-0.2, 0.4])
+    assert np.allclose(to_couples(z), u)
+    assert to_couples(np.array([[1.0], [1.0]])).tolist() == [[1.0], [0.0]]  # clipped
+
+
+def test_case_error_is_the_validate_figure_and_the_step_windows() -> None:
+    ex = _find(MODEL, 200.0, "step_sh_30", quick=False)
+    up, down = ex.reference.windows
+    assert up.label.endswith("up") and down.label.endswith("down")
+    case = CASES["step_shoulder"]
+    # a synthetic record: 2 deg off each target until 2.5 s after its step, then 0.5 / 0.7 deg
+    t = ex.reference.t
+    q = ex.reference.q.copy()
+    for w, late in ((up, 0.5), (down, 0.7)):
+        m = (t >= w.t0) & (t <= w.t1)
+        q[m, 0] = w.target + np.where(t[m] < w.t0 + 2.5, units.deg(2.0), units.deg(late))
+
+    class _Rec:
+        pass
+
+    rec = _Rec()
+    rec.t, rec.q_true, rec.q_ref = t, q, ex.reference.q  # type: ignore[attr-defined]
+    e = case_error(case, ex, rec, MODEL)  # type: ignore[arg-type]
+    assert float(np.max(e)) == pytest.approx(0.7)
+    assert e.size == int(np.count_nonzero(_window(case, ex, t)))
+    assert float(np.min(e)) == pytest.approx(0.5)
+    # the circle is scored in mm against the path
+    exc = _find(MODEL, 200.0, "sweep_circle_100", quick=False)
+    assert exc.kind == "cartesian" and exc.reference.p is not None
+    with pytest.raises(ValueError, match="no experiment"):
+        _find(MODEL, 200.0, "nothing", quick=False)
+
+
+def test_the_schedule_drives_the_twin() -> None:
+    """A different schedule changes the run; the same one gives the same figure."""
+    cfg = ValidationConfig(quick=True)
+    prob = _Problem(QUICK_CASE, cfg, MODEL, quick=True)
+    closed = prob.run(None)
+    avg = prob.averaged(closed)
+    assert avg.shape == (2, prob.nseg) and np.all(np.abs(avg) <= 1.0)
+    e_closed = case_error(QUICK_CASE, prob.ex, closed, MODEL)
+    vented = -np.ones_like(avg)  # both shoulder couples vented: the arm drops, not tracks
+    e_vent = prob.error(vented)
+    assert float(np.max(e_vent)) > float(np.max(e_closed)) + 5.0
+    assert np.array_equal(prob.error(avg), prob.error(avg))
+
+
+def test_a_snapshot_branch_is_the_whole_run() -> None:
+    """The receding search's runs from a deep-copied loop give what the whole run gives."""
+    prob = _Problem(QUICK_CASE, ValidationConfig(quick=True), MODEL, quick=True)
+    x = prob.averaged(prob.run(None)) * 0.5
+    whole = prob.run(x)
+    e = case_error(QUICK_CASE, prob.ex, whole, MODEL)
+    idx = np.flatnonzero(_window(QUICK_CASE, prob.ex, whole.t))
+    loop = prob.loop(x)
+    loop.advance(prob.segment_end(0))
+    k_end = prob.segment_end(2)
+    got = _horizon(prob, loop, 1, 3, k_end, to_variables(x[:, 1:3]).ravel())
+    assert got == pytest.approx(_smooth_max(e[(idx >= loop.k) & (idx < k_end)]), rel=1e-12)
+    # and the loop advanced in pieces is the whole run, bit for bit
+    loop.advance(whole.t.size)
+    rec = loop.record()
+    assert np.array_equal(rec.q_true, whole.q_true) and np.array_equal(rec.u, whole.u)
+
+
+def test_receding_keeps_each_segment_no_worse_on_its_horizon() -> None:
+    prob = _Problem(QUICK_CASE, ValidationConfig(quick=True), MODEL, quick=True)
+    x0 = to_variables(prob.averaged(prob.run(None)))
+    x1 = receding(prob, x0, horizon=1, maxfev=6)
+    assert x1.shape == x0.shape and np.all(np.abs(x1) <= 1.0)
+    # segment 0 was chosen on its horizon from the same snapshot: no worse than the start
+    loop = prob.loop(x0)
+    loop.advance(prob.tick(QUICK_CASE.t0))
+    k1 = prob.segment_end(0)
+    f0 = _horizon(prob, loop, 0, 1, k1, x0[:, :1].ravel())
+    f1 = _horizon(prob, loop, 0, 1, k1, x1[:, :1].ravel())
+    assert f1 <= f0
+
+
+def test_optimise_never_returns_worse_than_its_start() -> None:
+    r = optimise(QUICK_CASE, seed=1, maxfev=12, quick=True, horizon=0)
+    assert r.evaluations >= 12 and r.horizon_runs == 0
+    assert r.parameters == 2 * len(r.schedule[0]) == 8
+    assert r.best_objective <= r.start_objective
+    assert r.unit == "deg" and r.goal == 1.5
+    assert np.all(np.abs(np.asarray(r.schedule)) <= 1.0)
+
+
+def test_cli(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["no_such_case"])
+    assert "unknown case" in capsys.readouterr().err
+    assert main(["--quick", "--maxfev", "3", "--horizon", "0", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["results"][0]["case"] == QUICK_CASE.name
+    assert isinstance(OptimumCase, type) and set(CASES) == {
+        "track_shoulder_rest",
+        "track_elbow_rest_moderate",
+        "circle_100",
+        "step_shoulder",
+    }
