@@ -61,8 +61,8 @@ from controller.validation.experiments import Experiment, experiments, sweep_exp
 from controller.validation.loop import ClosedLoop, Record
 from controller.validation.run import (
     ValidationConfig,
-    _controller,
     calibrate,
+    controller_for,
     identify,
     plant_factory,
 )
@@ -140,17 +140,24 @@ CASES: dict[str, OptimumCase] = {
             12.0,
             detail="300 mm circle at a peak 100 mm/s (mm)",
         ),
-        OptimumCase(
-            "step_shoulder",
-            "step_sh_30",
-            (0,),
-            6.0,
-            ((12.0, 0.5), (15.0, 0.1)),
-            1.0,
-            t_goal=2.5,
-            detail="shoulder 30 deg step, up and back down: max |e| from 2.5 s after each "
-            "step to the end of its hold (deg; within 1 deg meets the 2.5 s goal); the "
-            "schedule from 2 s into the first hold",
+        *(
+            OptimumCase(
+                name,
+                "step_sh_30",
+                (0,),
+                6.0,
+                ((12.0, 0.5), (15.0, 0.1)),
+                1.0,
+                patient=patient,
+                t_goal=2.5,
+                detail="shoulder 30 deg step, up and back down: max |e| from 2.5 s after each "
+                "step to the end of its hold (deg; within 1 deg meets the 2.5 s goal); the "
+                f"schedule from 2 s into the first hold; {patient} patient",
+            )
+            for name, patient in (
+                ("step_shoulder", "passive"),
+                ("step_shoulder_moderate", "spastic-moderate"),
+            )
         ),
     )
 }
@@ -306,7 +313,7 @@ class _Problem:
         """A fresh run of the experiment (not started), the couple schedule ``values``."""
         plant = self.factory(self.ex.reference.q[0])
         hw = plant.hardware if self.cal is None else CalibratedHardware(plant.hardware, self.cal)
-        ctl = _controller(self.cfg, self.model)
+        ctl = controller_for(self.cfg, self.model)
         if values is not None:
             ctl = Schedule(ctl, self.case.joints, self.starts, values)
         return ClosedLoop(hw, ctl, self.ex.reference, self.cfg.rate_hz, plant.true_angles)

@@ -91,7 +91,8 @@ def profile_for(model: RobotModel, body_mass: float) -> PatientProfile:
     return PatientProfile(body_mass, model.l1, model.l2, PatientEnvelope.machine(model))
 
 
-def _controller(cfg: ValidationConfig, model: RobotModel) -> Controller:
+def controller_for(cfg: ValidationConfig, model: RobotModel) -> Controller:
+    """A fresh controller of ``cfg`` (name, options) for the clinic's profile of ``cfg``."""
     return make_controller(cfg.controller, model, profile_for(model, cfg.body_mass), **cfg.options)
 
 
@@ -155,7 +156,7 @@ def run_experiments(
     """Each experiment on a fresh plant and a fresh controller, through ``cal`` when given;
     returns the records and the simulated time, s."""
     # make sure the controller can be built before running anything (bad options fail fast)
-    _controller(cfg, model)
+    controller_for(cfg, model)
     records: list[Record] = []
     simulated = 0.0
     for ex in exps:
@@ -167,7 +168,7 @@ def run_experiments(
             hw = CalibratedHardware(hw, cal)
         try:
             rec = run_reference(
-                hw, _controller(cfg, model), ex.reference, cfg.rate_hz, plant.true_angles
+                hw, controller_for(cfg, model), ex.reference, cfg.rate_hz, plant.true_angles
             )
         finally:
             plant.close()

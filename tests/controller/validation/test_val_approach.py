@@ -9,7 +9,7 @@ from controller.model import default_robot, units
 from controller.validation.loop import run_reference
 from controller.validation.metrics import step_metrics
 from controller.validation.references import step_reference
-from controller.validation.run import ValidationConfig, _controller, plant_factory
+from controller.validation.run import ValidationConfig, controller_for, plant_factory
 
 ROBOT = default_robot()
 D = units.deg
@@ -20,7 +20,7 @@ def _down_step(**options: object) -> dict[str, float | None]:
     ref = step_reference(np.array([D(-60.0), D(30.0)]), 0, D(30.0), 200.0, 2.0, 6.0)
     plant = plant_factory(cfg, ROBOT)(ref.q[0])
     try:
-        rec = run_reference(plant.hardware, _controller(cfg, ROBOT), ref, 200.0, plant.true_angles)
+        rec = run_reference(plant.hardware, controller_for(cfg, ROBOT), ref, 200.0, plant.true_angles)
     finally:
         plant.close()
     w = ref.windows[1]

@@ -177,4 +177,5 @@ def test_cli(capsys: pytest.CaptureFixture[str]) -> None:
         "track_elbow_rest_moderate",
         "circle_100",
         "step_shoulder",
+        "step_shoulder_moderate",
     }
