@@ -13,21 +13,26 @@ The method (:func:`optimise`):
 
 1. The experiment runs in closed loop with the default controller (measured pot calibration,
    as ``pneumarm validate``) up to ``t0``; from there, the couples of the case's joints get a
-   schedule instead of the controller's commands: one command in [-1, 1] per couple and
+   schedule instead of the controller's commands (or, for an ``additive`` case, added to
+   them, the sum clipped): one command in [-1, 1] per couple and
    segment (the case's ``blocks``), searched as a differential and a common-mode part per
    joint (:func:`to_couples`). The other joint stays under the controller. The run is the
    validate's loop (:class:`~controller.validation.loop.ClosedLoop`) on a fresh twin of the
    same seed, so the part before ``t0`` is the same every time.
 2. The objective is a smooth maximum (the ``P_NORM``-norm) of the case's error over its
-   scored window: the joint's |q_ref - q| (deg), the hand's distance to its path (mm), or for
+   scored window: the joint's |q_ref - q| (deg), the hand's distance to its reference point at
+   that instant (mm, as validate), or for
    a step the distance to the target from ``t_goal`` s after each step (deg): the arm within
    1 deg from then on means the step meets the 2.5 s goal.
-3. The search starts from the controller's own commands averaged per segment. A
+3. The search starts from the controller's own commands averaged per segment (an additive
+   case: from no correction, i.e. the closed loop). A
    receding-horizon pass (:func:`receding`) chooses the segments in turn, each from a deep
    copy of the run at its start over the next ``horizon`` segments; then Powell's method
-   (scipy, bounded) refines the whole schedule for at most ``maxfev`` whole runs. The best
-   schedule seen is reported with its TRUE max error (the hidden angle, as validate scores
-   it), beside the closed loop's and the start schedule's.
+   (scipy, bounded) refines the whole schedule for at most ``maxfev`` whole runs. Of all the
+   whole runs (the start's included), the one with the lowest TRUE max error (the hidden
+   angle, as validate scores it) is reported, beside the closed loop's and the start's. The
+   receding pass is myopic: a segment is chosen for the error of its own horizon, so what a
+   hold does for a step several seconds later is left to the final search.
 
 Everything is the twin's truth: this is the most a controller with a perfect model and
 perfect preview could get from these valves by a schedule of this resolution, as far as a
@@ -59,6 +64,7 @@ from controller.model.params import RobotModel, default_robot
 from controller.validation.calibration import CalibratedHardware, SensorCalibration
 from controller.validation.experiments import Experiment, experiments, sweep_experiments
 from controller.validation.loop import ClosedLoop, Record
+from controller.validation.references import Window
 from controller.validation.run import (
     ValidationConfig,
     calibrate,
@@ -69,19 +75,27 @@ from controller.validation.run import (
 
 __all__ = [
     "CASES",
+    "QUICK_CASE",
     "OptimumCase",
     "OptimumResult",
     "Schedule",
     "case_error",
+    "couples_of",
     "optimise",
     "optimum_report",
+    "receding",
+    "segment_starts",
+    "to_couples",
+    "to_variables",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 
-#: The receding-horizon pass: segments chosen together, runs per segment.
+#: The receding-horizon pass: segments chosen together, runs per segment (plus one of the
+#: start); the final search's whole runs.
 HORIZON = 4
 HORIZON_FEV = 60
+MAXFEV = 1500
 
 #: The smooth maximum's exponent (the objective is (mean |e|^P)^(1/P) over the window).
 P_NORM = 16.0
@@ -94,7 +108,9 @@ class OptimumCase:
     ``joints``: whose couples get the schedule; ``t0``: when the schedule starts (s);
     ``blocks``: its segments, (until s, segment length s) in order (until None: the end),
     then one last segment to the end; ``t_goal``: for a step, the time after each step from
-    which the arm must stay within 1 deg (s); ``goal``: the figure's goal (deg or mm)."""
+    which the arm must stay within 1 deg (s); ``goal``: the figure's goal (deg or mm);
+    ``additive``: the schedule is added to the controller's commands (a correction on top of
+    the closed loop, which is then the search's start) instead of replacing them."""
 
     name: str
     experiment: str
@@ -104,6 +120,7 @@ class OptimumCase:
     goal: float
     patient: str = "passive"
     t_goal: float | None = None
+    additive: bool = False
     detail: str = ""
 
 
@@ -138,7 +155,9 @@ CASES: dict[str, OptimumCase] = {
             4.0,
             ((None, 0.5),),
             12.0,
-            detail="300 mm circle at a peak 100 mm/s (mm)",
+            additive=True,
+            detail="300 mm circle at a peak 100 mm/s (mm); the schedule corrects the closed "
+            "loop's commands (replacing them, the search did not get below the closed loop)",
         ),
         *(
             OptimumCase(
@@ -179,6 +198,8 @@ def segment_starts(case: OptimumCase, t_end: float) -> FloatArray:
     out: list[float] = []
     t = case.t0
     for until, seg in case.blocks:
+        if seg <= 0.0 or (until is not None and until < t):
+            raise ValueError(f"{case.name}: blocks must run forward from t0 with segments > 0")
         stop = t_end if until is None else min(until, t_end)
         n = max(0, math.ceil((stop - t) / seg - 1e-9))
         out.extend(t + i * seg for i in range(n))
@@ -188,18 +209,29 @@ def segment_starts(case: OptimumCase, t_end: float) -> FloatArray:
     return np.asarray(out)
 
 
+def couples_of(joints: Sequence[int]) -> list[int]:
+    """The couples (flexion, extension) of ``joints``, in order."""
+    return [c for j in joints for c in (2 * j, 2 * j + 1)]
+
+
 class Schedule(Controller):
     """``inner``'s commands, with the couples of ``joints`` replaced from ``starts[0]`` on by
     ``values`` (couples x segments; segment k covers [starts[k], starts[k + 1]), the last one
-    to the end)."""
+    to the end), or with ``additive`` corrected by them (the sum clipped to [-1, 1])."""
 
     name = "schedule"
 
     def __init__(
-        self, inner: Controller, joints: Sequence[int], starts: FloatArray, values: FloatArray
+        self,
+        inner: Controller,
+        joints: Sequence[int],
+        starts: FloatArray,
+        values: FloatArray,
+        additive: bool = False,
     ) -> None:
         self.inner = inner
-        self.couples = [c for j in joints for c in (2 * j, 2 * j + 1)]
+        self.additive = additive
+        self.couples = couples_of(joints)
         self.starts = np.asarray(starts, dtype=np.float64)
         self.values = np.clip(np.asarray(values, dtype=np.float64), -1.0, 1.0)
         if self.values.shape != (len(self.couples), self.starts.size):
@@ -217,7 +249,10 @@ class Schedule(Controller):
         if k < 0:
             return u
         out = np.array(u, dtype=np.float64)
-        out[self.couples] = self.values[:, k]
+        if self.additive:
+            out[self.couples] = np.clip(out[self.couples] + self.values[:, k], -1.0, 1.0)
+        else:
+            out[self.couples] = self.values[:, k]
         return out
 
 
@@ -245,10 +280,10 @@ def to_variables(u: FloatArray) -> FloatArray:
 @dataclass(frozen=True, slots=True)
 class OptimumResult:
     """One case: the TRUE max error (deg or mm) of the closed loop, of the start schedule (the
-    closed loop's commands averaged per segment, run open-loop), and of the best schedule
-    found; the objective (smooth maximum) of the start and of the best schedule; the whole
-    runs of the final search and the horizon runs of the receding pass before it; the wall
-    time; the best schedule (couples x segments)."""
+    closed loop's commands averaged per segment, run open-loop), and the lowest of any whole
+    run (``best``: never above ``start``); the objective (smooth maximum) of the start and of
+    that run; the whole runs (``evaluations``, the start's included) and the horizon runs of
+    the receding pass; the wall time; the best schedule (couples x segments)."""
 
     case: str
     unit: str
@@ -268,9 +303,10 @@ class OptimumResult:
 
 def _find(model: RobotModel, rate_hz: float, name: str, quick: bool) -> Experiment:
     speed = name.removeprefix("sweep_circle_")
-    pool = experiments(model, rate_hz, quick=quick)
-    if speed != name:
+    if speed != name:  # a full circle of the sweep at that peak speed (mm/s)
         pool = sweep_experiments(model, rate_hz, speeds=(units.mm(float(speed)),), periods=())
+    else:
+        pool = experiments(model, rate_hz, quick=quick)
     for ex in pool:
         if ex.reference.name == name:
             return ex
@@ -281,11 +317,11 @@ def case_error(case: OptimumCase, ex: Experiment, rec: Record, model: RobotModel
     """The case's error per sample of its scored window (deg or mm), on the TRUE angle."""
     t = rec.t
     m = _window(case, ex, t)
-    if case.t_goal is not None:  # steps: the distance to each step's target
+    if case.t_goal is not None:  # steps: the distance to each step's own target
         target = np.full(t.size, np.nan)
         j = ex.reference.windows[0].joint
-        for w, held in zip(ex.reference.windows, _holds(ex, t), strict=True):
-            target[held] = w.target
+        for w in ex.reference.windows:
+            target[_scored_step(case, w, t)] = w.target
         return np.asarray(units.to_deg(np.abs(rec.q_true[m, j] - target[m])))
     if ex.kind == "cartesian":
         assert ex.reference.p is not None
@@ -315,7 +351,7 @@ class _Problem:
         hw = plant.hardware if self.cal is None else CalibratedHardware(plant.hardware, self.cal)
         ctl = controller_for(self.cfg, self.model)
         if values is not None:
-            ctl = Schedule(ctl, self.case.joints, self.starts, values)
+            ctl = Schedule(ctl, self.case.joints, self.starts, values, self.case.additive)
         return ClosedLoop(hw, ctl, self.ex.reference, self.cfg.rate_hz, plant.true_angles)
 
     def run(self, values: FloatArray | None) -> Record:
@@ -338,7 +374,7 @@ class _Problem:
 
     def averaged(self, rec: Record) -> FloatArray:
         """The closed loop's commands of the case's couples averaged per segment."""
-        couples = [c for j in self.case.joints for c in (2 * j, 2 * j + 1)]
+        couples = couples_of(self.case.joints)
         out = np.zeros((len(couples), self.nseg))
         k = np.searchsorted(self.starts, rec.t + 1e-9, side="right") - 1
         for s in range(self.nseg):
@@ -352,24 +388,22 @@ def _smooth_max(e: FloatArray) -> float:
     return float(np.mean(e**P_NORM) ** (1.0 / P_NORM)) if e.size else 0.0
 
 
-def _holds(ex: Experiment, t: FloatArray) -> list[npt.NDArray[np.bool_]]:
-    """Per step window, its samples: [t0, t1), the last one to t1 inclusive (a window's end
-    is the next one's step)."""
-    ws = ex.reference.windows
-    return [
-        (t >= w.t0) & ((t <= w.t1) if i == len(ws) - 1 else (t < w.t1)) for i, w in enumerate(ws)
-    ]
-
-
 def _window(case: OptimumCase, ex: Experiment, t: FloatArray) -> npt.NDArray[np.bool_]:
     """The samples of ``t`` that the case scores."""
     if case.t_goal is not None:  # steps: from t_goal after each step to the end of its hold
         m = np.zeros(t.size, dtype=bool)
-        for w, held in zip(ex.reference.windows, _holds(ex, t), strict=True):
-            m |= held & (t >= w.t0 + case.t_goal - 1e-9)
+        for w in ex.reference.windows:
+            m |= _scored_step(case, w, t)
         return m
     w = ex.reference.windows[0]
     return (t >= w.t0) & (t <= w.t1)
+
+
+def _scored_step(case: OptimumCase, w: Window, t: FloatArray) -> npt.NDArray[np.bool_]:
+    """A step window's scored samples: from t_goal after the step to its end, inclusive as
+    validate's time_to_target (with t_goal > 0 the windows' scored parts do not overlap)."""
+    assert case.t_goal is not None and case.t_goal > 0.0
+    return (t >= w.t0 + case.t_goal - 1e-9) & (t <= w.t1)
 
 
 def _horizon(prob: _Problem, snap: ClosedLoop, s: int, hi: int, k_end: int, y: FloatArray) -> float:
@@ -377,7 +411,7 @@ def _horizon(prob: _Problem, snap: ClosedLoop, s: int, hi: int, k_end: int, y: F
     s .. hi - 1 of the schedule set to the variables ``y`` (:func:`to_couples`), run from the
     snapshot ``snap``."""
     prob.evals += 1
-    trial = copy.deepcopy(snap)
+    trial = copy.deepcopy(snap, {id(snap.ref): snap.ref})  # the reference is never written
     assert isinstance(trial.controller, Schedule)
     trial.controller.values[:, s:hi] = to_couples(np.asarray(y).reshape(-1, hi - s))
     trial.advance(k_end)
@@ -385,6 +419,17 @@ def _horizon(prob: _Problem, snap: ClosedLoop, s: int, hi: int, k_end: int, y: F
     e = case_error(prob.case, prob.ex, rec, prob.model)
     idx = np.flatnonzero(_window(prob.case, prob.ex, rec.t))
     return _smooth_max(e[idx >= snap.k])
+
+
+def _horizon_end(prob: _Problem, scored: npt.NDArray[np.intp], k: int, hi: int) -> int:
+    """The tick (exclusive) where a horizon from tick k ends: after segment hi - 1, or, when
+    no scored sample (``scored``: their ticks) falls before that, as far past the next scored
+    one as the horizon is long (a step's window opens t_goal after the step)."""
+    k_end = prob.segment_end(hi - 1)
+    ahead = scored[scored >= k]
+    if ahead.size and ahead[0] >= k_end:
+        k_end = min(int(ahead[0]) + (k_end - k), int(prob.ex.reference.t.size))
+    return k_end
 
 
 def receding(
@@ -407,24 +452,15 @@ def receding(
     loop = prob.loop(to_couples(z))
     assert isinstance(loop.controller, Schedule)
     loop.advance(prob.tick(case.t0))
-    ref_t = prob.ex.reference.t
-    scored = np.flatnonzero(_window(case, prob.ex, ref_t))
+    scored = np.flatnonzero(_window(case, prob.ex, prob.ex.reference.t))
     for s in range(prob.nseg):
         hi = min(s + horizon, prob.nseg)
-        k_end = prob.segment_end(hi - 1)
-        ahead = scored[scored >= loop.k]
-        if ahead.size and ahead[0] >= k_end:  # nothing scored in the horizon: look further
-            k_end = min(int(ahead[0]) + (k_end - loop.k), ref_t.size)
-        f = partial(_horizon, prob, copy.deepcopy(loop), s, hi, k_end)
+        k_end = _horizon_end(prob, scored, loop.k, hi)
+        f = partial(_horizon, prob, loop, s, hi, k_end)  # loop is not advanced meanwhile
         y0 = z[:, s:hi].ravel()
-        res = minimize(
-            f,
-            y0,
-            method="Powell",
-            bounds=Bounds(-1.0, 1.0),
-            options={"maxfev": maxfev, "xtol": 1e-3, "ftol": 1e-5},
-        )
-        yb = np.asarray(res.x) if float(res.fun) < f(y0) else y0  # ties keep the start
+        f0 = f(y0)
+        res = minimize(f, y0, method="Powell", bounds=Bounds(-1.0, 1.0), options=_powell(maxfev))
+        yb = np.asarray(res.x) if float(res.fun) < f0 else y0  # ties keep the start
         z[:, s:hi] = yb.reshape(-1, hi - s)
         loop.controller.values[:, s] = to_couples(z[:, s : s + 1])[:, 0]
         loop.advance(prob.segment_end(s))
@@ -433,10 +469,29 @@ def receding(
     return z
 
 
+def _powell(maxfev: int) -> dict[str, float]:
+    return {"maxfev": maxfev, "xtol": 1e-3, "ftol": 1e-5}
+
+
+class _Best:
+    """The whole run with the lowest TRUE max error seen (its variables and objective)."""
+
+    def __init__(self) -> None:
+        self.max = math.inf
+        self.objective = math.inf
+        self.z: FloatArray = np.zeros(0)
+
+    def offer(self, z: FloatArray, objective: float, max_error: float) -> bool:
+        if max_error >= self.max:
+            return False
+        self.max, self.objective, self.z = max_error, objective, np.array(z, dtype=np.float64)
+        return True
+
+
 def optimise(
     case: OptimumCase,
     seed: int | None = 1,
-    maxfev: int = 2000,
+    maxfev: int = MAXFEV,
     quick: bool = False,
     valve_identification: bool = False,
     model: RobotModel | None = None,
@@ -457,50 +512,43 @@ def optimise(
     wall0 = time.perf_counter()
     closed = prob.run(None)
     closed_max = float(np.max(case_error(case, prob.ex, closed, model)))
-    x0 = prob.averaged(closed)
-    z0 = to_variables(x0)
+    z0 = to_variables(prob.averaged(closed))
+    if case.additive:  # no correction: the start is the closed loop itself
+        z0 = np.zeros_like(z0)
     shape = z0.shape
-    best: dict[str, Any] = {"f": math.inf, "z": z0.ravel().copy()}
+    seen = _Best()
 
     def f(z: FloatArray) -> float:
         prob.evals += 1
-        val = _smooth_max(prob.error(to_couples(z.reshape(shape))))
-        if val < best["f"]:
-            best.update(f=val, z=np.array(z, dtype=np.float64))
-            if progress:
-                progress(f"{case.name}: eval {prob.evals}, smooth max {val:.3f}")
+        e = prob.error(to_couples(z.reshape(shape)))
+        val = _smooth_max(e)
+        if seen.offer(z, val, float(np.max(e))) and progress:
+            progress(f"{case.name}: run {prob.evals}, max {seen.max:.3f} (smooth {val:.3f})")
         return val
 
-    e0 = prob.error(x0)
-    start_max, start_obj = float(np.max(e0)), _smooth_max(e0)
+    start_obj = f(z0.ravel())
+    start_max = seen.max
     z1 = z0
     if horizon > 0:
         z1 = receding(prob, z0, horizon, horizon_fev, progress)
-    whole = prob.evals
+    horizon_runs = prob.evals - 1
     f(z1.ravel())
-    minimize(
-        f,
-        z1.ravel(),
-        method="Powell",
-        bounds=Bounds(-1.0, 1.0),
-        options={"maxfev": maxfev, "xtol": 1e-3, "ftol": 1e-5},
-    )
-    xb = to_couples(np.asarray(best["z"]).reshape(shape))
-    best_max = float(np.max(prob.error(xb)))
+    minimize(f, z1.ravel(), method="Powell", bounds=Bounds(-1.0, 1.0), options=_powell(maxfev))
+    xb = to_couples(seen.z.reshape(shape))
     return OptimumResult(
         case=case.name,
         unit="mm" if prob.ex.kind == "cartesian" else "deg",
         goal=case.goal,
         closed_loop=closed_max,
         start=start_max,
-        best=best_max,
+        best=seen.max,
         start_objective=start_obj,
-        best_objective=float(best["f"]),
-        evaluations=prob.evals - whole,
-        horizon_runs=whole,
+        best_objective=seen.objective,
+        evaluations=prob.evals - horizon_runs,
+        horizon_runs=horizon_runs,
         parameters=int(xb.size),
         wall_s=time.perf_counter() - wall0,
-        schedule=np.round(xb, 4).tolist(),
+        schedule=xb.tolist(),
         detail=case.detail,
     )
 
@@ -508,7 +556,7 @@ def optimise(
 def optimum_report(
     names: Sequence[str],
     seed: int | None = 1,
-    maxfev: int = 2000,
+    maxfev: int = MAXFEV,
     quick: bool = False,
     valve_identification: bool = False,
     progress: Callable[[str], None] | None = None,
@@ -562,7 +610,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m controller.validation.optimum")
     ap.add_argument("cases", nargs="*", help=f"cases (default all): {', '.join(CASES)}")
     ap.add_argument("--seed", type=int, default=1, help="twin draw; 0 = nominal")
-    ap.add_argument("--maxfev", type=int, default=2000, help="optimiser evaluations per case")
+    ap.add_argument(
+        "--maxfev", type=int, default=MAXFEV, help="whole runs of the final search per case"
+    )
     ap.add_argument("--horizon", type=int, default=HORIZON, help="segments per receding step")
     ap.add_argument("--horizon-fev", type=int, default=HORIZON_FEV, help="runs per segment")
     ap.add_argument("--valve-id", action="store_true", help="the controller gets measured valves")

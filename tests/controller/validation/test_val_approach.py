@@ -20,7 +20,9 @@ def _down_step(**options: object) -> dict[str, float | None]:
     ref = step_reference(np.array([D(-60.0), D(30.0)]), 0, D(30.0), 200.0, 2.0, 6.0)
     plant = plant_factory(cfg, ROBOT)(ref.q[0])
     try:
-        rec = run_reference(plant.hardware, controller_for(cfg, ROBOT), ref, 200.0, plant.true_angles)
+        rec = run_reference(
+            plant.hardware, controller_for(cfg, ROBOT), ref, 200.0, plant.true_angles
+        )
     finally:
         plant.close()
     w = ref.windows[1]

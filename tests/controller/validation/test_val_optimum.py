@@ -1,6 +1,6 @@
 """The open-loop optimum (``python -m controller.validation.optimum``): the schedule replaces
-exactly the named couples from t0 on, the errors are the validate's, the optimiser never
-returns something worse than where it started, and its figure is reproducible."""
+exactly the named couples from t0 on, the errors are the validate's, a run branched from a
+snapshot is the whole run, the search never reports worse than where it started."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from controller.validation.optimum import (
     Schedule,
     _find,
     _horizon,
+    _horizon_end,
     _Problem,
     _smooth_max,
     _window,
@@ -30,6 +31,7 @@ from controller.validation.optimum import (
     to_variables,
 )
 from controller.validation.run import ValidationConfig
+from controller.validation.scoring import score
 
 MODEL = default_robot()
 
@@ -61,10 +63,16 @@ def test_schedule_replaces_only_its_couples_from_t0() -> None:
     assert s.update(_inp(0.99)).tolist() == [0.1, 0.2, 0.3, 0.4]
     assert s.update(_inp(1.0)).tolist() == [0.1, 0.2, 0.5, -1.0]
     assert s.update(_inp(1.6)).tolist() == [0.1, 0.2, -0.5, 0.0]
+    assert s.update(_inp(1.4999999999999998)).tolist() == [0.1, 0.2, -0.5, 0.0]  # rounding
     # the last segment holds to the end, clipped to [-1, 1]
     assert s.update(_inp(9.0)).tolist() == [0.1, 0.2, 1.0, 1.0]
     with pytest.raises(ValueError, match="shape"):
         Schedule(inner, (0, 1), np.array([1.0, 1.5, 2.0]), vals)
+    # additive: a correction of the inner commands, the sum clipped
+    a = Schedule(inner, (1,), np.array([1.0, 1.5, 2.0]), vals, additive=True)
+    assert a.update(_inp(0.5)).tolist() == [0.1, 0.2, 0.3, 0.4]
+    assert a.update(_inp(1.0)).tolist() == pytest.approx([0.1, 0.2, 0.8, -0.6])
+    assert a.update(_inp(9.0)).tolist() == pytest.approx([0.1, 0.2, 1.0, 1.0])
 
 
 def test_segments_and_variables() -> None:
@@ -80,6 +88,9 @@ def test_segments_and_variables() -> None:
     assert z[:, 2].tolist() == pytest.approx([-0.2, 0.4])
     assert np.allclose(to_couples(z), u)
     assert to_couples(np.array([[1.0], [1.0]])).tolist() == [[1.0], [0.0]]  # clipped
+    back = OptimumCase("b", "step_sh_30", (0,), 6.0, ((5.0, 0.5),), 1.0)
+    with pytest.raises(ValueError, match="forward"):
+        segment_starts(back, 20.0)
 
 
 def test_case_error_is_the_validate_figure_and_the_step_windows() -> None:
@@ -90,7 +101,7 @@ def test_case_error_is_the_validate_figure_and_the_step_windows() -> None:
     # a synthetic record: 2 deg off each target until 2.5 s after its step, then 0.5 / 0.7 deg
     t = ex.reference.t
     q = ex.reference.q.copy()
-    for w, late in ((up, 0.5), (down, 0.7)):
+    for w, late in ((down, 0.7), (up, 0.5)):  # the step instant is the up window's last
         m = (t >= w.t0) & (t <= w.t1)
         q[m, 0] = w.target + np.where(t[m] < w.t0 + 2.5, units.deg(2.0), units.deg(late))
 
@@ -101,13 +112,34 @@ def test_case_error_is_the_validate_figure_and_the_step_windows() -> None:
     rec.t, rec.q_true, rec.q_ref = t, q, ex.reference.q  # type: ignore[attr-defined]
     e = case_error(case, ex, rec, MODEL)  # type: ignore[arg-type]
     assert float(np.max(e)) == pytest.approx(0.7)
-    assert e.size == int(np.count_nonzero(_window(case, ex, t)))
     assert float(np.min(e)) == pytest.approx(0.5)
-    # the circle is scored in mm against the path
-    exc = _find(MODEL, 200.0, "sweep_circle_100", quick=False)
-    assert exc.kind == "cartesian" and exc.reference.p is not None
+    # the step instant ends the up window: validate's time_to_target scores it, so do we
+    q[t == up.t1, 0] = up.target + units.deg(1.5)
+    e = case_error(case, ex, rec, MODEL)  # type: ignore[arg-type]
+    assert float(np.max(e)) == pytest.approx(1.5)
+    assert _find(MODEL, 200.0, "sweep_circle_100", quick=False).kind == "cartesian"
     with pytest.raises(ValueError, match="no experiment"):
         _find(MODEL, 200.0, "nothing", quick=False)
+
+
+def test_case_error_is_what_validate_scores() -> None:
+    """On real runs: the joint error and the hand error (also of a partial record) are the
+    validate's max errors."""
+    circle = OptimumCase("c", "circle_300mm", (0, 1), 2.0, ((None, 2.0),), 12.0)
+    for case, key, field in (
+        (QUICK_CASE, "track_shoulder", "max_abs_error_deg"),
+        (circle, "circle_300mm", "max_abs_error_mm"),
+    ):
+        prob = _Problem(case, ValidationConfig(quick=True), MODEL, quick=True)
+        rec = prob.run(None)
+        want = score([prob.ex], [rec], MODEL)[key][field]
+        assert float(np.max(case_error(case, prob.ex, rec, MODEL))) == pytest.approx(want)
+    loop = prob.loop(None)  # the circle, half run
+    n = rec.t.size // 2
+    loop.advance(n)
+    part = case_error(circle, prob.ex, loop.record(), MODEL)
+    whole = case_error(circle, prob.ex, rec, MODEL)
+    assert np.array_equal(part, whole[: part.size]) and 0 < part.size < whole.size
 
 
 def test_the_schedule_drives_the_twin() -> None:
@@ -136,6 +168,9 @@ def test_a_snapshot_branch_is_the_whole_run() -> None:
     k_end = prob.segment_end(2)
     got = _horizon(prob, loop, 1, 3, k_end, to_variables(x[:, 1:3]).ravel())
     assert got == pytest.approx(_smooth_max(e[(idx >= loop.k) & (idx < k_end)]), rel=1e-12)
+    # a very different branch from the same snapshot leaves the snapshot untouched
+    vented = _horizon(prob, loop, 1, 3, k_end, to_variables(-np.ones((2, 2))).ravel())
+    assert vented > got + 1.0
     # and the loop advanced in pieces is the whole run, bit for bit
     loop.advance(whole.t.size)
     rec = loop.record()
@@ -156,13 +191,34 @@ def test_receding_keeps_each_segment_no_worse_on_its_horizon() -> None:
     assert f1 <= f0
 
 
-def test_optimise_never_returns_worse_than_its_start() -> None:
-    r = optimise(QUICK_CASE, seed=1, maxfev=12, quick=True, horizon=0)
-    assert r.evaluations >= 12 and r.horizon_runs == 0
+def test_a_horizon_before_the_scored_window_looks_into_it() -> None:
+    """A step is scored from t_goal after it: the horizons before that end inside it."""
+    case = OptimumCase("s", "step_sh_30", (0,), 2.0, ((None, 0.5),), 1.0, t_goal=2.5)
+    prob = _Problem(case, ValidationConfig(quick=True), MODEL, quick=True)
+    scored = np.flatnonzero(_window(case, prob.ex, prob.ex.reference.t))
+    k0 = prob.tick(2.0)
+    assert scored[0] == prob.tick(4.5)
+    end = _horizon_end(prob, scored, k0, 1)  # segment 0 (2.0-2.5 s) alone: nothing scored
+    assert end == scored[0] + (prob.segment_end(0) - k0)
+    k5 = prob.tick(4.5)  # from 4.5 s the horizon is scored itself
+    assert _horizon_end(prob, scored, k5, 6) == prob.segment_end(5)
+
+
+@pytest.mark.parametrize("horizon", [0, 1])
+def test_optimise_never_reports_worse_than_its_start(horizon: int) -> None:
+    r = optimise(QUICK_CASE, seed=1, maxfev=8, quick=True, horizon=horizon, horizon_fev=6)
+    assert r.evaluations >= 8 and (r.horizon_runs == 0) == (horizon == 0)
     assert r.parameters == 2 * len(r.schedule[0]) == 8
-    assert r.best_objective <= r.start_objective
+    assert r.best <= r.start
     assert r.unit == "deg" and r.goal == 1.5
     assert np.all(np.abs(np.asarray(r.schedule)) <= 1.0)
+
+
+def test_an_additive_search_starts_from_the_closed_loop() -> None:
+    case = OptimumCase("a", "track_shoulder_rest", (0,), 2.0, ((None, 2.0),), 1.5, additive=True)
+    r = optimise(case, seed=1, maxfev=6, quick=True, horizon=0)
+    assert r.start == r.closed_loop  # no correction: the same run, bit for bit
+    assert r.best <= r.closed_loop
 
 
 def test_cli(capsys: pytest.CaptureFixture[str]) -> None:
@@ -172,7 +228,7 @@ def test_cli(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--quick", "--maxfev", "3", "--horizon", "0", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["results"][0]["case"] == QUICK_CASE.name
-    assert isinstance(OptimumCase, type) and set(CASES) == {
+    assert set(CASES) == {
         "track_shoulder_rest",
         "track_elbow_rest_moderate",
         "circle_100",
