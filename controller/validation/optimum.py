@@ -51,6 +51,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -84,6 +85,7 @@ __all__ = [
     "optimise",
     "optimum_report",
     "receding",
+    "replay",
     "segment_starts",
     "to_couples",
     "to_variables",
@@ -96,6 +98,9 @@ FloatArray = npt.NDArray[np.float64]
 HORIZON = 4
 HORIZON_FEV = 60
 MAXFEV = 1500
+
+#: Schedules found by the search, kept so that their figure can be replayed (``--replay``).
+SCHEDULES = Path(__file__).with_name("schedules")
 
 #: The smooth maximum's exponent (the objective is (mean |e|^P)^(1/P) over the window).
 P_NORM = 16.0
@@ -588,6 +593,34 @@ def optimum_report(
     }
 
 
+def replay(path: Path | str, model: RobotModel | None = None) -> dict[str, Any]:
+    """Run a kept schedule (a JSON file with ``case``, ``seed`` and ``schedule``, couple
+    commands per segment, as in :data:`SCHEDULES`) on its case's twin: its TRUE max error
+    beside the closed loop's."""
+    data = json.loads(Path(path).read_text())
+    try:
+        case = CASES[data["case"]]
+        seed = data["seed"]
+        x = np.asarray(data["schedule"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a schedule file (case, seed, schedule): {exc}") from exc
+    model = model or default_robot()
+    cfg = ValidationConfig(seed=seed or None, patient=case.patient)
+    prob = _Problem(case, cfg, model, quick=False)
+    if x.shape != (2 * len(case.joints), prob.nseg):
+        raise ValueError(f"{path}: schedule of shape {x.shape}, the case has {prob.nseg} segments")
+    closed = float(np.max(prob.error(None)))
+    return {
+        "case": case.name,
+        "seed": seed,
+        "unit": "mm" if prob.ex.kind == "cartesian" else "deg",
+        "goal": case.goal,
+        "closed_loop": closed,
+        "replay": float(np.max(prob.error(x))),
+        "detail": case.detail,
+    }
+
+
 def _render(rep: dict[str, Any]) -> str:
     lines = [
         f"open-loop optimum on the exact twin (seed {rep['seed']}; receding horizon "
@@ -617,8 +650,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--horizon-fev", type=int, default=HORIZON_FEV, help="runs per segment")
     ap.add_argument("--valve-id", action="store_true", help="the controller gets measured valves")
     ap.add_argument("--quick", action="store_true", help="the test's short case")
+    ap.add_argument("--replay", metavar="FILE", help="run a kept schedule (JSON) instead")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    if a.replay:
+        try:
+            r = replay(a.replay)
+        except (OSError, ValueError) as exc:
+            ap.error(str(exc))
+        print(
+            json.dumps(r)
+            if a.json
+            else f"{r['case']} (seed {r['seed']}): schedule {r['replay']:.3f} {r['unit']}, "
+            f"closed loop {r['closed_loop']:.3f} (goal {r['goal']:g})"
+        )
+        return 0
     names = a.cases or list(CASES)
     bad = [n for n in names if n not in CASES]
     if bad:

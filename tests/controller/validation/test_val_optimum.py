@@ -5,6 +5,7 @@ snapshot is the whole run, the search never reports worse than where it started.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from controller.model import default_robot, units
 from controller.validation.optimum import (
     CASES,
     QUICK_CASE,
+    SCHEDULES,
     OptimumCase,
     Schedule,
     _find,
@@ -26,6 +28,7 @@ from controller.validation.optimum import (
     main,
     optimise,
     receding,
+    replay,
     segment_starts,
     to_couples,
     to_variables,
@@ -221,10 +224,29 @@ def test_an_additive_search_starts_from_the_closed_loop() -> None:
     assert r.best <= r.closed_loop
 
 
+def test_the_kept_step_schedule_meets_the_goal_on_its_twin(tmp_path: Path) -> None:
+    """The open-loop evidence of docs/controllers.md, replayed: on seed 1 the valves can hold
+    the arm within 1 deg from 2.5 s after each 30 deg shoulder step."""
+    r = replay(SCHEDULES / "step_shoulder_seed1.json")
+    assert r["case"] == "step_shoulder" and r["unit"] == "deg"
+    assert r["replay"] < r["goal"] == 1.0
+    assert r["closed_loop"] > 0.0
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"case": "step_shoulder"}))
+    with pytest.raises(ValueError, match="not a schedule file"):
+        replay(bad)
+    bad.write_text(json.dumps({"case": "step_shoulder", "seed": 1, "schedule": [[0.0]]}))
+    with pytest.raises(ValueError, match="segments"):
+        replay(bad)
+
+
 def test_cli(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
         main(["no_such_case"])
     assert "unknown case" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--replay", "/nonexistent/schedule.json"])
+    assert "schedule.json" in capsys.readouterr().err
     assert main(["--quick", "--maxfev", "3", "--horizon", "0", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["results"][0]["case"] == QUICK_CASE.name
