@@ -224,13 +224,17 @@ def test_an_additive_search_starts_from_the_closed_loop() -> None:
     assert r.best <= r.closed_loop
 
 
-def test_the_kept_step_schedule_meets_the_goal_on_its_twin(tmp_path: Path) -> None:
+@pytest.mark.parametrize("case", ["step_shoulder", "step_shoulder_moderate"])
+def test_the_kept_step_schedules_meet_the_goal_on_their_twin(case: str) -> None:
     """The open-loop evidence of docs/controllers.md, replayed: on seed 1 the valves can hold
-    the arm within 1 deg from 2.5 s after each 30 deg shoulder step."""
-    r = replay(SCHEDULES / "step_shoulder_seed1.json")
-    assert r["case"] == "step_shoulder" and r["unit"] == "deg"
+    the arm within 1 deg from 2.5 s after each 30 deg shoulder step (passive and moderate)."""
+    r = replay(SCHEDULES / f"{case}_seed1.json")
+    assert r["case"] == case and r["unit"] == "deg"
     assert r["replay"] < r["goal"] == 1.0
     assert r["closed_loop"] > 0.0
+
+
+def test_replay_refuses_a_bad_file(tmp_path: Path) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"case": "step_shoulder"}))
     with pytest.raises(ValueError, match="not a schedule file"):
