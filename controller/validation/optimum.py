@@ -65,7 +65,6 @@ from controller.model.params import RobotModel, default_robot
 from controller.validation.calibration import CalibratedHardware, SensorCalibration
 from controller.validation.experiments import Experiment, experiments, sweep_experiments
 from controller.validation.loop import ClosedLoop, Record
-from controller.validation.references import Window
 from controller.validation.run import (
     ValidationConfig,
     calibrate,
@@ -323,11 +322,8 @@ def case_error(case: OptimumCase, ex: Experiment, rec: Record, model: RobotModel
     t = rec.t
     m = _window(case, ex, t)
     if case.t_goal is not None:  # steps: the distance to each step's own target
-        target = np.full(t.size, np.nan)
         j = ex.reference.windows[0].joint
-        for w in ex.reference.windows:
-            target[_scored_step(case, w, t)] = w.target
-        return np.asarray(units.to_deg(np.abs(rec.q_true[m, j] - target[m])))
+        return np.asarray(units.to_deg(np.abs(rec.q_true[m, j] - _step_targets(case, ex, t)[m])))
     if ex.kind == "cartesian":
         assert ex.reference.p is not None
         p = fk_batch(rec.q_true[m], model.l1, model.l2)
@@ -396,19 +392,20 @@ def _smooth_max(e: FloatArray) -> float:
 def _window(case: OptimumCase, ex: Experiment, t: FloatArray) -> npt.NDArray[np.bool_]:
     """The samples of ``t`` that the case scores."""
     if case.t_goal is not None:  # steps: from t_goal after each step to the end of its hold
-        m = np.zeros(t.size, dtype=bool)
-        for w in ex.reference.windows:
-            m |= _scored_step(case, w, t)
-        return m
+        return ~np.isnan(_step_targets(case, ex, t))
     w = ex.reference.windows[0]
     return (t >= w.t0) & (t <= w.t1)
 
 
-def _scored_step(case: OptimumCase, w: Window, t: FloatArray) -> npt.NDArray[np.bool_]:
-    """A step window's scored samples: from t_goal after the step to its end, inclusive as
-    validate's time_to_target (with t_goal > 0 the windows' scored parts do not overlap)."""
+def _step_targets(case: OptimumCase, ex: Experiment, t: FloatArray) -> FloatArray:
+    """Per sample of ``t``, the target of the step window that scores it (NaN: unscored): from
+    t_goal after each step to the window's end, inclusive as validate's time_to_target (with
+    t_goal > 0 the windows' scored parts do not overlap)."""
     assert case.t_goal is not None and case.t_goal > 0.0
-    return (t >= w.t0 + case.t_goal - 1e-9) & (t <= w.t1)
+    target = np.full(t.size, np.nan)
+    for w in ex.reference.windows:
+        target[(t >= w.t0 + case.t_goal - 1e-9) & (t <= w.t1)] = w.target
+    return target
 
 
 def _horizon(prob: _Problem, snap: ClosedLoop, s: int, hi: int, k_end: int, y: FloatArray) -> float:
