@@ -110,6 +110,8 @@ class FakeRobot:
         # ids handed to another thread (SyncFakeRobot.next_id) before their message is sent:
         # the loop's own answers and heartbeats may take and send higher ids in between
         self.reserved: set[int] = set()
+        # reserved id -> the id it went out with, so that answers to it can still be matched
+        self.restamped: dict[int, int] = {}
         self._last_sent = -1
         self.received: list[tuple[int, Message]] = []
         self.welcome: Welcome | None = None
@@ -250,13 +252,22 @@ class FakeRobot:
         """Send ``msg``. A message whose id was reserved on another thread and has since been
         overtaken by a higher one gets a fresh id here, on the loop, so the ids on the wire keep
         the order of sending as a real robot's do; any other id is sent as given (tests send
-        out-of-order ids on purpose with explicit numbers)."""
-        if msg.id in self.reserved:
+        out-of-order ids on purpose with explicit numbers). A re-stamped message sent again goes
+        out with its first wire id, as a replay."""
+        if msg.id in self.restamped:  # sent again (a replay): the same id as the first time
+            msg = msg.model_copy(update={"id": self.restamped[msg.id]})
+        elif msg.id in self.reserved:
             self.reserved.discard(msg.id)
             if msg.id <= self._last_sent:
-                msg = msg.model_copy(update={"id": self.next_id()})
+                new = self.next_id()
+                self.restamped[msg.id] = new
+                msg = msg.model_copy(update={"id": new})
         self._last_sent = max(self._last_sent, msg.id)
         await self._ws.send(encode(msg))
+
+    def wire_id(self, msg_id: int) -> int:
+        """The id a message built with ``msg_id`` went out with (see :meth:`send`)."""
+        return self.restamped.get(msg_id, msg_id)
 
     async def send_raw(self, data: bytes | str) -> None:
         await self._ws.send(data)
@@ -265,7 +276,10 @@ class FakeRobot:
         return await asyncio.wait_for(self.queue.get(), timeout)
 
     async def expect(self, kind: type[T], timeout: float = 5.0, **match: Any) -> T:
-        """The next received message of type ``kind`` with the given attribute values."""
+        """The next received message of type ``kind`` with the given attribute values; a
+        ``ref_id`` names the message as built, whichever id :meth:`send` gave it on the wire."""
+        if "ref_id" in match:
+            match["ref_id"] = self.wire_id(match["ref_id"])
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout
         while True:

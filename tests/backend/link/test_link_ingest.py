@@ -9,7 +9,7 @@ import pytest
 
 from backend.link.fake_robot import telemetry_batch
 from backend.link.ingest import Coverage
-from controller.protocol import Ack, ErrorMsg, SpoolStatus
+from controller.protocol import Ack, ErrorMsg, Heartbeat, SpoolStatus
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -83,6 +83,16 @@ def test_replay_after_reconnect_with_spool_status(lw: Any) -> None:
     assert lw.samples(sid) == 600  # 100% of the samples, none twice
 
 
+def test_ack_matches_a_batch_whose_reserved_id_was_overtaken(lw: Any) -> None:
+    _, f, s = _running(lw)
+    b = telemetry_batch(f.next_id(), s["id"], 0, 100)
+    f.send(Heartbeat(id=f.robot.next_id(), seq=99, t_sent=0.0))  # as the fake's own beat may
+    f.send(b)
+    assert f.wire_id(b.id) != b.id
+    assert f.expect(Ack, ref_id=b.id).through_seq == 99
+    assert lw.samples(s["id"]) == 100
+
+
 def test_no_ack_without_commit(lw: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     import backend.link.ingest as ingest
 
@@ -99,7 +109,7 @@ def test_no_ack_without_commit(lw: Any, monkeypatch: pytest.MonkeyPatch) -> None
     f.send(b)
     err = f.expect(ErrorMsg, ref_id=b.id)
     assert err.code == "internal"
-    assert not [m for _, m in f.received if isinstance(m, Ack) and m.ref_id == b.id]
+    assert not [m for _, m in f.received if isinstance(m, Ack) and m.ref_id == f.wire_id(b.id)]
     assert lw.samples(sid) == 0
     monkeypatch.setattr(ingest, "store_batch", real)
     f.send(b)  # the controller retries the spooled batch

@@ -47,10 +47,25 @@ def test_out_of_order_and_replayed_ids(lw: Any) -> None:
     f.send(msg)
     f.send(msg)  # the very same message again
     err = f.expect(ErrorMsg)
-    assert err.code == "replayed" and err.ref_id == msg.id
+    assert err.code == "replayed" and err.ref_id == f.wire_id(msg.id)
     f.send(Heartbeat(id=7, seq=1, t_sent=0.0))  # an id below the last one, never seen
     err = f.expect(ErrorMsg)
     assert err.code == "out_of_order" and err.ref_id == 7
+    _still_serving(f, lw, r)
+
+
+def test_an_overtaken_reserved_id_is_restamped_and_its_answers_still_match(lw: Any) -> None:
+    """The fake's own heartbeats may go out between a test reserving an id and sending with it
+    (the race that once made the ingest test time out): the message gets a fresh id, a resend
+    keeps that id, and answers are matched by the id the message was built with."""
+    r = lw.robot()
+    f = lw.fake(r)
+    msg = StateMsg(id=f.next_id(), state="idle", t=1.0)
+    f.send(Heartbeat(id=f.robot.next_id(), seq=99, t_sent=0.0))  # overtakes the reserved id
+    f.send(msg)
+    assert f.wire_id(msg.id) > msg.id
+    f.send(msg)  # again: a replay of the wire id, not an out-of-order old one
+    assert f.expect(ErrorMsg, ref_id=msg.id).code == "replayed"
     _still_serving(f, lw, r)
 
 
