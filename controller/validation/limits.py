@@ -67,7 +67,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.control import make_controller
-from controller.hardware.interface import HardwareInterface, ValveCommand
+from controller.hardware.interface import HardwareInterface
 from controller.hardware.sim import SimHardware
 from controller.model import units
 from controller.model.params import RobotModel, default_robot
@@ -86,7 +86,7 @@ from controller.validation.loop import Record, run_reference
 from controller.validation.metrics import time_to_target
 from controller.validation.run import ValidationConfig, calibrate, profile_for
 from controller.validation.sweep import CIRCLE_GOAL_MM, TRACK_GOAL_DEG
-from controller.validation.twin import patient_name, twin_factory
+from controller.validation.twin import patient_name, run_duties, twin_factory
 
 __all__ = [
     "STEP_GOAL_S",
@@ -417,22 +417,13 @@ def _bb_run(
     cf, ce = 2 * joint, 2 * joint + 1
     # up: flexion supply (valve 2 cf) and extension exhaust; down: the reverse
     va, vb = (2 * cf, 2 * ce + 1) if up else (2 * cf + 1, 2 * ce)
-    dt = 1.0 / rate_hz
-    n = round(hold * rate_hz)
-    t = np.empty(n)
-    q = np.empty(n)
-    pr = np.empty((n, 2))
-    duty = np.zeros(8)
-    for k in range(n):
-        tk = k * dt
-        duty[:] = 0.0
+
+    def duties(tk: float, duty: FloatArray) -> None:
         duty[va] = 1.0 if tk < t_a - 1e-9 else 0.0
         duty[vb] = 1.0 if tk < t_b - 1e-9 else 0.0
-        sim.write(tk, dt, ValveCommand(duty.copy()))
-        tr = sim.truth()
-        t[k] = tk + dt
-        q[k] = tr.q[joint]
-        pr[k] = (tr.pressure[cf], tr.pressure[ce])
+
+    t, q2, p4 = run_duties(sim, duties, hold, rate_hz)
+    q, pr = q2[:, joint], p4[:, [cf, ce]]
     sim.deactivate()
     return t, q, pr
 

@@ -9,18 +9,19 @@ The twin's patient has the body mass the clinic entered, but its own anthropomet
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from controller.hardware.interface import HardwareInterface
+from controller.hardware.interface import HardwareInterface, ValveCommand
 from controller.hardware.sim import SimHardware
 from controller.model.params import RobotModel
 from controller.plant.equilibrium import EquilibriumError
 from controller.plant.params import TwinParams
 
-__all__ = ["TwinPlant", "patient_name", "twin_factory"]
+__all__ = ["TwinPlant", "patient_name", "run_duties", "twin_factory"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -93,3 +94,30 @@ def twin_factory(
 ) -> _Factory:
     """A PlantFactory: q0 (2,) rad -> a fresh, active twin at rest at q0."""
     return _Factory(model, seed, patient, body_mass, pressure_sensors)
+
+
+def run_duties(
+    sim: SimHardware,
+    duties: Callable[[float, FloatArray], None],
+    hold: float,
+    rate_hz: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Run ``sim`` open loop for ``hold`` s: at each tick t = k / rate_hz, ``duties(t, out)``
+    fills the 8 valve duties (``out`` is zeroed first). Returns the time after each tick (N,) s
+    and the twin's TRUE joint angles (N, 2) rad and gauge couple pressures (N, 4) Pa there."""
+    dt = 1.0 / rate_hz
+    n = round(hold * rate_hz)
+    t = np.empty(n)
+    q = np.empty((n, 2))
+    pr = np.empty((n, 4))
+    duty = np.zeros(8)
+    for k in range(n):
+        tk = k * dt
+        duty[:] = 0.0
+        duties(tk, duty)
+        sim.write(tk, dt, ValveCommand(duty.copy()))
+        tr = sim.truth()
+        t[k] = tk + dt
+        q[k] = tr.q
+        pr[k] = tr.pressure
+    return t, q, pr

@@ -14,6 +14,7 @@ import pytest
 from controller.validation.reach import (
     DITHER_START_DEG,
     main,
+    new_extension,
     push,
     reach_report,
     render_reach,
@@ -30,18 +31,47 @@ def report() -> dict[str, Any]:
 
 
 def test_the_moderate_patients_elbow_stalls_above_the_tube(report: dict[str, Any]) -> None:
-    """Seed 1, moderate: the strongest steady push stops more than the goal above the lowest
-    reference, and the best dither creeps on too slowly to make up the rest in the window."""
+    """Seed 1, moderate: the strongest steady push, arriving moving, stops more than the goal
+    above the lowest reference; only a start just above the stall (relaxed hysteresis) gets
+    into the tube; the best dither stays outside it, and no dither gains in a tube window what
+    the tube needs there."""
     assert report["reference_lowest_deg"] == pytest.approx(10.0, abs=1e-6)
-    assert report["stall_deg"] > report["reference_lowest_deg"] + TRACK_GOAL_DEG
+    edge = report["tube_edge_deg"]
+    assert edge == pytest.approx(10.0 + TRACK_GOAL_DEG)
+    assert report["stall_deg"] > edge
     assert report["needed_beyond_stall_deg"] > 0.5
-    assert report["best_dither"]["furthest_deg"] < report["stall_deg"]  # it does creep
+    assert report["steady_in_tube"] == [12.0]
+    assert not report["dither_in_tube"]
+    assert edge < report["best_dither"]["furthest_deg"] < report["stall_deg"]  # it does creep
     windows = report["tube_windows_s"]
     assert len(windows) == 2  # the two returns to 10 deg, not the start
-    assert report["dither_creep_deg_per_s"] * max(windows) < report["needed_beyond_stall_deg"]
+    assert report["best_dither"]["window_s"] == max(windows)
+    assert 0.0 < report["dither_gain_in_window_deg"] < report["needed_beyond_stall_deg"]
     for p in report["steady"]:
         assert p["flexion_kpa"] < 5.0 and p["extension_kpa"] > 200.0  # the valves it names
     assert "stall of the steady push" in render_reach(report)
+
+
+def test_a_gain_counts_only_new_extension() -> None:
+    """Extension beyond the furthest reached before: a lift and a return to where the arm was
+    gains nothing, a new 0.5 deg in 0.5 s gains 0.5 in any window of at least 0.5 s."""
+    t = np.arange(1, 1001) / 100.0  # 10 s at 100 Hz, t after each tick
+    q = np.interp(t, [0.0, 2.0, 4.0, 5.0, 6.0, 6.5, 10.0], [15, 12, 12, 14, 12, 11.5, 11.5])
+    assert new_extension(t, q, 1.0, 2.0, 1.0) == pytest.approx(0.5)
+    assert new_extension(t, q, 1.0, 2.0, 0.25) == pytest.approx(0.25, abs=0.011)
+    assert new_extension(t, q, 1.0, 7.0, 1.0) == 0.0  # nothing new after 7 s
+    with pytest.raises(ValueError, match="window"):
+        new_extension(t, q, 1.0, 9.5, 1.0)
+
+
+def test_push_checks_its_hold_and_reports_a_gain_only_when_dithered() -> None:
+    p = push(1, "spastic-moderate", DITHER_START_DEG, 1.0, 6.0, (1.0, 0.1, 1.0), window_s=1.0)
+    assert p.gain_deg is not None and 0.0 < p.gain_deg <= p.start_deg - p.furthest_deg
+    assert push(1, "spastic-moderate", DITHER_START_DEG, 1.0, 2.0).gain_deg is None
+    with pytest.raises(ValueError, match="hold"):
+        push(1, "spastic-moderate", DITHER_START_DEG, 1.0, 1.0)
+    with pytest.raises(ValueError, match="dithered hold"):
+        push(1, "spastic-moderate", DITHER_START_DEG, 1.0, 2.5, (1.0, 0.1, 1.0), window_s=1.0)
 
 
 def test_the_passive_patient_is_pushed_past_the_rest_pose() -> None:
