@@ -1,13 +1,14 @@
 """The best open-loop valve schedule found on the exact twin, for each missed goal (issue 3).
 
 ``python -m controller.validation.optimum [CASE ...] [--maxfev N] [--horizon H]
-[--horizon-fev N] [--json] [--quick]`` asks, for a validation experiment whose goal the
-controller misses: how well could ANY valve command do on this very twin, knowing its exact
-dynamics and the whole reference in advance? It answers with the best schedule a local search
-finds, not a bound (the bound is :mod:`controller.validation.tracking_bound`): a figure far
-above the goal says that the goal is out of reach in practice on this unit; one within the
-goal says that the controller, not the plant, misses it (docs/controllers.md, "The best
-open-loop schedule found").
+[--horizon-fev N] [--start FILE] [--replay FILE] [--json] [--quick]`` asks, for a validation
+experiment whose goal the controller misses: how well could ANY valve command do on this very
+twin, knowing its exact dynamics and the whole reference in advance? It answers with the best
+schedule a local search finds, not a bound (the bound is
+:mod:`controller.validation.tracking_bound`): a figure far above the goal says that the goal is
+out of reach in practice on this unit; one within the goal says that the controller, not the
+plant, misses it (docs/controllers.md, "The best open-loop schedule found"). ``--start``
+continues a search from a kept schedule; ``--replay`` runs one.
 
 The method (:func:`optimise`):
 
@@ -81,6 +82,7 @@ __all__ = [
     "Schedule",
     "case_error",
     "couples_of",
+    "load_schedule",
     "optimise",
     "optimum_report",
     "receding",
@@ -500,11 +502,14 @@ def optimise(
     progress: Callable[[str], None] | None = None,
     horizon: int = HORIZON,
     horizon_fev: int = HORIZON_FEV,
+    start: FloatArray | None = None,
 ) -> OptimumResult:
     """The best open-loop schedule found for ``case`` on the twin of ``seed`` (module
     docstring): a receding-horizon pass (``horizon`` segments, at most ``horizon_fev`` runs
     each; 0: none), then Powell's method on the whole schedule (at most ``maxfev`` whole
-    runs). ``quick``: the validate's quick experiments and calibration (tests)."""
+    runs). ``quick``: the validate's quick experiments and calibration (tests). ``start``: a
+    schedule (couples x segments, e.g. a kept one) to start from instead of the controller's
+    averaged commands, to continue an earlier search."""
     model = model or default_robot()
     cfg = ValidationConfig(
         seed=seed, patient=case.patient, quick=quick, valve_identification=valve_identification
@@ -515,7 +520,14 @@ def optimise(
     closed = prob.run(None)
     closed_max = float(np.max(case_error(case, prob.ex, closed, model)))
     z0 = to_variables(prob.averaged(closed))
-    if case.additive:  # no correction: the start is the closed loop itself
+    if start is not None:
+        x0 = np.asarray(start, dtype=np.float64)
+        if x0.shape != z0.shape:
+            raise ValueError(
+                f"optimum: a start schedule of shape {x0.shape}, the case has {z0.shape}"
+            )
+        z0 = to_variables(x0)
+    elif case.additive:  # no correction: the start is the closed loop itself
         z0 = np.zeros_like(z0)
     shape = z0.shape
     seen = _Best()
@@ -564,8 +576,10 @@ def optimum_report(
     progress: Callable[[str], None] | None = None,
     horizon: int = HORIZON,
     horizon_fev: int = HORIZON_FEV,
+    starts: dict[str, FloatArray] | None = None,
 ) -> dict[str, Any]:
-    """:func:`optimise` for each named case (``quick``: the test's case only)."""
+    """:func:`optimise` for each named case (``quick``: the test's case only), from the
+    schedule in ``starts`` where it names the case."""
     cases = [QUICK_CASE] if quick else [CASES[n] for n in names]
     out = []
     for c in cases:
@@ -578,6 +592,7 @@ def optimum_report(
             progress=progress,
             horizon=horizon,
             horizon_fev=horizon_fev,
+            start=(starts or {}).get(c.name),
         )
         out.append(asdict(r))
     return {
@@ -590,10 +605,9 @@ def optimum_report(
     }
 
 
-def replay(path: Path | str, model: RobotModel | None = None) -> dict[str, Any]:
-    """Run a kept schedule (a JSON file with ``case``, ``seed`` and ``schedule``, couple
-    commands per segment, as in :data:`SCHEDULES`) on its case's twin: its TRUE max error
-    beside the closed loop's."""
+def load_schedule(path: Path | str) -> tuple[OptimumCase, int | None, FloatArray]:
+    """A kept schedule file (JSON with ``case``, ``seed`` and ``schedule``): its case, seed
+    and couple commands per segment."""
     data = json.loads(Path(path).read_text())
     try:
         case = CASES[data["case"]]
@@ -601,6 +615,14 @@ def replay(path: Path | str, model: RobotModel | None = None) -> dict[str, Any]:
         x = np.asarray(data["schedule"], dtype=np.float64)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not a schedule file (case, seed, schedule): {exc}") from exc
+    return case, seed, x
+
+
+def replay(path: Path | str, model: RobotModel | None = None) -> dict[str, Any]:
+    """Run a kept schedule (a JSON file with ``case``, ``seed`` and ``schedule``, couple
+    commands per segment, as in :data:`SCHEDULES`) on its case's twin: its TRUE max error
+    beside the closed loop's."""
+    case, seed, x = load_schedule(path)
     model = model or default_robot()
     cfg = ValidationConfig(seed=seed or None, patient=case.patient)
     prob = _Problem(case, cfg, model, quick=False)
@@ -648,6 +670,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--valve-id", action="store_true", help="the controller gets measured valves")
     ap.add_argument("--quick", action="store_true", help="the test's short case")
     ap.add_argument("--replay", metavar="FILE", help="run a kept schedule (JSON) instead")
+    ap.add_argument(
+        "--start",
+        metavar="FILE",
+        action="append",
+        default=[],
+        help="continue from a kept schedule (JSON) of a named case and the same seed",
+    )
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.replay:
@@ -666,6 +695,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     bad = [n for n in names if n not in CASES]
     if bad:
         ap.error(f"unknown case(s) {', '.join(bad)}: choose from {', '.join(CASES)}")
+    starts: dict[str, FloatArray] = {}
+    for path in a.start:
+        try:
+            case, seed, x = load_schedule(path)
+        except (OSError, ValueError) as exc:
+            ap.error(str(exc))
+        if case.name not in names or (seed or None) != (a.seed or None):
+            ap.error(f"{path}: a schedule of {case.name} on seed {seed}, not of the cases run")
+        starts[case.name] = x
     rep = optimum_report(
         names,
         seed=a.seed or None,
@@ -675,6 +713,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         progress=lambda s: print(s, file=sys.stderr, flush=True),
         horizon=a.horizon,
         horizon_fev=a.horizon_fev,
+        starts=starts,
     )
     print(json.dumps(rep) if a.json else _render(rep))
     return 0

@@ -234,6 +234,32 @@ def test_the_kept_step_schedules_meet_the_goal_on_their_twin(case: str) -> None:
     assert r["closed_loop"] > 0.0
 
 
+def test_the_kept_circle_correction_replays_its_figure() -> None:
+    """The circle at 100 mm/s: the kept correction of the closed loop (seed 1) replays the
+    figure docs/controllers.md quotes, about a third of the closed loop's, above the goal."""
+    r = replay(SCHEDULES / "circle_100_seed1.json")
+    assert r["case"] == "circle_100" and r["unit"] == "mm"
+    assert r["replay"] == pytest.approx(15.241, abs=0.01)
+    assert r["replay"] < r["closed_loop"] / 2.0 and r["replay"] > r["goal"] == 12.0
+
+
+def test_a_search_continues_from_a_start_schedule(tmp_path: Path) -> None:
+    """``start``: the search begins at the given schedule (its first run is that schedule's),
+    so a continued search never reports worse than where the earlier one stopped."""
+    first = optimise(QUICK_CASE, seed=1, maxfev=8, quick=True, horizon=0)
+    again = optimise(
+        QUICK_CASE, seed=1, maxfev=8, quick=True, horizon=0, start=np.asarray(first.schedule)
+    )
+    assert again.start == pytest.approx(first.best, abs=1e-12)
+    assert again.best <= first.best
+    with pytest.raises(ValueError, match="start schedule of shape"):
+        optimise(QUICK_CASE, seed=1, maxfev=2, quick=True, horizon=0, start=np.zeros((2, 1)))
+    kept = tmp_path / "kept.json"
+    kept.write_text(json.dumps({"case": "circle_100", "seed": 2, "schedule": [[0.0]]}))
+    with pytest.raises(SystemExit):  # a file of another seed is refused by the CLI
+        main(["circle_100", "--start", str(kept)])
+
+
 def test_replay_refuses_a_bad_file(tmp_path: Path) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"case": "step_shoulder"}))
