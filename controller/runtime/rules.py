@@ -250,14 +250,16 @@ def supply_pressure(
 def sensor_nonfinite(
     c: SafetyContext, k: SafetyConfig, L: SafetyLimits, m: SafetyMemory
 ) -> Breach | None:
-    """A NaN or infinite angle, voltage or pressure: stop (high)."""
-    # one sum is cheaper than 8-10 isfinite calls; NaN / inf propagate through it
+    """A NaN or infinite angle, voltage, couple pressure or supply pressure: stop (high)."""
+    # one sum is cheaper than 8-11 isfinite calls; NaN / inf propagate through it
     total = c.q[0] + c.q[1] + c.volts[0] + c.volts[1]
     if c.pressure is not None:
         total += c.pressure[0] + c.pressure[1] + c.pressure[2] + c.pressure[3]
+    if c.supply is not None:
+        total += c.supply
     if math.isfinite(total):
         return None
-    vals = (*c.q, *c.volts) if c.pressure is None else (*c.q, *c.volts, *c.pressure)
+    vals = (*c.q, *c.volts, *(c.pressure or ()), *(() if c.supply is None else (c.supply,)))
     bad = next((v for v in vals if not math.isfinite(v)), total)
     return Breach("sensor_nonfinite", "non-finite sensor value", bad, 0.0, Severity.HIGH)
 

@@ -180,6 +180,10 @@ class Whole(RateLaw):
 @pytest.mark.parametrize("law", ["joint", "whole"])
 @pytest.mark.parametrize("pressures", [False, True])
 def test_other_laws_and_options(path: str, law: str, pressures: bool) -> None:
+    """path "kernel": the kernel against the array reference, tick by tick. path "reference":
+    ``kernel=False`` must send every tick through the array reference (the spy's count); its
+    numeric comparison is then the reference against itself and adds nothing."""
+
     def make() -> RateFormController:
         return RateFormController(
             ROBOT,
@@ -228,6 +232,8 @@ def table_pair(**kw: object) -> tuple[RateFormController, RateFormController]:
 @pytest.mark.parametrize("path", ["kernel", "reference"])
 @pytest.mark.parametrize("pressures", [False, True])
 def test_table_law_in_the_kernel_equals_the_reference(path: str, pressures: bool) -> None:
+    """As :func:`test_other_laws_and_options`: the kernel path compares two implementations,
+    the reference path checks the dispatch only."""
     ref, fast = table_pair(kernel=path == "kernel")
     assert fast._f_tab.size > 1000  # the tables are packed for the kernel
     spy = Spy(fast)

@@ -43,13 +43,20 @@ def _lerp(a: tuple[float, float], b: tuple[float, float], f: float) -> tuple[flo
 
 
 def _run(mode: TherapyMode, seconds: float) -> dict[str, Any]:
-    env = (rom_assessment_envelope(MODEL, RECORDED) if mode is TherapyMode.ROM_ASSESSMENT
-           else PatientEnvelope.machine(MODEL))
+    env = (
+        rom_assessment_envelope(MODEL, RECORDED)
+        if mode is TherapyMode.ROM_ASSESSMENT
+        else PatientEnvelope.machine(MODEL)
+    )
     hw = SimHardware(patient="active-80kg", seed=1)
     rec: list[tuple[str, np.ndarray]] = []
-    rt = Runtime(hw, MODEL, lambda n, m, p: make_controller(n, m, p),
-                 config=RuntimeConfig(safety=SafetyConfig(heartbeat_timeout=None)),
-                 sink=lambda r: rec.append((r.phase, r.q.copy())))
+    rt = Runtime(
+        hw,
+        MODEL,
+        lambda n, m, p: make_controller(n, m, p),
+        config=RuntimeConfig(safety=SafetyConfig(heartbeat_timeout=None)),
+        sink=lambda r: rec.append((r.phase, r.q.copy())),
+    )
     assert rt.activate().accepted
     rt.run(duration=0.5)
     for k in range(1, 11):  # the patient takes over their arm's weight (no step of torque)
@@ -58,8 +65,16 @@ def _run(mode: TherapyMode, seconds: float) -> dict[str, Any]:
     rt.run(duration=1.5)
     q0 = (float(rt.estimator.q[0]), float(rt.estimator.q[1]))
     ref = min_jerk_samples(q0, (q0[0] + D(1.0), q0[1]), 1.0, hold=seconds)
-    ack = rt.submit(Job("rom", ref, BEST_CONTROLLER, env, mode=mode,
-                        profile=PatientProfile(80.0, 0.30, 0.345, env)))
+    ack = rt.submit(
+        Job(
+            "rom",
+            ref,
+            BEST_CONTROLLER,
+            env,
+            mode=mode,
+            profile=PatientProfile(80.0, 0.30, 0.345, env),
+        )
+    )
     assert ack.accepted, ack.message
     assert rt.command("arm").accepted and rt.command("start").accepted
     start = tuple(float(x) for x in hw.truth().q)
@@ -78,8 +93,15 @@ def _run(mode: TherapyMode, seconds: float) -> dict[str, Any]:
     while rt.state in (State.ARMED, State.RUNNING) and len(true) < (seconds + 5.0) / rt.dt:
         rt.tick(rt.t + rt.dt)
         true.append(hw.truth().q.copy())
-    return {"rt": rt, "env": env, "true": np.array(true), "a": a, "b": b, "start": start,
-            "measured": np.array([q for ph, q in rec[n0:] if ph == "job"])}
+    return {
+        "rt": rt,
+        "env": env,
+        "true": np.array(true),
+        "a": a,
+        "b": b,
+        "start": start,
+        "measured": np.array([q for ph, q in rec[n0:] if ph == "job"]),
+    }
 
 
 def test_the_robot_follows_the_patient_beyond_the_recorded_rom_within_the_machine() -> None:
@@ -87,8 +109,9 @@ def test_the_robot_follows_the_patient_beyond_the_recorded_rom_within_the_machin
     rt, env, true, meas = out["rt"], out["env"], out["true"], out["measured"]
     # ran to the end, no protective stop
     assert rt.state is State.IDLE, [t.reason for t in rt.sm.history]
-    assert all(t.reason == "" or "complete" in t.reason or "finished" in t.reason
-               for t in rt.sm.history), [t.reason for t in rt.sm.history]
+    assert all(
+        t.reason == "" or "complete" in t.reason or "finished" in t.reason for t in rt.sm.history
+    ), [t.reason for t in rt.sm.history]
     # never beyond the machine limits, nor the mode's envelope (machine less the margin) by
     # more than the supervisor's ROM stop margin
     assert (true >= MODEL.q_min).all() and (true <= MODEL.q_max).all()
@@ -114,8 +137,11 @@ def test_the_robot_follows_the_patient_beyond_the_recorded_rom_within_the_machin
     from backend.telemetry.codec import SampleBlock
 
     n = meas.shape[0]
-    block = SampleBlock(np.arange(n, dtype=np.int64), np.arange(n) * rt.dt,
-                        {"q_shoulder": meas[:, 0], "q_elbow": meas[:, 1]})
+    block = SampleBlock(
+        np.arange(n, dtype=np.int64),
+        np.arange(n) * rt.dt,
+        {"q_shoulder": meas[:, 0], "q_elbow": meas[:, 1]},
+    )
     got = rom_envelope(block)
     assert got is not None
     mlo = np.array([got.shoulder_min, got.elbow_min])
@@ -167,16 +193,33 @@ def test_the_link_runs_a_rom_assessment_in_its_own_envelope() -> None:
     from controller.link.jobs import runtime_job
     from controller.protocol import Job as JobMsg
 
-    msg = JobMsg.model_validate({
-        "id": 1, "job_id": "rom-1", "session_id": "s-1",
-        "trajectory": {"path": {"kind": "joint_step", "start": [D(-30.0), D(40.0)],
-                                "target": [D(-28.0), D(40.0)], "hold": 30.0}},
-        "timing": {}, "mode": "rom-assessment", "controller": BEST_CONTROLLER,
-        "envelope": {"shoulder_min": RECORDED.shoulder_min, "shoulder_max": RECORDED.shoulder_max,
-                     "elbow_min": RECORDED.elbow_min, "elbow_max": RECORDED.elbow_max,
-                     "max_ee_speed": RECORDED.max_ee_speed},
-        "issued_at": 0.0, "expires_at": 0.0,
-    })
+    msg = JobMsg.model_validate(
+        {
+            "id": 1,
+            "job_id": "rom-1",
+            "session_id": "s-1",
+            "trajectory": {
+                "path": {
+                    "kind": "joint_step",
+                    "start": [D(-30.0), D(40.0)],
+                    "target": [D(-28.0), D(40.0)],
+                    "hold": 30.0,
+                }
+            },
+            "timing": {},
+            "mode": "rom-assessment",
+            "controller": BEST_CONTROLLER,
+            "envelope": {
+                "shoulder_min": RECORDED.shoulder_min,
+                "shoulder_max": RECORDED.shoulder_max,
+                "elbow_min": RECORDED.elbow_min,
+                "elbow_max": RECORDED.elbow_max,
+                "max_ee_speed": RECORDED.max_ee_speed,
+            },
+            "issued_at": 0.0,
+            "expires_at": 0.0,
+        }
+    )
     pj = runtime_job(msg, MODEL, issued_at=0.0)
     assert pj.job.mode is TherapyMode.ROM_ASSESSMENT
     assert pj.job.envelope == rom_assessment_envelope(MODEL, RECORDED)

@@ -121,6 +121,18 @@ def test_ee_speed_uses_the_jacobian() -> None:
         )
         is None
     )
+    # elbow only, unfiltered: l2 * w2 at 1.2 x the cap warns with that value
+    b = f(
+        ctx(qh=(0.0, 0.0), qdh=(0.0, 1.2 * MODEL.max_ee_speed / MODEL.l2)), RAW, L, SafetyMemory()
+    )
+    assert b is not None and b.severity is Severity.LOW
+    assert b.value == pytest.approx(1.2 * MODEL.max_ee_speed)
+    # bent arm (elbow at 90 deg): the hand moves at |(-l2 (w1 + w2), l1 w1)|
+    w1, w2 = 0.2, 0.25
+    b = f(ctx(qh=(0.0, D(90)), qdh=(w1, w2)), RAW, L, SafetyMemory())
+    v = math.hypot(MODEL.l2 * (w1 + w2), MODEL.l1 * w1)
+    assert v > MODEL.max_ee_speed  # the case must warn, or it proves nothing
+    assert b is not None and b.value == pytest.approx(v)
     w = 1.6 * MODEL.max_ee_speed / reach
     m = SafetyMemory()
     f(ctx(t=0.0, qh=(0.0, 0.0), qdh=(w, 0.0)), RAW, L, m)
@@ -138,6 +150,12 @@ def test_tracking_error_needs_the_dwell_and_motion() -> None:
     assert b is not None and b.severity is Severity.MEDIUM and b.stops
     assert f(ctx(t=2.0, motion=False, q_ref=far), CFG, L, m) is None
     assert f(ctx(t=3.0, motion=True, q_ref=(D(-21), D(30))), CFG, L, m) is None  # 9 deg
+    # the elbow's error counts the same
+    m = SafetyMemory()
+    elbow = (D(-30), D(30 - 11))
+    assert f(ctx(t=0.0, motion=True, q_ref=elbow), CFG, L, m) is None
+    b = f(ctx(t=1.0, motion=True, q_ref=elbow), CFG, L, m)
+    assert b is not None and b.severity is Severity.MEDIUM and b.value == pytest.approx(D(11))
 
 
 def test_pressure_limit_stop_and_supply_block() -> None:
@@ -163,17 +181,37 @@ def test_supply_pressure() -> None:
     assert f(ctx(supply=MODEL.max_pressure), CFG, L, m) is None
     assert f(ctx(supply=MODEL.max_pressure + 20e3), CFG, L, m).severity is Severity.HIGH  # type: ignore[union-attr]
     assert f(ctx(supply=50e3), CFG, L, m).severity is Severity.MEDIUM  # type: ignore[union-attr]
+    # at the thresholds: 1 kPa either side
+    over = MODEL.max_pressure + CFG.pressure_tolerance
+    assert f(ctx(supply=over - 1e3), CFG, L, m) is None
+    b = f(ctx(supply=over + 1e3), CFG, L, m)
+    assert b is not None and b.severity is Severity.HIGH and b.limit == pytest.approx(over)
+    assert f(ctx(supply=CFG.supply_min + 1e3), CFG, L, m) is None
+    b = f(ctx(supply=CFG.supply_min - 1e3), CFG, L, m)
+    assert b is not None and b.severity is Severity.MEDIUM and b.limit == CFG.supply_min
 
 
-@pytest.mark.parametrize("field", ["q", "volts", "pressure"])
-def test_sensor_nonfinite(field: str) -> None:
+@pytest.mark.parametrize(
+    ("field", "index"),
+    [("q", 0), ("q", 1), ("volts", 0), ("volts", 1)]
+    + [("pressure", i) for i in range(4)]
+    + [("supply", None)],
+)
+def test_sensor_nonfinite(field: str, index: int | None) -> None:
+    """Any angle, pot voltage, couple pressure or the supply reading NaN / inf: stop."""
     L, m = lim(), SafetyMemory()
-    base = ctx(pressure=(0.0, 0.0, 0.0, 0.0))
+    base = ctx(pressure=(0.0, 0.0, 0.0, 0.0), supply=200e3)
     assert rules.sensor_nonfinite(base, CFG, L, m) is None
-    bad = getattr(base, field)
-    setattr(base, field, (math.nan, *bad[1:]) if field != "volts" else (bad[0], math.inf))
-    b = rules.sensor_nonfinite(base, CFG, L, m)
-    assert b is not None and b.severity is Severity.HIGH
+    for bad_value in (math.nan, math.inf, -math.inf):
+        c = ctx(pressure=(0.0, 0.0, 0.0, 0.0), supply=200e3)
+        if index is None:
+            setattr(c, field, bad_value)
+        else:
+            vals = list(getattr(c, field))
+            vals[index] = bad_value
+            setattr(c, field, tuple(vals))
+        b = rules.sensor_nonfinite(c, CFG, L, m)
+        assert b is not None and b.severity is Severity.HIGH and b.stops, (field, index)
 
 
 def test_sensor_range_open_circuit() -> None:
@@ -224,6 +262,12 @@ def test_sensor_stale_frozen_and_lagging() -> None:
     assert b is not None and b.severity is Severity.HIGH
     m2 = SafetyMemory()
     assert f(ctx(t=1.0, reading_t=0.9), CFG, L, m2) is not None  # lags by 100 ms
+    # frozen AHEAD of the loop clock (never lagging): the frozen part alone must trip
+    m3 = SafetyMemory()
+    for k in range(25):  # up to 48 ms without a fresh sample
+        assert f(ctx(t=1.0 + k * 0.002, reading_t=2.0), CFG, L, m3) is None
+    b = f(ctx(t=1.052, reading_t=2.0), CFG, L, m3)
+    assert b is not None and b.severity is Severity.HIGH
 
 
 def test_valve_response_stuck_supply() -> None:
@@ -254,6 +298,24 @@ def test_reverse_motion() -> None:
     m = SafetyMemory()
     for k in range(300):  # moving WITH the command is fine
         assert f(ctx(t=k * 0.002, motion=True, u=u, qdh=(D(20), 0.0)), CFG, L, m) is None
+    # at the thresholds: just below the speed or the command never trips, just above does
+    slow = (-0.9 * CFG.reverse_speed, 0.0)
+    fast = (-1.1 * CFG.reverse_speed, 0.0)
+    weak = (0.9 * CFG.reverse_command, -0.9 * CFG.reverse_command, 0.0, 0.0)
+    strong = (1.1 * CFG.reverse_command, -1.1 * CFG.reverse_command, 0.0, 0.0)
+    for u_k, qd_k, trips in ((strong, slow, False), (weak, fast, False), (strong, fast, True)):
+        m = SafetyMemory()
+        for k in range(round(1.2 * CFG.reverse_time / 0.002)):
+            b = f(ctx(t=k * 0.002, motion=True, u=u_k, qdh=qd_k), CFG, L, m)
+            if b is not None:
+                break
+        assert (b is not None) is trips, (u_k, qd_k)
+    # the elbow too (net command of couples 2 and 3)
+    m = SafetyMemory()
+    elbow_u = (0.0, 0.0, -0.8, 0.8)
+    f(ctx(t=0.0, motion=True, u=elbow_u, qdh=(0.0, D(20))), CFG, L, m)
+    b = f(ctx(t=CFG.reverse_time, motion=True, u=elbow_u, qdh=(0.0, D(20))), CFG, L, m)
+    assert b is not None and b.severity is Severity.HIGH
 
 
 def test_loop_overrun_counts_consecutive() -> None:

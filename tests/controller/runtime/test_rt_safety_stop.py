@@ -130,6 +130,38 @@ def test_breach_stops_on_the_same_tick(make_rig: RigFactory, rule: str) -> None:
     assert rule in rig.alarms()
 
 
+@pytest.mark.parametrize("phase", ["paused", "armed"])
+@pytest.mark.parametrize("rule", sorted(INJECT))
+def test_breach_stops_when_paused_or_armed(make_rig: RigFactory, rule: str, phase: str) -> None:
+    """docs/safety.md 1: a stopping breach in Armed or Paused fires the protective stop too.
+    In Paused the controller still drives the valves to hold the arm, so the tick's command is
+    replaced as in Running; in Armed the valves are already closed and the state must go to
+    Holding all the same (no motion can start from a breached arm)."""
+    rig = make_rig()
+    rig.const_u = (0.05, 0.05, 0.05, 0.05)
+    if phase == "paused":
+        rig.start(controller="constant")
+        rig.tick(10)
+        assert rig.rt.command("pause").accepted
+        rig.tick(10)
+        assert rig.rt.state is State.PAUSED and rig.arm.writes[-1][1].any()
+    else:
+        rig.tick()
+        assert rig.rt.submit(rig.job(controller="constant")).accepted
+        assert rig.rt.command("arm").accepted
+        rig.tick(10)
+        assert rig.rt.state is State.ARMED
+    inject, max_ticks = INJECT[rule]
+    inject(rig)
+    run_until(rig, rule, max_ticks)
+    if phase == "paused":
+        assert_stop_written_on_breach_tick(rig)
+    else:
+        assert rig.rt.state is State.HOLDING
+        np.testing.assert_array_equal(rig.arm.writes[-1][1], np.zeros(8))
+    assert rule in rig.alarms()
+
+
 def test_supply_over_pressure_stops(make_rig: RigFactory) -> None:
     rig = make_rig()
     rig.start(controller="constant")

@@ -114,3 +114,29 @@ def test_vent_pacing_limits_the_drop_speed() -> None:
     assert n_paused > 0 and n_free == 0
     assert s_paced.max() < 0.6 * s_free.max()
     assert s_paced.max() < 2.0 * fast.vent_pause_speed
+
+
+def test_a_sensor_breach_vents_blind_through_the_runtime() -> None:
+    """docs/safety.md, protective stop: with a sensor rule active the speed estimate is not
+    trusted, so the vent neither pauses for it nor runs at the full ramp: it runs at
+    blind_vent_factor x the ramp's duty on every exhaust."""
+    stop = StopConfig(hold_time=0.2, vent_ramp_time=0.5, vent_max_duty=0.4, blind_vent_factor=0.5)
+    rig = build_rig(FakeArm(), SafetyConfig(heartbeat_timeout=None), stop=stop)
+    rig.const_u = (0.05, 0.05, 0.05, 0.05)
+    rig.start(controller="constant")
+    rig.tick(20)
+    assert rig.rt.state is State.RUNNING
+    rig.arm.volts_override = (0.0, 5.0)  # the shoulder pot's wiper open: sensor_range
+    rig.tick(1)
+    assert rig.rt.state is State.HOLDING and "sensor_range" in rig.alarms()
+    rig.tick(int((stop.hold_time + stop.vent_ramp_time + 0.2) / rig.rt.dt))
+    duty = rig.arm.writes[-1][1]
+    assert not duty[0::2].any()  # never a supply valve
+    np.testing.assert_allclose(duty[1::2], stop.blind_vent_factor * stop.vent_max_duty)
+    # the same stop with trusted sensors vents at the full ramp duty
+    ok = build_rig(FakeArm(), SafetyConfig(heartbeat_timeout=None), stop=stop)
+    ok.start(controller="constant")
+    ok.tick(20)
+    ok.rt.command("protective_stop")
+    ok.tick(int((stop.hold_time + stop.vent_ramp_time + 0.2) / ok.rt.dt))
+    np.testing.assert_allclose(ok.arm.writes[-1][1][1::2], stop.vent_max_duty)
