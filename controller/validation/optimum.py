@@ -154,16 +154,20 @@ CASES: dict[str, OptimumCase] = {
             detail="elbow 40 deg raised cosine, T = 10 s x 2, from the rest pose, "
             "moderate spasticity (deg)",
         ),
-        OptimumCase(
-            "circle_100",
-            "sweep_circle_100",
-            (0, 1),
-            4.0,
-            ((None, 0.5),),
-            12.0,
-            additive=True,
-            detail="300 mm circle at a peak 100 mm/s (mm); the schedule corrects the closed "
-            "loop's commands (replacing them, the search did not get below the closed loop)",
+        *(
+            OptimumCase(
+                f"circle_{speed}",
+                f"sweep_circle_{speed}",
+                (0, 1),
+                4.0,
+                ((None, 0.5),),
+                12.0,
+                additive=True,
+                detail=f"300 mm circle at a peak {speed} mm/s (mm); the schedule corrects the "
+                "closed loop's commands (replacing them, the search did not get below the "
+                "closed loop at 100 mm/s)",
+            )
+            for speed in (100, 80)
         ),
         *(
             OptimumCase(

@@ -243,6 +243,15 @@ def test_the_kept_circle_correction_replays_its_figure() -> None:
     assert r["replay"] < r["closed_loop"] / 2.0 and r["replay"] > r["goal"] == 12.0
 
 
+def test_the_kept_circle_80_correction_meets_the_goal() -> None:
+    """At a peak 80 mm/s the valves allow the 12 mm goal on seed 1: the kept correction of the
+    closed loop replays within it (docs/controllers.md), where the closed loop misses it."""
+    r = replay(SCHEDULES / "circle_80_seed1.json")
+    assert r["case"] == "circle_80" and r["unit"] == "mm"
+    assert r["replay"] == pytest.approx(8.215, abs=0.01)
+    assert r["replay"] < r["goal"] == 12.0 < r["closed_loop"]
+
+
 def test_a_search_continues_from_a_start_schedule(tmp_path: Path) -> None:
     """``start``: the search begins at the given schedule (its first run is that schedule's),
     so a continued search never reports worse than where the earlier one stopped."""
