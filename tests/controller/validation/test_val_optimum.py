@@ -293,6 +293,7 @@ def test_cli(capsys: pytest.CaptureFixture[str]) -> None:
         "track_shoulder_rest",
         "track_elbow_rest_moderate",
         "circle_100",
+        "circle_80",
         "step_shoulder",
         "step_shoulder_moderate",
     }
