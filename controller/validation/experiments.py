@@ -43,6 +43,7 @@ __all__ = [
     "SWEEP_TRACK_PERIODS",
     "Experiment",
     "experiments",
+    "find_experiment",
     "sweep_experiments",
 ]
 
@@ -274,3 +275,20 @@ def sweep_experiments(
                     )
                 )
     return out
+
+
+def find_experiment(
+    model: RobotModel, rate_hz: float, name: str, quick: bool = False
+) -> Experiment:
+    """The experiment whose reference is named ``name``: one of :func:`experiments` (``quick``:
+    of the quick set), or ``sweep_circle_<speed>``, the sweep's full circle at that peak speed
+    (mm/s)."""
+    speed = name.removeprefix("sweep_circle_")
+    if speed != name:
+        pool = sweep_experiments(model, rate_hz, speeds=(units.mm(float(speed)),), periods=())
+    else:
+        pool = experiments(model, rate_hz, quick=quick)
+    for ex in pool:
+        if ex.reference.name == name:
+            return ex
+    raise ValueError(f"no experiment named {name!r}")

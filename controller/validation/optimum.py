@@ -64,7 +64,7 @@ from controller.kinematics.planar import fk_batch
 from controller.model import units
 from controller.model.params import RobotModel, default_robot
 from controller.validation.calibration import CalibratedHardware, SensorCalibration
-from controller.validation.experiments import Experiment, experiments, sweep_experiments
+from controller.validation.experiments import Experiment, find_experiment
 from controller.validation.loop import ClosedLoop, Record
 from controller.validation.run import (
     ValidationConfig,
@@ -311,18 +311,6 @@ class OptimumResult:
     detail: str
 
 
-def _find(model: RobotModel, rate_hz: float, name: str, quick: bool) -> Experiment:
-    speed = name.removeprefix("sweep_circle_")
-    if speed != name:  # a full circle of the sweep at that peak speed (mm/s)
-        pool = sweep_experiments(model, rate_hz, speeds=(units.mm(float(speed)),), periods=())
-    else:
-        pool = experiments(model, rate_hz, quick=quick)
-    for ex in pool:
-        if ex.reference.name == name:
-            return ex
-    raise ValueError(f"optimum: no experiment named {name!r}")
-
-
 def case_error(case: OptimumCase, ex: Experiment, rec: Record, model: RobotModel) -> FloatArray:
     """The case's error per sample of its scored window (deg or mm), on the TRUE angle."""
     t = rec.t
@@ -343,7 +331,7 @@ class _Problem:
         self, case: OptimumCase, cfg: ValidationConfig, model: RobotModel, quick: bool
     ) -> None:
         self.case, self.cfg, self.model = case, cfg, model
-        self.ex = _find(model, cfg.rate_hz, case.experiment, quick)
+        self.ex = find_experiment(model, cfg.rate_hz, case.experiment, quick)
         self.factory = plant_factory(cfg, model)
         cal: SensorCalibration | None
         cal, _ = calibrate(cfg, self.factory, model)

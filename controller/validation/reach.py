@@ -41,7 +41,7 @@ import numpy.typing as npt
 
 from controller.model import units
 from controller.model.params import default_robot
-from controller.validation.experiments import experiments
+from controller.validation.experiments import find_experiment
 from controller.validation.references import Reference
 from controller.validation.sweep import TRACK_GOAL_DEG
 from controller.validation.twin import run_duties, twin_factory
@@ -53,6 +53,7 @@ DUTIES = (1.0, 0.3)
 DITHER_START_DEG = 15.0
 MOVING_FROM_DEG = 15.0  # steady starts from here up count as arriving moving
 DITHER_FROM_S = 2.0
+COUNT_FROM_S = 1.0  # the first second of a push (the start's transient) is not counted
 # (period s, pulse s, reversal duty)
 DITHERS = tuple(
     (period, pulse, duty)
@@ -96,7 +97,7 @@ def push(
 ) -> Push:
     """Run the elbow's extension push from rest at ``start_deg`` (module docstring) for
     ``hold`` s (more than 1 s: the first second, the start's transient, is not counted)."""
-    if not hold > 1.0 + 1.0 / RATE_HZ:
+    if not hold > COUNT_FROM_S + 1.0 / RATE_HZ:
         raise ValueError(f"reach: hold must be more than 1 s, not {hold!r}")
     if dither is not None and not hold > DITHER_FROM_S + window_s:
         raise ValueError(f"reach: a dithered hold must be more than {DITHER_FROM_S + window_s} s")
@@ -117,8 +118,8 @@ def push(
     finally:
         plant.close()
     q = units.to_deg(q2[:, ELBOW])
-    counted = t > 1.0
-    gain = None if dither is None else new_extension(t, q, 1.0, DITHER_FROM_S, window_s)
+    counted = t > COUNT_FROM_S
+    gain = None if dither is None else new_extension(t, q, COUNT_FROM_S, DITHER_FROM_S, window_s)
     return Push(
         start_deg=start_deg,
         duty=duty,
@@ -151,11 +152,7 @@ def new_extension(
 
 def track_elbow_rest() -> Reference:
     """The validate ``track_elbow`` reference from the rest pose."""
-    return next(
-        e.reference
-        for e in experiments(default_robot(), RATE_HZ)
-        if e.key == "track_elbow" and e.reference.name.endswith("_rest")
-    )
+    return find_experiment(default_robot(), RATE_HZ, "track_elbow_rest").reference
 
 
 def tube_windows(ref: Reference, stall_deg: float, goal_deg: float = TRACK_GOAL_DEG) -> list[float]:

@@ -12,13 +12,13 @@ import pytest
 
 from controller.control.base import ControlInput, Controller
 from controller.model import default_robot, units
+from controller.validation.experiments import find_experiment
 from controller.validation.optimum import (
     CASES,
     QUICK_CASE,
     SCHEDULES,
     OptimumCase,
     Schedule,
-    _find,
     _horizon,
     _horizon_end,
     _Problem,
@@ -97,7 +97,7 @@ def test_segments_and_variables() -> None:
 
 
 def test_case_error_is_the_validate_figure_and_the_step_windows() -> None:
-    ex = _find(MODEL, 200.0, "step_sh_30", quick=False)
+    ex = find_experiment(MODEL, 200.0, "step_sh_30", quick=False)
     up, down = ex.reference.windows
     assert up.label.endswith("up") and down.label.endswith("down")
     case = CASES["step_shoulder"]
@@ -120,9 +120,9 @@ def test_case_error_is_the_validate_figure_and_the_step_windows() -> None:
     q[t == up.t1, 0] = up.target + units.deg(1.5)
     e = case_error(case, ex, rec, MODEL)  # type: ignore[arg-type]
     assert float(np.max(e)) == pytest.approx(1.5)
-    assert _find(MODEL, 200.0, "sweep_circle_100", quick=False).kind == "cartesian"
+    assert find_experiment(MODEL, 200.0, "sweep_circle_100", quick=False).kind == "cartesian"
     with pytest.raises(ValueError, match="no experiment"):
-        _find(MODEL, 200.0, "nothing", quick=False)
+        find_experiment(MODEL, 200.0, "nothing", quick=False)
 
 
 def test_case_error_is_what_validate_scores() -> None:

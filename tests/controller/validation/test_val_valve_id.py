@@ -29,8 +29,6 @@ from pneumarm.cli import app
 ROBOT = default_robot()
 
 
-
-
 @pytest.mark.parametrize("supply", [True, False])
 @pytest.mark.parametrize("c_true", [2e-9, 7e-9])
 def test_fit_recovers_the_conductance_of_its_own_model(supply: bool, c_true: float) -> None:
