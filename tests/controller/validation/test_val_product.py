@@ -1,0 +1,190 @@
+"""The validate trajectories through the product's job path
+(``python -m controller.validation.product``): the figure is validate's scoring on the job's own
+time, a job runs end to end through the runtime on the twin, and a refusal or a stop is reported
+with the runtime's own reasons."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from controller.kinematics.planar import fk_batch
+from controller.model import units
+from controller.model.params import default_robot
+from controller.runtime.config import RuntimeConfig
+from controller.runtime.safety import SafetyConfig
+from controller.validation.calibration import SensorCalibration
+from controller.validation.experiments import Experiment, experiments
+from controller.validation.product import (
+    hand_speed,
+    main,
+    product_experiments,
+    run_through_runtime,
+    score_job,
+)
+from controller.validation.run import PlantFactory, ValidationConfig, calibrate, plant_factory
+
+MODEL = default_robot()
+CFG = ValidationConfig(quick=True)
+
+
+@pytest.fixture(scope="module")
+def rig() -> tuple[PlantFactory, SensorCalibration | None]:
+    factory = plant_factory(CFG, MODEL)
+    cal, _ = calibrate(CFG, factory, MODEL)
+    return factory, cal
+
+
+def quick(name: str) -> Experiment:
+    return next(
+        ex for ex in experiments(MODEL, CFG.rate_hz, quick=True) if ex.reference.name == name
+    )
+
+
+def test_score_is_the_max_error_inside_the_scored_window_only() -> None:
+    """A joint trajectory: the joint's worst |q_ref - q| inside the window (a larger error of
+    the same joint outside it, and one of the other joint inside it, do not count); a line:
+    the hand's distance at the worst instant, from the forward kinematics of the reference."""
+    ex = quick("track_elbow_rest")
+    w = ex.reference.windows[0]
+    t = np.arange(0.0, w.t1 + 2.0, 0.002)
+    q_ref = np.tile(ex.reference.q[0], (t.size, 1))
+    q = q_ref.copy()
+    inside = int(np.searchsorted(t, 0.5 * (w.t0 + w.t1)))
+    after = int(np.searchsorted(t, w.t1 + 1.0))
+    q[inside, w.joint] += units.deg(0.7)
+    q[after, w.joint] += units.deg(5.0)
+    q[inside + 10, 1 - w.joint] += units.deg(3.0)
+    assert score_job(ex, t, q_ref, q, MODEL) == pytest.approx(0.7)
+
+    line = quick("line_vertical")
+    lw = line.reference.windows[0]
+    t = np.arange(0.0, lw.t1 + 1.0, 0.002)
+    q_ref = np.tile(line.reference.q[0], (t.size, 1))
+    q = q_ref.copy()
+    k = int(np.searchsorted(t, 0.5 * (lw.t0 + lw.t1)))
+    q[k, 0] += units.deg(1.0)
+    want = float(
+        np.linalg.norm(
+            fk_batch(q[k : k + 1], MODEL.l1, MODEL.l2)
+            - fk_batch(q_ref[k : k + 1], MODEL.l1, MODEL.l2)
+        )
+    )
+    assert score_job(line, t, q_ref, q, MODEL) == pytest.approx(units.to_mm(want))
+
+
+def test_hand_speed_of_a_steady_rotation_is_its_tangential_speed() -> None:
+    """The shoulder turning at w with the elbow fixed moves the hand at w times its distance
+    from the shoulder; the first-order filter starts from rest and settles on it."""
+    dt, w = 0.002, 0.2
+    t = np.arange(0.0, 2.0, dt)
+    q = np.column_stack([-1.0 + w * t, np.full(t.size, 1.2)])
+    v = hand_speed(q, dt, 0.1, MODEL)
+    reach = float(np.linalg.norm(fk_batch(q[:1], MODEL.l1, MODEL.l2)))
+    assert v[0] < 0.05 * w * reach
+    assert v[-1] == pytest.approx(w * reach, rel=1e-3)
+    assert np.all(np.diff(v) >= -1e-12)
+
+
+def test_the_product_set_is_the_runnable_validate_experiments() -> None:
+    """No steps or holds (their references jump, validate_job refuses them); every joint
+    trajectory, line and circle; a sweep circle per speed asked for."""
+    exps = product_experiments(
+        MODEL, CFG.rate_hz, quick=False, speeds_mm_s=(30.0, 80.0), periods_s=(20.0,)
+    )
+    kinds = {ex.kind for ex in exps}
+    assert kinds == {"track", "cartesian"}
+    names = [ex.reference.name for ex in exps]
+    assert {"line_horizontal", "line_vertical", "circle_300mm"} <= set(names)
+    assert names[-6:-4] == ["sweep_circle_30", "sweep_circle_80"]
+    assert names[-4:] == [
+        f"sweep_track_{joint}_20_{start}"
+        for joint in ("shoulder", "elbow")
+        for start in ("rest", "far")
+    ]
+    full = [
+        ex.reference.name
+        for ex in experiments(MODEL, CFG.rate_hz)
+        if ex.kind in ("track", "cartesian")
+    ]
+    assert names[: len(full)] == full
+
+
+def test_a_line_runs_as_a_job_through_the_runtime(
+    rig: tuple[PlantFactory, SensorCalibration | None],
+) -> None:
+    """The quick horizontal line is admitted, runs its approach and its whole reference at the
+    product's 500 Hz under the supervisor, and ends in Idle; its true-angle figure is a hand
+    error of the size validate's loop gets (the same controller on the same twin), not zero
+    and not a runaway."""
+    factory, cal = rig
+    run = run_through_runtime(CFG, quick("line_horizontal"), factory, MODEL, cal)
+    assert run.status == "completed", run.reasons
+    assert run.rate_hz == RuntimeConfig().rate_hz
+    assert run.unit == "mm"
+    assert run.figure is not None and 2.0 < run.figure < 60.0
+    # the quick line's plateau is 80 mm/s; the truth moves too (a stuck arm would read ~0)
+    assert run.reference_hand_speed_mm_s == pytest.approx(80.0, abs=4.0)
+    assert run.true_hand_speed_mm_s is not None and run.true_hand_speed_mm_s > 40.0
+
+
+def test_a_job_above_the_hand_speed_cap_is_reported_rejected(
+    rig: tuple[PlantFactory, SensorCalibration | None],
+) -> None:
+    """The quick shoulder trajectory from rest peaks above the machine's 100 mm/s hand speed
+    cap: the runtime refuses it, and the run says so in the runtime's words."""
+    factory, cal = rig
+    run = run_through_runtime(CFG, quick("track_shoulder_rest"), factory, MODEL, cal)
+    assert run.status == "rejected"
+    assert run.figure is None
+    assert "hand speed" in run.reasons[0] and "cap" in run.reasons[0]
+
+
+def test_a_supervisor_stop_is_reported_with_its_rule(
+    rig: tuple[PlantFactory, SensorCalibration | None],
+) -> None:
+    """With a tracking-error bound far below what the arm achieves, the supervisor stops the
+    job; the run is "stopped", names the rule and when it fired, and has no figure."""
+    factory, cal = rig
+    tight = RuntimeConfig(
+        safety=SafetyConfig(
+            heartbeat_timeout=None, tracking_error_bound=units.deg(0.05), tracking_dwell=0.05
+        )
+    )
+    run = run_through_runtime(CFG, quick("line_horizontal"), factory, MODEL, cal, tight)
+    assert run.status == "stopped"
+    assert run.figure is None
+    assert any(r.startswith("tracking_error at ") for r in run.reasons), run.reasons
+
+
+def test_cli_json_reports_every_run_beside_validate(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--quick", "--json"]) == 0
+    rep: dict[str, Any] = json.loads(capsys.readouterr().out)
+    assert rep["runtime_rate_hz"] == RuntimeConfig().rate_hz
+    runs = rep["runs"]
+    assert [r["name"] for r in runs] == [
+        ex.reference.name for ex in product_experiments(MODEL, CFG.rate_hz, quick=True)
+    ]
+    assert rep["completed"] == sum(r["status"] == "completed" for r in runs) >= 1
+    for r in runs:
+        assert r["validate"] is not None and math.isfinite(r["validate"])
+        if r["status"] == "completed":
+            assert math.isfinite(r["figure"])
+        else:
+            assert r["figure"] is None and r["reasons"]
+    ratios = [r["figure"] / r["validate"] for r in runs if r["figure"] is not None]
+    assert rep["median_ratio"] == pytest.approx(float(np.median(ratios)))
+
+
+@pytest.mark.parametrize(
+    "argv", [["--speeds", "30,-5"], ["--periods", "20,x"], ["--periods", "nan"]]
+)
+def test_cli_refuses_a_bad_list(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["--quick", *argv])
+    assert exc.value.code == 2
+    assert argv[0] in capsys.readouterr().err
