@@ -47,6 +47,7 @@ from controller.kinematics.planar import fk_batch
 from controller.model import units
 from controller.model.params import RobotModel, default_robot
 from controller.model.patient import PatientEnvelope, PatientProfile
+from controller.plant.equilibrium import EquilibriumError
 from controller.runtime.config import RuntimeConfig
 from controller.runtime.job import Job
 from controller.runtime.loop import Runtime
@@ -66,11 +67,11 @@ from controller.validation.run import (
     profile_for,
     report_header,
 )
+from controller.validation.stickslip import hand_speed
 
 __all__ = [
     "ProductRun",
     "TruthTap",
-    "hand_speed",
     "product_report",
     "run_through_runtime",
     "score_job",
@@ -120,7 +121,8 @@ class ProductRun:
     """One experiment through the runtime. ``status``: "completed" (the job ran to its end and
     the runtime went back to idle), "stopped" (the supervisor or the stop policy took it out of
     Running: ``reasons`` names the rules), "rejected" (``validate_job`` refused it: ``reasons``
-    lists why) or "unfinished" (still running ``SLACK_S`` after its end). ``figure`` is the
+    lists why), "unfinished" (still running ``SLACK_S`` after its end) or "no start" (the twin
+    cannot hold the arm at rest at the reference's start, e.g. with a low supply). ``figure`` is the
     max TRUE error over the experiment's scored window (deg for a joint trajectory, mm for a
     line or circle), None unless completed; ``validate`` is validate's figure of the same
     experiment in this run. ``rate_hz``: the runtime's loop rate. ``true_hand_speed_mm_s`` /
@@ -148,20 +150,6 @@ class _JobTrace:
     q_true: list[FloatArray] = field(default_factory=list)
 
 
-def hand_speed(q: FloatArray, dt: float, filter_time: float, model: RobotModel) -> FloatArray:
-    """|d(hand position)/dt| (m/s) of joint angles (N, 2) sampled every ``dt`` s, through a
-    first-order filter of time constant ``filter_time`` s (the supervisor's speed filter)."""
-    p = fk_batch(q, model.l1, model.l2)
-    v = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
-    out = np.empty(v.size)
-    a = min(1.0, dt / filter_time) if filter_time > 0.0 else 1.0
-    f = 0.0
-    for k, vk in enumerate(v):
-        f += a * (float(vk) - f)
-        out[k] = f
-    return out
-
-
 def score_job(
     ex: Experiment, t: FloatArray, q_ref: FloatArray, q_true: FloatArray, model: RobotModel
 ) -> float:
@@ -186,10 +174,14 @@ def _validate_figure(
     factory: PlantFactory,
     model: RobotModel,
     cal: SensorCalibration | None,
-) -> float:
+) -> float | None:
+    """Validate's figure of ``ex`` (None when the twin cannot rest at its start)."""
     from controller.validation.loop import run_reference
 
-    plant = factory(ex.reference.q[0])
+    try:
+        plant = factory(ex.reference.q[0])
+    except EquilibriumError:
+        return None
     hw: HardwareInterface = plant.hardware
     if cal is not None:
         hw = CalibratedHardware(hw, cal)
@@ -218,7 +210,11 @@ def run_through_runtime(
     unit = "mm" if ex.kind == "cartesian" else "deg"
     out = ProductRun(ex.reference.name, ex.kind, unit, "unfinished", rate_hz=rcfg.rate_hz)
     out.detail = ex.detail
-    plant = factory(ex.reference.q[0])
+    try:
+        plant = factory(ex.reference.q[0])
+    except EquilibriumError as exc:
+        out.status, out.reasons = "no start", [f"the twin cannot rest at the start: {exc}"]
+        return out
     inner: HardwareInterface = plant.hardware
     if cal is not None:
         inner = CalibratedHardware(inner, cal)
@@ -269,7 +265,7 @@ def run_through_runtime(
                 ("true_hand_speed_mm_s", trace.q_true),
                 ("reference_hand_speed_mm_s", trace.q_ref),
             ):
-                v = hand_speed(np.asarray(q), rt.dt, tf, model)
+                v = hand_speed(model, np.asarray(q), rt.dt, tf)
                 setattr(out, attr, units.to_mm(float(np.max(v))))
         if rt.state is State.IDLE and trace.t:
             out.status = "completed"

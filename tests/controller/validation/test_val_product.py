@@ -15,18 +15,20 @@ import pytest
 from controller.kinematics.planar import fk_batch
 from controller.model import units
 from controller.model.params import default_robot
+from controller.plant.equilibrium import EquilibriumError
 from controller.runtime.config import RuntimeConfig
 from controller.runtime.safety import SafetyConfig
 from controller.validation.calibration import SensorCalibration
 from controller.validation.experiments import Experiment, experiments
 from controller.validation.product import (
-    hand_speed,
+    _validate_figure,
     main,
     product_experiments,
     run_through_runtime,
     score_job,
 )
 from controller.validation.run import PlantFactory, ValidationConfig, calibrate, plant_factory
+from controller.validation.stickslip import hand_speed
 
 MODEL = default_robot()
 CFG = ValidationConfig(quick=True)
@@ -78,12 +80,13 @@ def test_score_is_the_max_error_inside_the_scored_window_only() -> None:
 
 
 def test_hand_speed_of_a_steady_rotation_is_its_tangential_speed() -> None:
-    """The shoulder turning at w with the elbow fixed moves the hand at w times its distance
-    from the shoulder; the first-order filter starts from rest and settles on it."""
+    """(The shared helper of validation.stickslip, which the product runs report through.) The
+    shoulder turning at w with the elbow fixed moves the hand at w times its distance from the
+    shoulder; the first-order filter starts from rest and settles on it."""
     dt, w = 0.002, 0.2
     t = np.arange(0.0, 2.0, dt)
     q = np.column_stack([-1.0 + w * t, np.full(t.size, 1.2)])
-    v = hand_speed(q, dt, 0.1, MODEL)
+    v = hand_speed(MODEL, q, dt, 0.1)
     reach = float(np.linalg.norm(fk_batch(q[:1], MODEL.l1, MODEL.l2)))
     assert v[0] < 0.05 * w * reach
     assert v[-1] == pytest.approx(w * reach, rel=1e-3)
@@ -159,6 +162,21 @@ def test_a_supervisor_stop_is_reported_with_its_rule(
     assert run.status == "stopped"
     assert run.figure is None
     assert any(r.startswith("tracking_error at ") for r in run.reasons), run.reasons
+
+
+def test_a_start_the_twin_cannot_hold_is_reported_not_raised() -> None:
+    """A unit whose supply cannot hold the arm at rest at the reference's start (seed 5's
+    elbow at 10 deg) is a "no start" row with the twin's reason, and no validate figure, not
+    a crash of the whole report."""
+
+    def cannot(q0: np.ndarray) -> Any:
+        raise EquilibriumError("holding q[1] = 10.0 deg needs 0.247 MPa in couple 3")
+
+    ex = quick("track_elbow_rest")
+    run = run_through_runtime(CFG, ex, cannot, MODEL, None)
+    assert run.status == "no start" and run.figure is None
+    assert "0.247 MPa" in run.reasons[0]
+    assert _validate_figure(CFG, ex, cannot, MODEL, None) is None
 
 
 def test_cli_json_reports_every_run_beside_validate(capsys: pytest.CaptureFixture[str]) -> None:
