@@ -41,7 +41,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     from controller.control import make_controller
     from controller.control.base import Controller
     from controller.hardware import make_hardware
-    from controller.hardware.interface import HardwareInterface, SensorReading, ValveCommand
+    from controller.hardware.interface import HardwareInterface, HardwareWrapper, ValveCommand
     from controller.link.agent import Agent
     from controller.link.config import LinkConfig
     from controller.link.control import tighten_switch_interval
@@ -64,28 +64,12 @@ def run(quick: bool = False) -> dict[str, Any]:
     n_trials = 20 if quick else 120
     load0 = os.getloadavg()[0]
 
-    class Timed(HardwareInterface):
+    class Timed(HardwareWrapper):
         """The twin, with each write timestamped; ``closed_after(rx)`` finds the stop."""
 
         def __init__(self, inner: HardwareInterface) -> None:
-            self.inner = inner
+            super().__init__(inner)
             self.log: list[tuple[int, bool]] = []
-
-        @property
-        def capabilities(self) -> Any:
-            return self.inner.capabilities
-
-        def configure(self) -> None:
-            self.inner.configure()
-
-        def activate(self) -> None:
-            self.inner.activate()
-
-        def deactivate(self) -> None:
-            self.inner.deactivate()
-
-        def read(self, t: float, dt: float) -> SensorReading:
-            return self.inner.read(t, dt)
 
         def write(self, t: float, dt: float, command: ValveCommand) -> None:
             self.inner.write(t, dt, command)

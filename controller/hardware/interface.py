@@ -27,6 +27,7 @@ __all__ = [
     "HardwareCapabilities",
     "HardwareFault",
     "HardwareInterface",
+    "HardwareWrapper",
     "SensorReading",
     "ValveCommand",
 ]
@@ -112,3 +113,30 @@ class HardwareInterface(abc.ABC):
     def write(self, t: float, dt: float, command: ValveCommand) -> None:
         """Apply the valve duties for the next period [t, t + dt). The simulator advances its
         physics over this period; the real rig updates its PWM outputs."""
+
+
+class HardwareWrapper(HardwareInterface):
+    """Hardware that delegates every call to ``inner``: subclasses override what they change
+    (a calibration of the readings, a tap on the truth, timestamps on the writes)."""
+
+    def __init__(self, inner: HardwareInterface) -> None:
+        self.inner = inner
+
+    @property
+    def capabilities(self) -> HardwareCapabilities:
+        return self.inner.capabilities
+
+    def configure(self) -> None:
+        self.inner.configure()
+
+    def activate(self) -> None:
+        self.inner.activate()
+
+    def deactivate(self) -> None:
+        self.inner.deactivate()
+
+    def read(self, t: float, dt: float) -> SensorReading:
+        return self.inner.read(t, dt)
+
+    def write(self, t: float, dt: float, command: ValveCommand) -> None:
+        self.inner.write(t, dt, command)

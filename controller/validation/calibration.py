@@ -26,10 +26,9 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.hardware.interface import (
-    HardwareCapabilities,
     HardwareInterface,
+    HardwareWrapper,
     SensorReading,
-    ValveCommand,
 )
 from controller.model import units
 
@@ -164,26 +163,13 @@ class TwinInclinometer:
         return np.array([a1, a2 - a1])
 
 
-class CalibratedHardware(HardwareInterface):
+class CalibratedHardware(HardwareWrapper):
     """Wraps any hardware and maps each reading's angles through a :class:`SensorCalibration`
     (raw voltages and pressures pass unchanged)."""
 
     def __init__(self, inner: HardwareInterface, calibration: SensorCalibration) -> None:
-        self.inner = inner
+        super().__init__(inner)
         self.calibration = calibration
-
-    @property
-    def capabilities(self) -> HardwareCapabilities:
-        return self.inner.capabilities
-
-    def configure(self) -> None:
-        self.inner.configure()
-
-    def activate(self) -> None:
-        self.inner.activate()
-
-    def deactivate(self) -> None:
-        self.inner.deactivate()
 
     def read(self, t: float, dt: float) -> SensorReading:
         r = self.inner.read(t, dt)
@@ -191,9 +177,6 @@ class CalibratedHardware(HardwareInterface):
         if not np.all(np.isfinite(q)):
             return r
         return replace(r, q=self.calibration.apply(q))
-
-    def write(self, t: float, dt: float, command: ValveCommand) -> None:
-        self.inner.write(t, dt, command)
 
     def __getattr__(self, name: str) -> object:
         # Everything else (the twin's truth() for scoring, fault injection) passes through.

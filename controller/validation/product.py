@@ -28,7 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
@@ -38,10 +38,9 @@ import numpy.typing as npt
 from controller.control import make_controller
 from controller.control.base import Controller
 from controller.hardware.interface import (
-    HardwareCapabilities,
     HardwareInterface,
+    HardwareWrapper,
     SensorReading,
-    ValveCommand,
 )
 from controller.kinematics.planar import fk_batch
 from controller.model import units
@@ -61,11 +60,11 @@ from controller.validation.run import (
     PlantFactory,
     ValidationConfig,
     calibrate,
-    controller_for,
     identify,
     plant_factory,
     profile_for,
     report_header,
+    run_experiment,
 )
 from controller.validation.stickslip import hand_speed
 
@@ -85,35 +84,19 @@ SETTLE_S = 0.3
 SLACK_S = 5.0
 
 
-class TruthTap(HardwareInterface):
+class TruthTap(HardwareWrapper):
     """Wraps the hardware and keeps the twin's TRUE angles as of each read (validate scores
     the truth at the tick's read time; after the write the twin has advanced by one tick)."""
 
-    def __init__(self, inner: HardwareInterface, truth: Any) -> None:
-        self.inner = inner
+    def __init__(self, inner: HardwareInterface, truth: Callable[[], FloatArray]) -> None:
+        super().__init__(inner)
         self._truth = truth
         self.q_true = np.full(2, np.nan)
-
-    @property
-    def capabilities(self) -> HardwareCapabilities:
-        return self.inner.capabilities
-
-    def configure(self) -> None:
-        self.inner.configure()
-
-    def activate(self) -> None:
-        self.inner.activate()
-
-    def deactivate(self) -> None:
-        self.inner.deactivate()
 
     def read(self, t: float, dt: float) -> SensorReading:
         r = self.inner.read(t, dt)
         self.q_true = np.array(self._truth(), dtype=np.float64)
         return r
-
-    def write(self, t: float, dt: float, command: ValveCommand) -> None:
-        self.inner.write(t, dt, command)
 
 
 @dataclass
@@ -176,21 +159,10 @@ def _validate_figure(
     cal: SensorCalibration | None,
 ) -> float | None:
     """Validate's figure of ``ex`` (None when the twin cannot rest at its start)."""
-    from controller.validation.loop import run_reference
-
     try:
-        plant = factory(ex.reference.q[0])
+        rec = run_experiment(cfg, ex, factory, model, cal)
     except EquilibriumError:
         return None
-    hw: HardwareInterface = plant.hardware
-    if cal is not None:
-        hw = CalibratedHardware(hw, cal)
-    try:
-        rec = run_reference(
-            hw, controller_for(cfg, model), ex.reference, cfg.rate_hz, plant.true_angles
-        )
-    finally:
-        plant.close()
     return score_job(ex, rec.t, rec.q_ref, rec.q_true, model)
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "ValidationRun",
     "calibrate",
     "plant_factory",
+    "run_experiment",
     "run_experiments",
     "run_validation",
 ]
@@ -162,19 +163,31 @@ def run_experiments(
     for ex in exps:
         if progress:
             progress(f"{ex.key}: {ex.detail}")
-        plant = factory(ex.reference.q[0])
-        hw: HardwareInterface = plant.hardware
-        if cal is not None:
-            hw = CalibratedHardware(hw, cal)
-        try:
-            rec = run_reference(
-                hw, controller_for(cfg, model), ex.reference, cfg.rate_hz, plant.true_angles
-            )
-        finally:
-            plant.close()
-        records.append(rec)
+        records.append(run_experiment(cfg, ex, factory, model, cal))
         simulated += ex.reference.duration
     return records, simulated
+
+
+def run_experiment(
+    cfg: ValidationConfig,
+    ex: Experiment,
+    factory: PlantFactory,
+    model: RobotModel,
+    cal: SensorCalibration | None,
+) -> Record:
+    """One experiment on a fresh plant at rest at its start and a fresh controller of
+    ``cfg``, through ``cal`` when given (the plant's EquilibriumError when it cannot rest
+    there)."""
+    plant = factory(ex.reference.q[0])
+    hw: HardwareInterface = plant.hardware
+    if cal is not None:
+        hw = CalibratedHardware(hw, cal)
+    try:
+        return run_reference(
+            hw, controller_for(cfg, model), ex.reference, cfg.rate_hz, plant.true_angles
+        )
+    finally:
+        plant.close()
 
 
 def run_validation(
