@@ -37,11 +37,7 @@ import numpy.typing as npt
 
 from controller.control import make_controller
 from controller.control.base import Controller
-from controller.hardware.interface import (
-    HardwareInterface,
-    HardwareWrapper,
-    SensorReading,
-)
+from controller.hardware.interface import HardwareInterface, HardwareWrapper, ValveCommand
 from controller.kinematics.planar import fk_batch
 from controller.model import units
 from controller.model.params import RobotModel, default_robot
@@ -51,7 +47,7 @@ from controller.runtime.config import RuntimeConfig
 from controller.runtime.job import Job
 from controller.runtime.loop import Runtime
 from controller.runtime.safety import SafetyConfig
-from controller.runtime.states import State
+from controller.runtime.states import Command, State
 from controller.runtime.telemetry import TelemetryRecord
 from controller.validation.calibration import CalibratedHardware, SensorCalibration
 from controller.validation.experiments import Experiment, experiments, sweep_experiments
@@ -85,18 +81,18 @@ SLACK_S = 5.0
 
 
 class TruthTap(HardwareWrapper):
-    """Wraps the hardware and keeps the twin's TRUE angles as of each read (validate scores
-    the truth at the tick's read time; after the write the twin has advanced by one tick)."""
+    """Wraps the hardware and keeps the twin's TRUE angles after each write, as validate's
+    loop reads them (:class:`~controller.validation.loop.ClosedLoop`: the twin has then
+    integrated the tick's period, so the reference at t is paired with the truth at t + dt)."""
 
     def __init__(self, inner: HardwareInterface, truth: Callable[[], FloatArray]) -> None:
         super().__init__(inner)
         self._truth = truth
         self.q_true = np.full(2, np.nan)
 
-    def read(self, t: float, dt: float) -> SensorReading:
-        r = self.inner.read(t, dt)
+    def write(self, t: float, dt: float, command: ValveCommand) -> None:
+        self.inner.write(t, dt, command)
         self.q_true = np.array(self._truth(), dtype=np.float64)
-        return r
 
 
 @dataclass
@@ -246,15 +242,27 @@ def run_through_runtime(
             )
         elif rt.state is not State.RUNNING:
             out.status = "stopped"
-            at = rt.t - job_start[0] if job_start else math.nan
-            first = {b.rule: b.message for b in reversed(rt.supervisor.breaches)}
-            out.reasons = [
-                f"{rule} at {at:.2f} s into the job: {msg}" for rule, msg in sorted(first.items())
-            ] or ([rt.sm.history[-1].reason] if rt.sm.history else [rt.state.value])
+            out.reasons = _stop_reasons(rt, job_start[0] if job_start else None)
     finally:
         rt.shutdown()
         plant.close()
     return out
+
+
+def _stop_reasons(rt: Runtime, job_start: float | None) -> list[str]:
+    """Why ``rt`` left Running on its last tick: the supervisor's stopping rules when its
+    protective stop fired on that tick, else the transition's own reason (a hardware fault,
+    a controller error); with when, from the job's start or during the approach."""
+    when = (
+        "during the approach" if job_start is None else f"at {rt.t - job_start:.2f} s into the job"
+    )
+    last = rt.sm.history[-1] if rt.sm.history else None
+    if last is None:
+        return [f"{rt.state.value} {when}"]
+    stopping = rt.supervisor.stopping()
+    if last.command is Command.PROTECTIVE_STOP and last.t == rt.t and stopping:
+        return [f"{b.rule} {when}: {b.message}" for b in stopping]
+    return [f"{last.command.value} {when}: {last.reason}"]
 
 
 def product_experiments(
@@ -266,14 +274,23 @@ def product_experiments(
 ) -> list[Experiment]:
     """The validate experiments that the runtime can run (joint trajectories, lines, circle),
     plus the sweep's full circle at each of ``speeds_mm_s`` and its 40 deg joint trajectories
-    (both joints, both start poses) at each of ``periods_s``."""
+    (both joints, both start poses) at each of ``periods_s``; a sweep run whose reference is
+    already in the set is not repeated."""
     exps = [
         ex for ex in experiments(model, rate_hz, quick=quick) if ex.kind in ("track", "cartesian")
     ]
     if speeds_mm_s or periods_s:
         speeds = tuple(units.mm(float(s)) for s in speeds_mm_s)
-        exps += sweep_experiments(model, rate_hz, speeds=speeds, periods=tuple(periods_s))
+        for ex in sweep_experiments(model, rate_hz, speeds=speeds, periods=tuple(periods_s)):
+            # the validate circle is the sweep's at 80 mm/s, the slow far runs its 20 s ones
+            if not any(_same_reference(ex, seen) for seen in exps):
+                exps.append(ex)
     return exps
+
+
+def _same_reference(a: Experiment, b: Experiment) -> bool:
+    ra, rb = a.reference, b.reference
+    return ra.t.shape == rb.t.shape and bool(np.array_equal(ra.q, rb.q))
 
 
 def product_report(

@@ -5,6 +5,7 @@ with the runtime's own reasons."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from typing import Any
@@ -12,6 +13,12 @@ from typing import Any
 import numpy as np
 import pytest
 
+from controller.hardware.interface import (
+    HardwareFault,
+    HardwareInterface,
+    HardwareWrapper,
+    SensorReading,
+)
 from controller.kinematics.planar import fk_batch
 from controller.model import units
 from controller.model.params import default_robot
@@ -93,28 +100,33 @@ def test_hand_speed_of_a_steady_rotation_is_its_tangential_speed() -> None:
     assert np.all(np.diff(v) >= -1e-12)
 
 
-def test_the_product_set_is_the_runnable_validate_experiments() -> None:
+def test_the_product_set_is_the_runnable_validate_experiments_once_each() -> None:
     """No steps or holds (their references jump, validate_job refuses them); every joint
-    trajectory, line and circle; a sweep circle per speed asked for."""
+    trajectory, line and circle of validate; the sweep's runs asked for, except those that
+    ARE a validate run (the circle at 80 mm/s, the far 20 s joint runs): no reference twice."""
     exps = product_experiments(
         MODEL, CFG.rate_hz, quick=False, speeds_mm_s=(30.0, 80.0), periods_s=(20.0,)
     )
-    kinds = {ex.kind for ex in exps}
-    assert kinds == {"track", "cartesian"}
+    assert {ex.kind for ex in exps} == {"track", "cartesian"}
     names = [ex.reference.name for ex in exps]
-    assert {"line_horizontal", "line_vertical", "circle_300mm"} <= set(names)
-    assert names[-6:-4] == ["sweep_circle_30", "sweep_circle_80"]
-    assert names[-4:] == [
-        f"sweep_track_{joint}_20_{start}"
-        for joint in ("shoulder", "elbow")
-        for start in ("rest", "far")
-    ]
     full = [
         ex.reference.name
         for ex in experiments(MODEL, CFG.rate_hz)
         if ex.kind in ("track", "cartesian")
     ]
-    assert names[: len(full)] == full
+    assert {"line_horizontal", "line_vertical", "circle_300mm"} <= set(full)
+    assert names == [
+        *full,
+        "sweep_circle_30",
+        "sweep_track_shoulder_20_rest",
+        "sweep_track_elbow_20_rest",
+    ]
+    for i, a in enumerate(exps):
+        for b in exps[:i]:
+            same = a.reference.t.shape == b.reference.t.shape and np.array_equal(
+                a.reference.q, b.reference.q
+            )
+            assert not same, (a.reference.name, b.reference.name)
 
 
 def test_a_line_runs_as_a_job_through_the_runtime(
@@ -147,21 +159,96 @@ def test_a_job_above_the_hand_speed_cap_is_reported_rejected(
     assert "hand speed" in run.reasons[0] and "cap" in run.reasons[0]
 
 
-def test_a_supervisor_stop_is_reported_with_its_rule(
-    rig: tuple[PlantFactory, SensorCalibration | None],
-) -> None:
-    """With a tracking-error bound far below what the arm achieves, the supervisor stops the
-    job; the run is "stopped", names the rule and when it fired, and has no figure."""
-    factory, cal = rig
-    tight = RuntimeConfig(
+def tight(bound_deg: float, dwell: float) -> RuntimeConfig:
+    return RuntimeConfig(
         safety=SafetyConfig(
-            heartbeat_timeout=None, tracking_error_bound=units.deg(0.05), tracking_dwell=0.05
+            heartbeat_timeout=None, tracking_error_bound=units.deg(bound_deg), tracking_dwell=dwell
         )
     )
-    run = run_through_runtime(CFG, quick("line_horizontal"), factory, MODEL, cal, tight)
+
+
+def test_a_supervisor_stop_in_the_job_is_reported_with_its_rule_and_time(
+    rig: tuple[PlantFactory, SensorCalibration | None],
+) -> None:
+    """A tracking-error bound of 0.5 deg (0.1 s dwell) holds through the approach, then stops
+    the moving line: "stopped", the rule, how far into the job, no figure."""
+    factory, cal = rig
+    run = run_through_runtime(CFG, quick("line_horizontal"), factory, MODEL, cal, tight(0.5, 0.1))
     assert run.status == "stopped"
     assert run.figure is None
-    assert any(r.startswith("tracking_error at ") for r in run.reasons), run.reasons
+    assert len(run.reasons) == 1 and run.reasons[0].startswith("tracking_error at "), run.reasons
+    assert " s into the job: " in run.reasons[0]
+    assert run.true_hand_speed_mm_s is not None and run.reference_hand_speed_mm_s is not None
+
+
+def test_a_stop_during_the_approach_says_so(
+    rig: tuple[PlantFactory, SensorCalibration | None],
+) -> None:
+    factory, cal = rig
+    run = run_through_runtime(CFG, quick("line_horizontal"), factory, MODEL, cal, tight(0.05, 0.05))
+    assert run.status == "stopped"
+    assert run.reasons[0].startswith("tracking_error during the approach: "), run.reasons
+
+
+class FailsAfter(HardwareWrapper):
+    """The twin's hardware, whose reads fail (a DAQ fault) from session time ``at`` on."""
+
+    def __init__(self, inner: HardwareInterface, at: float) -> None:
+        super().__init__(inner)
+        self.at = at
+
+    def read(self, t: float, dt: float) -> SensorReading:
+        if t >= self.at:
+            raise HardwareFault("DAQ device lost (test)")
+        return self.inner.read(t, dt)
+
+
+def test_a_hardware_fault_in_the_job_is_reported_as_the_fault(
+    rig: tuple[PlantFactory, SensorCalibration | None],
+) -> None:
+    """A DAQ fault 3 s into the session (the job running): the runtime goes to Fault, where
+    the supervisor does not run; the run names the fault, not a breach of an earlier tick."""
+    factory, cal = rig
+
+    def failing(q0: np.ndarray) -> Any:
+        plant = factory(q0)
+        return dataclasses.replace(plant, hardware=FailsAfter(plant.hardware, 3.0))
+
+    run = run_through_runtime(CFG, quick("line_vertical"), failing, MODEL, cal)
+    assert run.status == "stopped"
+    assert run.reasons == [run.reasons[0]]
+    assert run.reasons[0].startswith("fault at ") and "DAQ device lost (test)" in run.reasons[0]
+
+
+def test_the_true_angle_is_scored_not_the_sensor(
+    rig: tuple[PlantFactory, SensorCalibration | None],
+) -> None:
+    """The same line with the twin's truth reported 1 deg off at the shoulder (the sensor and
+    the control unchanged): the figure moves by about the hand's 1 deg displacement (~10 mm
+    at this reach), which a figure of the sensor frame would not."""
+    factory, cal = rig
+    ex = quick("line_horizontal")
+
+    def offset(q0: np.ndarray) -> Any:
+        plant = factory(q0)
+        true = plant.true_angles
+
+        class Shifted:
+            hardware = plant.hardware
+            sim = plant.sim
+
+            def true_angles(self) -> np.ndarray:
+                return true() + np.array([units.deg(1.0), 0.0])
+
+            def close(self) -> None:
+                plant.close()
+
+        return Shifted()
+
+    base = run_through_runtime(CFG, ex, factory, MODEL, cal)
+    moved = run_through_runtime(CFG, ex, offset, MODEL, cal)
+    assert base.figure is not None and moved.figure is not None
+    assert abs(moved.figure - base.figure) > 3.0, (base.figure, moved.figure)
 
 
 def test_a_start_the_twin_cannot_hold_is_reported_not_raised() -> None:
