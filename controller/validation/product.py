@@ -1,7 +1,7 @@
 """The validate trajectories through the product's own job path, beside validate's loop.
 
 ``python -m controller.validation.product [--seed N] [--patient P] [--speeds MM_S,...]
-[--periods S,...] [--valve-id] [--quick] [--json]``
+[--periods S,...] [--set KEY=VALUE ...] [--valve-id] [--quick] [--json]``
 
 ``pneumarm validate`` runs the controller in :class:`~controller.validation.loop.ClosedLoop`
 at 200 Hz: the runtime's estimator and valve mapping, but not the runtime itself
@@ -53,10 +53,12 @@ from controller.validation.calibration import CalibratedHardware, SensorCalibrat
 from controller.validation.experiments import Experiment, experiments, sweep_experiments
 from controller.validation.metrics import cartesian_errors, tracking_errors
 from controller.validation.run import (
+    PATIENT_ALIASES,
     PlantFactory,
     ValidationConfig,
     calibrate,
     identify,
+    parse_option,
     plant_factory,
     profile_for,
     report_header,
@@ -355,7 +357,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m controller.validation.product", description=__doc__
     )
     ap.add_argument("--seed", type=int, default=1, help="twin draw; 0 = nominal")
-    ap.add_argument("--patient", default="passive", help="twin patient preset")
+    ap.add_argument(
+        "--patient", default="passive", help="twin patient preset (or mild, moderate, severe)"
+    )
     ap.add_argument("--controller", default=None, help="default: the best controller")
     ap.add_argument(
         "--speeds", default="", help="also the sweep's full circle at these peak speeds, mm/s"
@@ -365,14 +369,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         default="",
         help="also the sweep's 40 deg joint trajectories at these periods, s",
     )
+    ap.add_argument(
+        "--set",
+        dest="options",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="controller option (JSON value), repeatable",
+    )
     ap.add_argument("--valve-id", action="store_true", help="measure the valves first")
     ap.add_argument("--quick", action="store_true", help="the quick experiment set (tests)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    try:
+        options = dict(parse_option(text) for text in a.options)
+    except ValueError as exc:
+        ap.error(str(exc))
     cfg = ValidationConfig(
-        patient=a.patient,
+        patient=PATIENT_ALIASES.get(a.patient, a.patient),
         seed=None if a.seed == 0 else a.seed,
         quick=a.quick,
+        options=options,
         valve_identification=a.valve_id,
     )
     if a.controller:

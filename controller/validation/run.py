@@ -10,6 +10,7 @@ controller gets passes through that table.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -29,11 +30,13 @@ from controller.validation.loop import Record, run_reference
 from controller.validation.scoring import score
 
 __all__ = [
+    "PATIENT_ALIASES",
     "Plant",
     "PlantFactory",
     "ValidationConfig",
     "ValidationRun",
     "calibrate",
+    "parse_option",
     "plant_factory",
     "run_experiment",
     "run_experiments",
@@ -55,6 +58,29 @@ class Plant(Protocol):
 
 #: (q0 (2,) rad) -> a Plant at rest at q0.
 PlantFactory = Callable[[FloatArray], Plant]
+
+
+#: Short names of the twin's spasticity presets, accepted by the validation commands.
+PATIENT_ALIASES = {
+    "mild": "spastic-mild",
+    "moderate": "spastic-moderate",
+    "severe": "spastic-severe",
+}
+
+
+def parse_option(text: str) -> tuple[str, object]:
+    """A controller option from the command line, ``KEY=VALUE``: the value as JSON (a list
+    becomes a tuple), or the text itself when it is not JSON. ValueError without ``=``."""
+    if "=" not in text:
+        raise ValueError(f"--set expects KEY=VALUE, got {text!r}")
+    key, raw = text.split("=", 1)
+    try:
+        value: object = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    if isinstance(value, list):
+        value = tuple(value)
+    return key.strip(), value
 
 
 @dataclass(frozen=True, slots=True)

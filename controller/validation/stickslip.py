@@ -33,6 +33,7 @@ from controller.runtime.loop import Runtime
 from controller.runtime.safety import SafetyConfig
 from controller.runtime.states import State
 from controller.runtime.testing import min_jerk_samples
+from controller.validation.run import parse_option
 
 __all__ = ["hand_speed", "stick_slip_run"]
 
@@ -103,11 +104,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--settle", default="0.2,0.3", help="settling times, s")
     ap.add_argument("--seeds", default="1,2,3,4,5")
     a = ap.parse_args(argv)
-    options: dict[str, Any] = {}
-    for text in a.options:
-        key, raw = text.split("=", 1)
-        value = json.loads(raw)
-        options[key] = tuple(value) if isinstance(value, list) else value
+    try:
+        options: dict[str, Any] = dict(parse_option(text) for text in a.options)
+    except ValueError as exc:
+        ap.error(str(exc))
     out: dict[str, Any] = {"options": {k: str(v) for k, v in options.items()}}
     stops = 0
     for settle in (float(x) for x in a.settle.split(",")):

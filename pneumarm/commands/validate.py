@@ -8,24 +8,14 @@ from typing import Annotated
 
 import typer
 
-_PATIENT_ALIASES = {
-    "mild": "spastic-mild",
-    "moderate": "spastic-moderate",
-    "severe": "spastic-severe",
-}
-
 
 def _parse_option(text: str) -> tuple[str, object]:
-    if "=" not in text:
-        raise typer.BadParameter(f"--set expects KEY=VALUE, got {text!r}")
-    key, raw = text.split("=", 1)
+    from controller.validation.run import parse_option
+
     try:
-        value: object = json.loads(raw)
-    except json.JSONDecodeError:
-        value = raw
-    if isinstance(value, list):
-        value = tuple(value)
-    return key.strip(), value
+        return parse_option(text)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
 
 
 def _floats(text: str | None, scale: float) -> tuple[float, ...] | None:
@@ -125,7 +115,9 @@ def register(app: typer.Typer) -> None:
             )
             raise typer.Exit(2)
         options = dict(_parse_option(s) for s in (set_ or []))
-        preset = _PATIENT_ALIASES.get(patient, patient)
+        from controller.validation.run import PATIENT_ALIASES
+
+        preset = PATIENT_ALIASES.get(patient, patient)
         cfg = ValidationConfig(
             controller=name,
             patient=preset,

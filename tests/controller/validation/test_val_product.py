@@ -25,6 +25,7 @@ from controller.model.params import default_robot
 from controller.plant.equilibrium import EquilibriumError
 from controller.runtime.config import RuntimeConfig
 from controller.runtime.safety import SafetyConfig
+from controller.validation import product
 from controller.validation.calibration import SensorCalibration
 from controller.validation.experiments import Experiment, experiments
 from controller.validation.product import (
@@ -34,7 +35,13 @@ from controller.validation.product import (
     run_through_runtime,
     score_job,
 )
-from controller.validation.run import PlantFactory, ValidationConfig, calibrate, plant_factory
+from controller.validation.run import (
+    PlantFactory,
+    ValidationConfig,
+    calibrate,
+    parse_option,
+    plant_factory,
+)
 from controller.validation.stickslip import hand_speed
 
 MODEL = default_robot()
@@ -283,6 +290,36 @@ def test_cli_json_reports_every_run_beside_validate(capsys: pytest.CaptureFixtur
             assert r["figure"] is None and r["reasons"]
     ratios = [r["figure"] / r["validate"] for r in runs if r["figure"] is not None]
     assert rep["median_ratio"] == pytest.approx(float(np.median(ratios)))
+
+
+def test_parse_option_reads_json_values_and_keeps_text() -> None:
+    """The validation commands' --set: JSON values (lists as tuples), other text as text, and
+    a clear error without '='."""
+    assert parse_option("rate_damping=[8e4, 2e4]") == ("rate_damping", (8e4, 2e4))
+    assert parse_option(" t_q =0.05") == ("t_q", 0.05)
+    assert parse_option("inner=rate") == ("inner", "rate")
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_option("rate_damping")
+
+
+def test_cli_passes_options_and_patient_aliases(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--set reaches the controller's options and 'moderate' is the spastic-moderate preset
+    (the report is the one product_report would print; the runs themselves are not needed)."""
+    seen: list[ValidationConfig] = []
+
+    def fake(cfg: ValidationConfig, *_: Any) -> dict[str, Any]:
+        seen.append(cfg)
+        return {"runs": []}
+
+    monkeypatch.setattr(product, "product_report", fake)
+    assert main(["--quick", "--json", "--patient", "moderate", "--set", "t_q=0.05"]) == 0
+    assert seen[0].patient == "spastic-moderate"
+    assert seen[0].options == {"t_q": 0.05}
+    assert json.loads(capsys.readouterr().out) == {"runs": []}
+    with pytest.raises(SystemExit):
+        main(["--quick", "--set", "t_q"])
 
 
 @pytest.mark.parametrize(
