@@ -126,6 +126,10 @@ class ProductRun:
 
 @dataclass
 class _JobTrace:
+    """The job phase's ticks: time from the job's first tick (``start``, session time, None
+    until the job begins), the runtime's reference and the twin's true angles."""
+
+    start: float | None = None
     t: list[float] = field(default_factory=list)
     q_ref: list[FloatArray] = field(default_factory=list)
     q_true: list[FloatArray] = field(default_factory=list)
@@ -190,14 +194,13 @@ def run_through_runtime(
         inner = CalibratedHardware(inner, cal)
     tap = TruthTap(inner, plant.true_angles)
     trace = _JobTrace()
-    job_start: list[float] = []
 
     def sink(r: TelemetryRecord) -> None:
         if r.phase != "job":
             return
-        if not job_start:
-            job_start.append(r.t)
-        trace.t.append(r.t - job_start[0])
+        if trace.start is None:
+            trace.start = r.t
+        trace.t.append(r.t - trace.start)
         trace.q_ref.append(r.q_ref.copy())
         trace.q_true.append(tap.q_true.copy())
 
@@ -244,7 +247,7 @@ def run_through_runtime(
             )
         elif rt.state is not State.RUNNING:
             out.status = "stopped"
-            out.reasons = _stop_reasons(rt, job_start[0] if job_start else None)
+            out.reasons = _stop_reasons(rt, trace.start)
     finally:
         rt.shutdown()
         plant.close()

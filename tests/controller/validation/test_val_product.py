@@ -61,15 +61,21 @@ def quick(name: str) -> Experiment:
     )
 
 
+def resting(ex: Experiment, past_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A 500 Hz trace to ``past_s`` after ``ex``'s scored window with the reference and the
+    arm both at its start: (t, q_ref, q), q a copy to perturb."""
+    t = np.arange(0.0, ex.reference.windows[0].t1 + past_s, 0.002)
+    q_ref = np.tile(ex.reference.q[0], (t.size, 1))
+    return t, q_ref, q_ref.copy()
+
+
 def test_score_is_the_max_error_inside_the_scored_window_only() -> None:
     """A joint trajectory: the joint's worst |q_ref - q| inside the window (a larger error of
     the same joint outside it, and one of the other joint inside it, do not count); a line:
     the hand's distance at the worst instant, from the forward kinematics of the reference."""
     ex = quick("track_elbow_rest")
     w = ex.reference.windows[0]
-    t = np.arange(0.0, w.t1 + 2.0, 0.002)
-    q_ref = np.tile(ex.reference.q[0], (t.size, 1))
-    q = q_ref.copy()
+    t, q_ref, q = resting(ex, 2.0)
     inside = int(np.searchsorted(t, 0.5 * (w.t0 + w.t1)))
     after = int(np.searchsorted(t, w.t1 + 1.0))
     q[inside, w.joint] += units.deg(0.7)
@@ -79,9 +85,7 @@ def test_score_is_the_max_error_inside_the_scored_window_only() -> None:
 
     line = quick("line_vertical")
     lw = line.reference.windows[0]
-    t = np.arange(0.0, lw.t1 + 1.0, 0.002)
-    q_ref = np.tile(line.reference.q[0], (t.size, 1))
-    q = q_ref.copy()
+    t, q_ref, q = resting(line, 1.0)
     k = int(np.searchsorted(t, 0.5 * (lw.t0 + lw.t1)))
     q[k, 0] += units.deg(1.0)
     want = float(
