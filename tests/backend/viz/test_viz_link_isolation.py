@@ -95,7 +95,13 @@ def _online(vw: Any, robot_id: str) -> bool:
     return r.status_code == 200 and bool(r.json()["online"])
 
 
-def test_viewers_do_not_starve_the_robot_link(vw: Any, link_settings: LinkSettings) -> None:
+def test_viewers_do_not_starve_the_robot_link(link_settings: LinkSettings, vw: Any) -> None:
+    # link_settings first: the app's link service is built once, on first use, from
+    # app.state.link_settings; requested after the server, the defaults (a 1 s offline
+    # timeout) were in force instead of this test's 6 s (a 1.04 s gap failed it once in CI)
+    from backend.link.hub import get_link
+
+    assert get_link(vw.app).settings is link_settings
     rid, token = _robot(vw)
     fake = SyncFakeRobot(f"ws://127.0.0.1:{vw.server.port}/api/v1/robots/link", token, rid)
     beats = _Beats(fake)
