@@ -30,14 +30,21 @@ BATCHES = 40  # 4 s of telemetry: 0.1 s controller batches of 50 samples (500 Hz
 
 
 @pytest.fixture
-def link_settings(viz_app: Any) -> LinkSettings:
-    s = LinkSettings(
+def viz_app(viz_app: Any) -> Any:
+    """The conftest's app with this test's link settings, set before the server (which
+    depends on this fixture) builds the app's link service from them on first use."""
+    viz_app.state.link_settings = LinkSettings(
         heartbeat_interval_s=0.05,
         heartbeat_timeout_s=1.0,
         offline_timeout_s=OFFLINE_S,
         hello_timeout_s=5.0,
     )
-    viz_app.state.link_settings = s
+    return viz_app
+
+
+@pytest.fixture
+def link_settings(viz_app: Any) -> LinkSettings:
+    s: LinkSettings = viz_app.state.link_settings
     return s
 
 
@@ -95,10 +102,10 @@ def _online(vw: Any, robot_id: str) -> bool:
     return r.status_code == 200 and bool(r.json()["online"])
 
 
-def test_viewers_do_not_starve_the_robot_link(link_settings: LinkSettings, vw: Any) -> None:
-    # link_settings first: the app's link service is built once, on first use, from
-    # app.state.link_settings; requested after the server, the defaults (a 1 s offline
-    # timeout) were in force instead of this test's 6 s (a 1.04 s gap failed it once in CI)
+def test_viewers_do_not_starve_the_robot_link(vw: Any, link_settings: LinkSettings) -> None:
+    # the app's link service is built once, on first use, from app.state.link_settings: set
+    # after the server had started, the defaults (a 1 s offline timeout) were in force instead
+    # of this test's 6 s, and a 1.04 s gap failed it once in CI
     from backend.link.hub import get_link
 
     assert get_link(vw.app).settings is link_settings
